@@ -1,0 +1,493 @@
+"""Browser viewer (viser 1.1): bodies, lines coloured by tension, trails, playback, tension plot.
+
+``serve(outdir, host, port)`` starts the server and returns a :class:`ViewerApp` with
+``.url`` and ``.stop()``; ``posttraj view`` calls it. ``export_viser(outdir, path)`` writes a
+``.viser`` recording that viser's bundled client plays from any static web server.
+
+Everything is drawn under ``/world``; when "follow" is on the world node is moved by minus
+the system centroid, so the vehicle stays at the origin of the view (this also works in a
+``.viser`` playback, where no Python runs). Geometry comes from :mod:`viewer.scene`.
+"""
+
+from __future__ import annotations
+
+import shutil
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from viewer import scene as sc
+from viewer import shapes
+from viewer.source import WORST, OutputFolder, load_run, open_folder
+
+SPEEDS = ("0.1x", "0.25x", "0.5x", "1x", "2x", "5x", "10x")
+CANOPY_RGB = (235, 120, 40)
+CAPSULE_RGB = (200, 205, 215)
+TRAIL_RGB = {"parachute": (255, 150, 60), "lander": (80, 160, 255)}
+LINE_PLOT_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf")
+CAMERA_OFFSET = np.array([28.0, -34.0, 14.0])  # [m] from the system centroid
+FPS = 30.0
+
+
+def _rgb_segments(rgb: np.ndarray) -> np.ndarray:
+    """(n, 3) per-segment colours -> (n, 2, 3) per-vertex colours."""
+    return np.repeat(np.asarray(rgb, dtype=np.uint8)[:, None, :], 2, axis=1)
+
+
+class SceneDrawing:
+    """Viser nodes for one :class:`~viewer.scene.Scene` under ``/world``; ``update(i)`` poses them."""
+
+    def __init__(self, scene_api, scene: sc.Scene, follow: bool = True):
+        self.api = scene_api
+        self.scene = scene
+        self.follow = follow
+        self.show_trails = True
+        self.index = 0
+        self._handles: dict[str, object] = {}
+        self._statics: list[object] = []
+
+    # ---------------------------------------------------------------- building
+    def draw(self) -> None:
+        """Add every node for the scene (call once per run, then :meth:`update`)."""
+        api, s = self.api, self.scene
+        if "world" not in self._handles:
+            self._handles["world"] = api.add_frame("/world", show_axes=False)
+
+        def keep(handle, key: str | None = None):
+            self._statics.append(handle)
+            if key:
+                self._handles[key] = handle
+            return handle
+
+        z0 = float(min(b.position[0, 2] for b in s.bodies)) - 15.0
+        keep(api.add_grid("/world/grid", width=400.0, height=400.0, cell_size=10.0,
+                          section_size=50.0, position=(0.0, 0.0, z0)))
+        for b in s.bodies:
+            root = f"/world/bodies/{b.name}"
+            keep(api.add_frame(root, show_axes=True, axes_length=1.5, axes_radius=0.04),
+                 f"body:{b.name}")
+            if b.shape == "canopy":
+                mesh, susp = shapes.canopy_geometry(b.sref, b.attach_B)
+                keep(api.add_mesh_simple(f"{root}/canopy", mesh.vertices, mesh.faces,
+                                         color=CANOPY_RGB, side="double"))
+                if len(susp):
+                    keep(api.add_line_segments(f"{root}/suspension", susp, colors=(110, 110, 110),
+                                               thickness=1.0, thickness_units="screen"))
+            elif b.shape == "capsule":
+                mesh = shapes.capsule_mesh(b.sref, b.attach_B)
+                keep(api.add_mesh_simple(f"{root}/capsule", mesh.vertices, mesh.faces,
+                                         color=CAPSULE_RGB, flat_shading=True))
+            else:
+                keep(api.add_icosphere(f"{root}/point", radius=0.4, color=CAPSULE_RGB))
+            for name, p in b.attach_B.items():
+                keep(api.add_icosphere(f"{root}/attach_{name}", radius=0.06, color=(30, 30, 30),
+                                       position=tuple(float(v) for v in p)))
+            keep(api.add_line_segments(f"/world/path/{b.name}", sc.polyline_segments(s.trail(b.name)),
+                                       colors=(185, 185, 185), thickness=1.0,
+                                       thickness_units="screen"))
+            start = np.repeat(s.body(b.name).position[:1], 2, axis=0)
+            keep(api.add_line_segments(f"/world/trail/{b.name}", sc.polyline_segments(start),
+                                       colors=TRAIL_RGB.get(b.name, (255, 0, 255)), thickness=3.0,
+                                       thickness_units="screen"), f"trail:{b.name}")
+        if s.lines:
+            keep(api.add_line_segments("/world/lines", s.segments(0),
+                                       colors=_rgb_segments(s.segment_rgb(0)), thickness=4.0,
+                                       thickness_units="screen"), "lines")
+        for name in s.confluences:
+            keep(api.add_icosphere(f"/world/confluence/{name}", radius=0.12, color=(20, 20, 20)),
+                 f"conf:{name}")
+        self.update(0)
+
+    def add_cloud(self, trails: list[np.ndarray], finals: np.ndarray, rgb: np.ndarray) -> None:
+        """All runs' lander trails (list of (P, 3)) and final points, coloured per run."""
+        segs, cols = [], []
+        for tr, c in zip(trails, rgb):
+            sg = sc.polyline_segments(tr)
+            segs.append(sg)
+            cols.append(np.broadcast_to(np.asarray(c, np.uint8), sg.shape).copy())
+        if segs:
+            self._handles["cloud_trails"] = self.api.add_line_segments(
+                "/world/cloud/trails", np.concatenate(segs), colors=np.concatenate(cols),
+                thickness=1.5, thickness_units="screen")
+        self._handles["cloud_final"] = self.api.add_point_cloud(
+            "/world/cloud/final", points=np.asarray(finals, np.float32), colors=np.asarray(rgb, np.uint8),
+            point_size=0.8, precision="float32")
+
+    def set_cloud_visible(self, visible: bool) -> None:
+        for key in ("cloud_trails", "cloud_final"):
+            if key in self._handles:
+                self._handles[key].visible = visible
+
+    def remove_run(self) -> None:
+        """Remove this run's nodes but keep the world node and a cloud (for switching runs)."""
+        for h in reversed(self._statics):
+            try:
+                h.remove()
+            except Exception:  # already gone with its parent
+                pass
+        self._statics.clear()
+        for k in [k for k in self._handles if not k.startswith("cloud") and k != "world"]:
+            self._handles.pop(k)
+
+    # ---------------------------------------------------------------- per frame
+    def update(self, i: int) -> None:
+        """Pose every node at output row ``i``."""
+        s = self.scene
+        i = int(min(max(i, 0), len(s.time) - 1))
+        self.index = i
+        centre = s.centroid(i)
+        self._handles["world"].position = tuple(-centre) if self.follow else (0.0, 0.0, 0.0)
+        for b in s.bodies:
+            h = self._handles[f"body:{b.name}"]
+            h.position = tuple(float(v) for v in b.position[i])
+            h.wxyz = tuple(float(v) for v in b.wxyz[i])
+            tr = self._handles[f"trail:{b.name}"]
+            pts = s.trail(b.name, i, max_points=600)
+            if len(pts) < 2:
+                pts = np.repeat(pts, 2, axis=0)
+            tr.points = sc.polyline_segments(pts).astype(np.float32)
+            tr.visible = self.show_trails
+        if "lines" in self._handles:
+            h = self._handles["lines"]
+            h.points = s.segments(i)
+            h.colors = _rgb_segments(s.segment_rgb(i))
+        for name, pos in s.confluences.items():
+            self._handles[f"conf:{name}"].position = tuple(float(v) for v in pos[i])
+
+
+def _tension_plot_data(scene: sc.Scene, i: int, max_points: int = 1500):
+    """uPlot data: time, one series per line [kN], and a spike marking row ``i``."""
+    stride = max(1, int(np.ceil(len(scene.time) / max_points)))
+    keep = np.arange(0, len(scene.time), stride)
+    t = scene.time[keep]
+    ys = [ln.tension[keep] / 1000.0 for ln in scene.lines]
+    top = max([float(np.max(y)) for y in ys] + [1e-3]) * 1.05
+    j = int(np.argmin(np.abs(t - scene.time[i])))
+    marker = np.zeros_like(t)
+    marker[j] = top
+    return (t, *ys, marker)
+
+
+class ViewerApp:
+    """A running viewer: the viser server, the GUI, the drawing and the playback thread."""
+
+    def __init__(self, server, folder: OutputFolder, requested_port: int | None = None):
+        self.server = server
+        self.folder = folder
+        self.requested_port = requested_port
+        self.run_id: int | None = None
+        self.drawing: SceneDrawing | None = None
+        self.frame: sc.LocalFrame | None = None
+        self._time = 0.0
+        self._playing = False
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_plot = 0.0
+        self.gui: dict[str, object] = {}
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def host(self) -> str:
+        return self.server.get_host()
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = self.host
+        host = "127.0.0.1" if host in ("0.0.0.0", "") else host
+        host = f"[{host}]" if ":" in host else host
+        return f"http://{host}:{self.port}/"
+
+    @property
+    def scene(self) -> sc.Scene:
+        return self.drawing.scene
+
+    @property
+    def time(self) -> float:
+        return self._time
+
+    @property
+    def playing(self) -> bool:
+        return self._playing
+
+    def body_position(self, name: str) -> np.ndarray:
+        """Current scene position [m] of a body CG (before the follow offset)."""
+        return self.scene.body(name).position[self.drawing.index].astype(np.float64)
+
+    # ---------------------------------------------------------------- setup
+    def build(self, run: str | int | None = None) -> ViewerApp:
+        """Load the chosen run, draw it and add the GUI."""
+        srv = self.server
+        srv.scene.set_up_direction("+z")
+        srv.scene.add_light_hemisphere("/light/sky", sky_color=(255, 255, 255),
+                                       ground_color=(80, 80, 80), intensity=1.5)
+        srv.scene.add_light_directional("/light/sun", color=(255, 255, 255), intensity=1.5,
+                                        wxyz=(0.92, 0.2, 0.3, 0.0))
+        srv.initial_camera.position = tuple(CAMERA_OFFSET)
+        srv.initial_camera.look_at = (0.0, 0.0, 0.0)
+        srv.initial_camera.up = (0.0, 0.0, 1.0)
+        run_id = self.folder.resolve_run(run)
+        df, meta = load_run(self.folder, run_id)
+        self.frame = sc.LocalFrame.at(sc.reference_point_N(df, meta))
+        self._add_gui(sc.build_scene(df, meta, self.frame))
+        self._show_run(run_id, df, meta)
+        if self.folder.is_montecarlo:
+            self._draw_cloud()
+        return self
+
+    def _add_gui(self, first: sc.Scene) -> None:
+        import viser
+
+        gui = self.server.gui
+        title = self.folder.path.name
+        gui.configure_theme(control_width="large", dark_mode=False, show_share_button=False)
+        self.gui["info"] = gui.add_markdown(f"**{title}**")
+        if self.folder.is_montecarlo:
+            self.gui["run"] = gui.add_dropdown("run", self._run_options(), initial_value=WORST)
+            self.gui["run"].on_update(lambda e: self.select_run(e.target.value))
+            self.gui["cloud"] = gui.add_checkbox("all runs cloud", initial_value=True)
+            self.gui["cloud"].on_update(lambda e: self.drawing.set_cloud_visible(e.target.value))
+        dt = float(np.min(np.diff(first.time))) if len(first.time) > 1 else 0.01
+        self.gui["time"] = gui.add_slider("time [s]", min=float(first.time[0]),
+                                          max=float(first.time[-1]), step=max(dt, 1e-4),
+                                          initial_value=float(first.time[0]))
+        self.gui["time"].on_update(lambda e: self._on_slider(float(e.target.value)))
+        self.gui["play"] = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+        self.gui["play"].on_click(lambda _: self.toggle())
+        self.gui["speed"] = gui.add_dropdown("playback speed", SPEEDS, initial_value="1x")
+        self.gui["loop"] = gui.add_checkbox("loop", initial_value=False)
+        self.gui["follow"] = gui.add_checkbox("follow system", initial_value=True)
+        self.gui["follow"].on_update(lambda e: self._set_follow(bool(e.target.value)))
+        self.gui["trails"] = gui.add_checkbox("trails", initial_value=True)
+        self.gui["trails"].on_update(lambda e: self._set_trails(bool(e.target.value)))
+        self.gui["plot"] = gui.add_uplot(
+            _tension_plot_data(first, 0), self._plot_series(first), title="line tension [kN]",
+            scales={"x": {"time": False, "auto": True}, "y": {"auto": True}},
+            aspect=1.6)
+        self.gui["readout"] = gui.add_markdown("")
+
+    def _plot_series(self, s: sc.Scene):
+        series = [{"label": "t [s]"}]
+        for k, ln in enumerate(s.lines):
+            series.append({"label": ln.name, "stroke": LINE_PLOT_COLOURS[k % len(LINE_PLOT_COLOURS)],
+                           "width": 1.5})
+        series.append({"label": "now", "stroke": "#000000", "width": 1.0, "dash": (4, 4)})
+        return tuple(series)
+
+    def _run_options(self) -> tuple[str, ...]:
+        return (WORST,) + tuple(self._run_label(r) for r in self.folder.run_ids)
+
+    def _run_label(self, rid: int) -> str:
+        peak = self.folder.peak_tension(rid)
+        peak_txt = f", peak {peak / 1000:.1f} kN" if peak is not None else ""
+        return f"run {rid} ({self.folder.status(rid) or '?'}{peak_txt})"
+
+    def _draw_cloud(self) -> None:
+        trails, finals, peaks = [], [], []
+        for rid in self.folder.run_ids:
+            df, meta = load_run(self.folder, rid)
+            s = sc.build_scene(df, meta, self.frame)
+            body = "lander" if any(b.name == "lander" for b in s.bodies) else s.bodies[-1].name
+            trails.append(s.trail(body, max_points=300))
+            finals.append(s.body(body).position[-1])
+            peaks.append(s.max_tension)
+        peaks = np.asarray(peaks)
+        rgb = sc.tension_rgb(peaks, np.ones(len(peaks), bool), float(peaks.max()) or 1.0)
+        self.drawing.add_cloud(trails, np.asarray(finals), rgb)
+
+    def _show_run(self, run_id, df, meta) -> None:
+        with self._lock:
+            s = sc.build_scene(df, meta, self.frame)
+            follow = self.gui["follow"].value if "follow" in self.gui else True
+            if self.drawing is None:
+                self.drawing = SceneDrawing(self.server.scene, s, follow=follow)
+            else:
+                self.drawing.remove_run()
+                self.drawing.scene = s
+            self.drawing.show_trails = self.gui["trails"].value if "trails" in self.gui else True
+            self.run_id = run_id
+            self.drawing.draw()
+            sl = self.gui["time"]
+            sl.min, sl.max = float(s.time[0]), float(s.time[-1])
+            self.gui["plot"].series = self._plot_series(s)
+            label = "" if run_id is None else f" · {self._run_label(run_id)}"
+            self.gui["info"].content = f"**{self.folder.path.name}**{label}"
+            self._time = min(max(self._time, float(s.time[0])), float(s.time[-1]))
+            self._render(force_plot=True)
+
+    # ---------------------------------------------------------------- interaction
+    def select_run(self, choice: str | int) -> None:
+        """Switch the shown run: WORST, a run id, or a dropdown label ``run <id> (...)``."""
+        if isinstance(choice, str) and choice.startswith("run "):
+            choice = int(choice.split()[1])
+        rid = self.folder.resolve_run(choice)
+        if rid == self.run_id:
+            return
+        df, meta = load_run(self.folder, rid)
+        self._show_run(rid, df, meta)
+
+    def set_time(self, t: float) -> None:
+        """Show time ``t`` [s] (clamped to the run)."""
+        s = self.scene
+        self._time = float(min(max(t, s.time[0]), s.time[-1]))
+        self.gui["time"].value = self._time  # calls _on_slider when it changes
+        self._render()
+
+    def _on_slider(self, t: float) -> None:
+        self._time = t
+        self._render()
+
+    def play(self) -> None:
+        if self._time >= self.scene.time[-1]:
+            self.set_time(float(self.scene.time[0]))
+        self._playing = True
+        self.gui["play"].label = "Pause"
+        self.gui["play"].icon = _icon("PLAYER_PAUSE")
+
+    def pause(self) -> None:
+        self._playing = False
+        self.gui["play"].label = "Play"
+        self.gui["play"].icon = _icon("PLAYER_PLAY")
+
+    def toggle(self) -> None:
+        self.pause() if self._playing else self.play()
+
+    def _set_follow(self, on: bool) -> None:
+        self.drawing.follow = on
+        self._render()
+
+    def _set_trails(self, on: bool) -> None:
+        self.drawing.show_trails = on
+        self._render()
+
+    def _render(self, force_plot: bool = False) -> None:
+        with self._lock, self.server.atomic():
+            s = self.scene
+            i = s.index_at(self._time)
+            self.drawing.update(i)
+            now = time.monotonic()
+            if force_plot or now - self._last_plot > 0.2 or not self._playing:
+                self.gui["plot"].data = _tension_plot_data(s, i)
+                self._last_plot = now
+            ten = ", ".join(
+                f"{ln.name} {ln.tension[i] / 1000:.2f} kN" if ln.taut[i] and ln.tension[i] > 0
+                else f"{ln.name} slack" for ln in s.lines)
+            self.gui["readout"].content = (
+                f"t = {s.time[i]:.3f} s · phase {s.phase[i]}  \n{ten}")
+
+    def _loop(self) -> None:
+        last = time.monotonic()
+        while not self._stop.wait(1.0 / FPS):
+            now = time.monotonic()
+            wall_dt, last = now - last, now
+            if not self._playing:
+                continue
+            speed = float(self.gui["speed"].value.rstrip("x"))
+            t_end = float(self.scene.time[-1])
+            t = self._time + wall_dt * speed
+            if t >= t_end:
+                if self.gui["loop"].value:
+                    t = float(self.scene.time[0])
+                else:
+                    t = t_end
+                    self.pause()
+            try:
+                self.set_time(t)
+            except Exception:  # a run switch in progress; try again next tick
+                pass
+
+    def start(self) -> ViewerApp:
+        self._thread = threading.Thread(target=self._loop, name="posttraj-playback", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop playback and the server (joins the threads)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.server.stop()
+
+
+def _icon(name: str):
+    import viser
+
+    return getattr(viser.Icon, name)
+
+
+def serve(outdir, host: str = "127.0.0.1", port: int = 8080, run: str | int | None = None,
+          verbose: bool = False) -> ViewerApp:
+    """Start the viewer on ``host:port`` (the next free port if busy; 0 = any) and return it.
+
+    ``run`` picks the Monte Carlo run shown first: a run id, or None / ``"worst peak
+    tension"`` for the run with the largest line tension.
+    """
+    import viser
+
+    folder = open_folder(outdir)
+    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    try:
+        app = ViewerApp(server, folder, requested_port=port).build(run)
+    except BaseException:
+        server.stop()
+        raise
+    return app.start()
+
+
+def export_viser(outdir, path, run: str | int | None = None, fps: float = 20.0,
+                 max_seconds: float = 600.0) -> Path:
+    """Write a ``.viser`` playback of one run to ``path`` and viser's client next to it.
+
+    The recording advances in simulation time (1 s of playback = 1 s simulated), sampled at
+    ``fps`` frames per second, for at most ``max_seconds``. ``index.html`` (the bundled viser
+    client) is copied into the same folder unless one is already there, so serving that
+    folder with any static server and opening ``index.html?playbackPath=<name>.viser``
+    plays it.
+    """
+    import viser
+
+    path = Path(path)
+    folder = open_folder(outdir)
+    run_id = folder.resolve_run(run)
+    df, meta = load_run(folder, run_id)
+    s = sc.build_scene(df, meta)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        server.scene.set_up_direction("+z")
+        server.scene.add_light_hemisphere("/light/sky", sky_color=(255, 255, 255),
+                                          ground_color=(80, 80, 80), intensity=1.5)
+        server.scene.add_light_directional("/light/sun", color=(255, 255, 255), intensity=1.5,
+                                           wxyz=(0.92, 0.2, 0.3, 0.0))
+        server.initial_camera.position = tuple(CAMERA_OFFSET)
+        server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        drawing = SceneDrawing(server.scene, s, follow=True)
+        serializer = server.get_scene_serializer()
+        drawing.draw()
+        t0, t1 = float(s.time[0]), float(s.time[-1])
+        n = int(min((t1 - t0), max_seconds) * fps) + 1
+        for k, t in enumerate(np.linspace(t0, min(t1, t0 + max_seconds), max(n, 2))):
+            if k:
+                serializer.insert_sleep(1.0 / fps)
+            drawing.update(s.index_at(t))
+        data = serializer.serialize()
+    finally:
+        server.stop()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    index = path.parent / "index.html"
+    if not index.exists():
+        shutil.copyfile(client_index_html(), index)
+    return path
+
+
+def client_index_html() -> Path:
+    """Path of the viser client bundled in the viser wheel (one self-contained file)."""
+    import viser
+
+    return Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
