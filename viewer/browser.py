@@ -1,0 +1,85 @@
+"""Headless Debian chromium through playwright, for tests and screenshots.
+
+Never downloads a browser: chromium is launched from ``CHROMIUM`` with the flags WebGL needs
+under swiftshader (docs: /work/shared/LIBRARIES.md, viser section), in a fresh profile.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+CHROMIUM = os.environ.get("POSTTRAJ_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = (
+    "--headless",
+    "--no-sandbox",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-quic",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-features=MediaRouter,OptimizationHints,Translate",
+)
+
+
+@contextmanager
+def chromium_page(width: int = 1280, height: int = 800):
+    """Yield a playwright page in a fresh chromium profile; close everything afterwards."""
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).exists():
+        raise FileNotFoundError(f"{CHROMIUM} not found (apt-get install -y chromium)")
+    with tempfile.TemporaryDirectory(prefix="posttraj-chromium-") as profile, sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            profile,
+            executable_path=CHROMIUM,
+            headless=True,
+            args=list(CHROMIUM_ARGS),
+            viewport={"width": width, "height": height},
+        )
+        try:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            yield page
+        finally:
+            ctx.close()
+
+
+def wait_for_canvas(page, timeout_s: float = 20.0) -> None:
+    """Wait until a WebGL canvas is in the page and has drawn (viser fades the scene in)."""
+    page.wait_for_selector("canvas", timeout=timeout_s * 1000)
+    page.wait_for_timeout(1500)
+
+
+def non_background_fraction(png: bytes, region=None) -> float:
+    """Fraction of pixels in a PNG that differ from its most common colour (the background)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int32)
+    if region is not None:
+        x0, y0, x1, y1 = region
+        img = img[y0:y1, x0:x1]
+    flat = img.reshape(-1, 3)
+    keys = (flat[:, 0] << 16) | (flat[:, 1] << 8) | flat[:, 2]
+    vals, counts = np.unique(keys, return_counts=True)
+    bg = vals[np.argmax(counts)]
+    bg_rgb = np.array([(bg >> 16) & 255, (bg >> 8) & 255, bg & 255])
+    return float(np.mean(np.abs(flat - bg_rgb).sum(axis=1) > 30))
+
+
+def png_difference(png_a: bytes, png_b: bytes) -> float:
+    """Fraction of pixels that differ (by more than 30 in summed RGB) between two PNGs."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    a = np.asarray(Image.open(io.BytesIO(png_a)).convert("RGB"), dtype=np.int32)
+    b = np.asarray(Image.open(io.BytesIO(png_b)).convert("RGB"), dtype=np.int32)
+    return float(np.mean(np.abs(a - b).sum(axis=-1) > 30))
