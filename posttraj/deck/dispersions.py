@@ -1,0 +1,235 @@
+"""``$dispersion`` and ``$montecarlo`` groups: parsed and validated, not sampled.
+
+Keys of ``$dispersion`` (values in the target's SI unit, or with its unit suffix;
+``*_percent`` keys are percent of the nominal, or of ``mean`` when given):
+
+================  ==========================================================
+target            value path (``posttraj.deck.paths``), required
+distribution      normal | truncated_normal | uniform | lognormal | choice
+mean              normal / truncated_normal centre (default: the nominal)
+sigma             standard deviation; or ``sigma_percent``, ``three_sigma``,
+                  ``three_sigma_percent``
+low, high         uniform / truncated_normal bounds; or ``half_width`` /
+                  ``half_width_percent`` around the centre; truncated_normal may
+                  use ``truncate_sigma = k`` (bounds mean -+ k sigma)
+median            lognormal median (default: the nominal)
+sigma_log         lognormal sigma of ln(x); or ``sigma_percent`` (ln(1 + p/100))
+choices           choice values (numbers or quoted text); ``weights`` optional
+lhs               .true. to draw by Latin hypercube (default from $montecarlo)
+================  ==========================================================
+"""
+
+from __future__ import annotations
+
+import math
+
+from posttraj.deck import paths
+from posttraj.deck.reader import GroupReader, describe, is_number, peek_text, suggest
+from posttraj.deck.spec import DISTRIBUTIONS, SAMPLINGS, DispersionSpec, MonteCarloSpec
+
+_PARAMS = {
+    "normal": {"mean", "sigma", "sigma_percent", "three_sigma", "three_sigma_percent"},
+    "truncated_normal": {"mean", "sigma", "sigma_percent", "three_sigma", "three_sigma_percent",
+                         "low", "high", "half_width", "half_width_percent", "truncate_sigma"},
+    "uniform": {"mean", "low", "high", "half_width", "half_width_percent"},
+    "lognormal": {"median", "sigma_log", "sigma_percent"},
+    "choice": {"choices", "weights"},
+}
+
+
+def read_montecarlo(ctx, group) -> MonteCarloSpec | None:
+    if group is None:
+        return None
+    r = GroupReader(ctx, group, {"n": None, "seed": None, "sampling": None}, prefix="montecarlo.")
+    n = r.number("n", default=100, integer=True)
+    seed = r.number("seed", integer=True)
+    sampling = r.text("sampling", SAMPLINGS, default="random")
+    if n is not None and n < 1:
+        ctx.error(r.loc("n"), f"n must be >= 1, not {n}")
+    if seed is not None and seed < 0:
+        ctx.error(r.loc("seed"), f"seed must be >= 0, not {seed}")
+    return MonteCarloSpec(n=n or 1, seed=seed, sampling=sampling or "random", loc=group.loc)
+
+
+def read_dispersion(ctx, group, run, lhs_default: bool) -> DispersionSpec | None:
+    target = peek_text(group, "target")
+    dim = None
+    if target is not None and paths.is_path(run, target):
+        dim = paths.path_dimension(run, target)
+    allowed = {"target": None, "distribution": None, "mean": dim, "sigma": dim, "sigma_percent": None,
+               "three_sigma": dim, "three_sigma_percent": None, "low": dim, "high": dim,
+               "half_width": dim, "half_width_percent": None, "truncate_sigma": None,
+               "median": dim, "sigma_log": None, "choices": dim, "weights": None, "lhs": None}
+    r = GroupReader(ctx, group, allowed, prefix=f"dispersion.{target}.")
+    target = r.text("target", required=True)
+    dist = r.text("distribution", DISTRIBUTIONS, required=True)
+    lhs = r.logical("lhs", default=lhs_default)
+    if target is None or dist is None:
+        return None
+    if not paths.is_path(run, target):
+        numeric = paths.list_paths(run, numeric_only=True) + _virtual(run)
+        ctx.error(r.loc("target"), f"unknown dispersion target '{target}'{suggest(target, numeric)}")
+        return None
+    kind = paths.path_kind(run, target)
+    if kind == "vector":
+        ctx.error(r.loc("target"), f"'{target}' is a vector: disperse one component, as in '{target}[0]'")
+        return None
+    nominal = paths.get_value(run, target)
+    if kind == "str" and dist != "choice":
+        ctx.error(r.loc("distribution"), f"'{target}' is text: only distribution = 'choice' applies")
+        return None
+    for key in r.found:
+        if key not in _PARAMS[dist] | {"target", "distribution", "lhs"}:
+            ctx.error(r.loc(key), f"'{key}' does not apply to distribution '{dist}'")
+    n_before = len(ctx.problems)
+    spec = DispersionSpec(target=target, distribution=dist, nominal=nominal, lhs=bool(lhs), loc=group.loc)
+    if dist == "choice":
+        spec = _choice(ctx, r, spec, kind)
+    elif dist == "lognormal":
+        spec = _lognormal(ctx, r, spec, nominal)
+    else:
+        spec = _normal_uniform(ctx, r, spec, nominal, dist)
+    return spec if len(ctx.problems) == n_before and spec is not None else None
+
+
+def _virtual(run) -> list[str]:
+    return [p for p in paths.list_paths(run) if p.endswith((".horizontal_speed", ".heading"))]
+
+
+def _percent_base(ctx, r, key, centre, nominal):
+    value = r.number(key)
+    if value is None:
+        return None
+    base = centre if centre is not None else nominal
+    if base == 0:
+        ctx.error(r.loc(key), f"'{key}' is relative to a nominal of 0: give an absolute value instead")
+        return None
+    return abs(base) * value / 100.0
+
+
+def _sigma(ctx, r, centre, nominal):
+    given = [k for k in ("sigma", "sigma_percent", "three_sigma", "three_sigma_percent") if r.has(k)]
+    if len(given) > 1:
+        ctx.error(r.loc(given[1]), f"give only one of {', '.join(given)}")
+        return None
+    if not given:
+        return None
+    key = given[0]
+    if key.endswith("_percent"):
+        value = _percent_base(ctx, r, key, centre, nominal)
+    else:
+        value = r.number(key)
+    if value is None:
+        return None
+    if key.startswith("three_sigma"):
+        value /= 3.0
+    if not value >= 0:
+        ctx.error(r.loc(key), f"{key} must be >= 0, not {r.number(key)!r}")
+        return None
+    return value
+
+
+def _normal_uniform(ctx, r, spec, nominal, dist):
+    centre = r.number("mean")
+    mean = centre if centre is not None else nominal
+    sigma = _sigma(ctx, r, centre, nominal) if dist != "uniform" else None
+    low, high = r.number("low"), r.number("high")
+    half = None
+    if r.has("half_width") or r.has("half_width_percent"):
+        if r.has("half_width") and r.has("half_width_percent"):
+            ctx.error(r.loc("half_width_percent"), "give only one of half_width, half_width_percent")
+            return None
+        half = r.number("half_width") if r.has("half_width") else _percent_base(
+            ctx, r, "half_width_percent", centre, nominal)
+        if half is None:
+            return None
+        if not half > 0:
+            ctx.error(r.loc("half_width" if r.has("half_width") else "half_width_percent"),
+                      "half_width must be > 0")
+            return None
+        if low is not None or high is not None:
+            ctx.error(r.loc("half_width"), "give half_width or low/high, not both")
+            return None
+        low, high = mean - half, mean + half
+    if dist == "truncated_normal" and r.has("truncate_sigma"):
+        k = r.number("truncate_sigma")
+        if k is None or not k > 0:
+            ctx.error(r.loc("truncate_sigma"), "truncate_sigma must be > 0")
+            return None
+        if sigma is not None and low is None and high is None:
+            low, high = mean - k * sigma, mean + k * sigma
+    if dist in ("normal", "truncated_normal") and sigma is None:
+        ctx.error(r.group.loc, f"distribution '{dist}' needs sigma (or sigma_percent, three_sigma, three_sigma_percent)")
+        return None
+    if dist in ("uniform", "truncated_normal"):
+        if low is None or high is None:
+            ctx.error(r.group.loc, f"distribution '{dist}' needs low and high (or half_width"
+                      + (", truncate_sigma" if dist == "truncated_normal" else "") + ")")
+            return None
+        if not low < high:
+            ctx.error(r.loc("high") if r.has("high") else r.group.loc,
+                      f"low ({low!r}) must be below high ({high!r})")
+            return None
+    if dist == "truncated_normal" and not low <= mean <= high:
+        ctx.error(r.loc("mean") if r.has("mean") else r.group.loc,
+                  f"mean {mean!r} lies outside [low, high] = [{low!r}, {high!r}]")
+        return None
+    if dist == "uniform":
+        mean = None
+    from dataclasses import replace
+
+    return replace(spec, mean=mean, sigma=sigma, low=low, high=high)
+
+
+def _lognormal(ctx, r, spec, nominal):
+    median = r.number("median", default=nominal)
+    if not median > 0:
+        where = r.loc("median") if r.has("median") else r.loc("target")
+        ctx.error(where, f"lognormal needs a positive quantity; the {'median' if r.has('median') else 'nominal'} is {median!r}")
+        return None
+    if r.has("sigma_log") and r.has("sigma_percent"):
+        ctx.error(r.loc("sigma_percent"), "give only one of sigma_log, sigma_percent")
+        return None
+    if r.has("sigma_percent"):
+        p = r.number("sigma_percent")
+        if p is None or not p >= 0:
+            ctx.error(r.loc("sigma_percent"), f"sigma_percent must be >= 0, not {p!r}")
+            return None
+        sigma_log = math.log1p(p / 100.0)
+    else:
+        sigma_log = r.number("sigma_log", required=True)
+        if sigma_log is None:
+            return None
+        if not sigma_log >= 0:
+            ctx.error(r.loc("sigma_log"), f"sigma_log must be >= 0, not {sigma_log!r}")
+            return None
+    from dataclasses import replace
+
+    return replace(spec, median=median, sigma_log=sigma_log)
+
+
+def _choice(ctx, r, spec, kind):
+    entries = r.entries("choices")
+    if not entries or not entries[0][0].values:
+        ctx.error(r.loc("choices"), "distribution 'choice' needs a non-empty choices = ...")
+        return None
+    entry, factor = entries[0]
+    choices = []
+    for v in entry.values:
+        if kind == "str" and not isinstance(v.value, str):
+            ctx.error(v.loc, f"'{spec.target}' is text: choices must be quoted, not {describe(v.value)}")
+            return None
+        if kind != "str" and not is_number(v.value):
+            ctx.error(v.loc, f"'{spec.target}' is a number: choices must be numbers, not {describe(v.value)}")
+            return None
+        choices.append(v.value if kind == "str" else float(v.value) * factor)
+    weights = r.numbers("weights", default=())
+    if weights and len(weights) != len(choices):
+        ctx.error(r.loc("weights"), f"{len(weights)} weights for {len(choices)} choices")
+        return None
+    if weights and (any(not w >= 0 for w in weights) or not sum(weights) > 0):
+        ctx.error(r.loc("weights"), "weights must be >= 0 with a positive sum")
+        return None
+    from dataclasses import replace
+
+    return replace(spec, choices=tuple(choices), weights=tuple(weights))

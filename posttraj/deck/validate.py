@@ -1,0 +1,667 @@
+"""Schema layer: RawDeck -> RunSpec (+ dispersions), SI, every name resolved.
+
+Units are converted here once.  Every problem is reported with its file, line and
+column, and all problems of a deck are collected before :class:`DeckError` is raised.
+Physical checks (:mod:`posttraj.deck.checks`) run on the built RunSpec, after any
+``--set`` overrides, and point back at the deck line each value came from.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields
+
+from posttraj.deck import paths
+from posttraj.deck.checks import check_run
+from posttraj.deck.dispersions import read_dispersion, read_montecarlo
+from posttraj.deck.errors import DeckError, Loc, Problem
+from posttraj.deck.parse import RawDeck, RawGroup, parse_values
+from posttraj.deck.reader import Context, GroupReader, peek_text, suggest
+from posttraj.deck.spec import DeckSpec
+from posttraj.deck.tables import parse_table
+from posttraj.model.spec import (
+    EVENT_KINDS, Body, BodyInitial, Confluence, ConfluenceInitial, ConstantAtmosphere, Event,
+    ExponentialAtmosphere, Gust, InitialState, Line, Phase, Planet, RunSpec, SolverOptions,
+    System, TabulatedAtmosphere, Wind, inertia_tensor,
+)
+from posttraj.units import UNIT_TO_SI, split_unit
+
+SINGLE_GROUPS = ("run", "planet", "atmosphere", "wind", "gust", "solver", "montecarlo")
+LIST_GROUPS = ("body", "confluence", "line", "initial", "phase", "dispersion")
+INTEGRATORS = ("rk4", "dp54")
+SHAPES = ("canopy", "capsule", "box", "sphere")
+CONFLUENCE_MODELS = ("equilibrium", "point_mass")
+DIRECTIONS = {"falling": -1, "rising": 1, "either": 0}
+EVENT_DIMENSION = {
+    "time": "time", "phase_time": "time", "altitude": "length", "speed": "speed",
+    "dynamic_pressure": "pressure", "tension": "force", "taut": None, "slack": None,
+}
+_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+#: read_table(relative path, loc of the key) -> (label, text), or a message saying why not
+TableReader = Callable[[str, Loc], "tuple[str, str] | str"]
+
+
+@dataclass
+class _Names:
+    bodies: dict
+    lines: dict
+    confluences: dict
+
+
+def validate(
+    raw: RawDeck,
+    read_table: TableReader | None = None,
+    overrides: Sequence[str] = (),
+    text: str = "",
+) -> DeckSpec:
+    """Build a :class:`DeckSpec` from a parsed deck; raise DeckError with every problem."""
+    ctx = Context(raw.source, raw.lines)
+    groups: dict[str, list[RawGroup]] = {}
+    for g in raw.groups:
+        if g.name not in SINGLE_GROUPS + LIST_GROUPS:
+            ctx.error(g.loc, f"unknown group '${g.name}'{suggest(g.name, SINGLE_GROUPS + LIST_GROUPS)}")
+            continue
+        if g.name in SINGLE_GROUPS and g.name in groups:
+            first = groups[g.name][0].loc.line
+            ctx.error(g.loc, f"${g.name} is given twice (first on line {first}); merge them")
+            continue
+        groups.setdefault(g.name, []).append(g)
+        ctx.prov.setdefault(g.name, g.loc)
+    for name in ("planet", "atmosphere"):
+        if name not in groups:
+            ctx.error(Loc(raw.source, 1, 1), f"the deck has no ${name} group")
+    for name in ("body", "phase"):
+        if name not in groups:
+            ctx.error(Loc(raw.source, 1, 1), f"the deck has no ${name} group")
+
+    one = lambda name: groups.get(name, [None])[0]  # noqa: E731
+    run_opts = _read_run(ctx, one("run"))
+    planet = _read_planet(ctx, one("planet")) if one("planet") else None
+    atmosphere = _read_atmosphere(ctx, one("atmosphere"), read_table) if one("atmosphere") else None
+    wind = _read_wind(ctx, one("wind"), one("gust"), read_table)
+    solver = _read_solver(ctx, one("solver"))
+    bodies = [b for b in (_read_body(ctx, g) for g in groups.get("body", [])) if b]
+    confluences = [c for c in (_read_confluence(ctx, g) for g in groups.get("confluence", [])) if c]
+    names = _check_names(ctx, bodies, confluences, groups)
+    lines = [x for x in (_read_line(ctx, g, names) for g in groups.get("line", [])) if x]
+    names.lines.update({ln.name: ln for ln in lines})
+    _check_confluences_used(ctx, confluences, lines)
+    initial = _read_initials(ctx, groups.get("initial", []), names, run_opts.get("t_start", 0.0))
+
+    run = None
+    if planet and atmosphere and bodies and initial is not None and not ctx.problems:
+        system = System(planet, atmosphere, tuple(bodies), tuple(lines), tuple(confluences), wind, solver)
+        run = RunSpec(system=system, initial=initial, phases=(), **{
+            k: v for k, v in run_opts.items() if k in ("t_max", "dt", "integrator", "output_dt", "title")
+        })
+        phases = _read_phases(ctx, groups.get("phase", []), names, run)
+        run = RunSpec(**{**run.__dict__, "phases": tuple(phases)})
+    dispersions, montecarlo = (), None
+    if run is not None and not ctx.problems:
+        run = _apply_overrides(ctx, run, overrides)
+    if run is not None and not ctx.problems:
+        for path, message in check_run(run):
+            ctx.error(_where(ctx, path), message)
+        montecarlo = read_montecarlo(ctx, one("montecarlo"))
+        lhs_default = montecarlo is not None and montecarlo.sampling == "lhs"
+        dispersions = tuple(
+            d for d in (read_dispersion(ctx, g, run, lhs_default) for g in groups.get("dispersion", [])) if d
+        )
+        seen: dict[str, Loc] = {}
+        for d in dispersions:
+            if d.target in seen:
+                ctx.error(d.loc, f"'{d.target}' is dispersed twice (first on line {seen[d.target].line})")
+            seen.setdefault(d.target, d.loc)
+    if ctx.problems:
+        raise DeckError(ctx.problems)
+    seed = montecarlo.seed if montecarlo is not None and montecarlo.seed is not None else run_opts.get("seed")
+    return DeckSpec(
+        run=run, dispersions=dispersions, source=raw.source, text=text, seed=seed,
+        montecarlo=montecarlo, provenance=dict(ctx.prov),
+    )
+
+
+def _where(ctx: Context, path: str) -> Loc | None:
+    from posttraj.deck.spec import locate
+
+    return locate(ctx.prov, path)
+
+
+# -- simple groups -----------------------------------------------------------
+def _read_run(ctx, group) -> dict:
+    if group is None:
+        return {}
+    allowed = {"title": None, "t_max": "time", "dt": "time", "output_dt": "time",
+               "integrator": None, "seed": None, "t_start": "time"}
+    r = GroupReader(ctx, group, allowed, prefix="run.")
+    out = {
+        "title": r.text("title"), "t_max": r.number("t_max"), "dt": r.number("dt"),
+        "output_dt": r.number("output_dt"), "integrator": r.text("integrator", INTEGRATORS),
+        "seed": r.number("seed", integer=True), "t_start": r.number("t_start"),
+    }
+    if "t_start" in ctx.prov and "run.t_start" in ctx.prov:
+        ctx.prov["initial.time"] = ctx.prov["run.t_start"]
+    if out["seed"] is not None and out["seed"] < 0:
+        ctx.error(r.loc("seed"), "seed must be >= 0")
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _read_planet(ctx, group) -> Planet | None:
+    allowed = {"name": None, "mu": "gm", "r_equator": "length", "r_polar": "length",
+               "omega": "rate", "j2": None, "j3": None, "j4": None}
+    r = GroupReader(ctx, group, allowed, prefix="planet.")
+    vals = {k: r.number(k, required=True) for k in ("mu", "r_equator")}
+    vals["r_polar"] = r.number("r_polar", default=vals["r_equator"])
+    for k in ("omega", "j2", "j3", "j4"):
+        vals[k] = r.number(k, default=0.0)
+    name = r.text("name", default="planet")
+    if any(v is None for v in vals.values()):
+        return None
+    return Planet(name=name, **vals)
+
+
+def _read_atmosphere(ctx, group, read_table):
+    model = peek_text(group, "model")
+    columns = {"altitude": "length", "density": "density", "temperature": "temperature",
+               "pressure": "pressure", "speed_of_sound": "speed"}
+    allowed = {"model": None, "density": "density", "density0": "density", "scale_height": "length",
+               "reference_altitude": "length", "density_scale": None, "file": None, **columns}
+    per_model = {
+        "constant": {"model", "density", "density_scale"},
+        "exponential": {"model", "density0", "scale_height", "reference_altitude", "density_scale"},
+        "table": {"model", "file", "density_scale", *columns},
+    }
+    r = GroupReader(ctx, group, allowed, prefix="atmosphere.")
+    model = r.text("model", tuple(per_model), required=True)
+    if model is None:
+        return None
+    for key in r.found:
+        if key not in per_model[model]:
+            ctx.error(r.loc(key), f"'{key}' does not apply to model '{model}'")
+    scale = r.number("density_scale", default=1.0)
+    if model == "constant":
+        density = r.number("density", required=True)
+        return None if density is None else ConstantAtmosphere(density, scale)
+    if model == "exponential":
+        rho0, h_s = r.number("density0", required=True), r.number("scale_height", required=True)
+        h_ref = r.number("reference_altitude", default=0.0)
+        return None if None in (rho0, h_s) else ExponentialAtmosphere(rho0, h_s, h_ref, scale)
+    table = _table_source(ctx, r, read_table, columns, ("altitude", "density"))
+    if table is None:
+        return None
+    return TabulatedAtmosphere(
+        altitude=table["altitude"], density=table["density"],
+        temperature=table.get("temperature"), pressure=table.get("pressure"),
+        speed_of_sound=table.get("speed_of_sound"), density_scale=scale,
+    )
+
+
+def _table_source(ctx, r: GroupReader, read_table, columns, required):
+    """Columns from ``file = '...'`` or from inline arrays; equal lengths checked."""
+    if r.has("file"):
+        path = r.text("file")
+        for key in columns:
+            if r.has(key):
+                ctx.error(r.loc(key), f"give '{key}' either inline or in the file, not both")
+        if path is None:
+            return None
+        if read_table is None:
+            ctx.error(r.loc("file"), "tables cannot be read here (no deck folder)")
+            return None
+        got = read_table(path, r.loc("file"))
+        if isinstance(got, str):
+            ctx.error(r.loc("file"), got)
+            return None
+        label, text = got
+        table = parse_table(ctx, label, text, columns, required)
+        if table is not None:
+            for key in table:
+                ctx.prov[r.prefix + key] = r.loc("file")
+        return table
+    table = {}
+    for key in columns:
+        values = r.numbers(key, required=key in required)
+        if values is not None:
+            table[key] = values
+    if any(k not in table for k in required):
+        return None
+    n = len(table[required[0]])
+    for key, values in table.items():
+        if len(values) != n:
+            ctx.error(r.loc(key), f"'{key}' has {len(values)} values but '{required[0]}' has {n}")
+            return None
+    return table
+
+
+def _read_wind(ctx, group, gust_group, read_table) -> Wind:
+    gust = None
+    if gust_group is not None:
+        allowed = {"start_time": "time", "duration": "time", "east": "speed", "north": "speed",
+                   "up": "speed"}
+        r = GroupReader(ctx, gust_group, allowed, prefix="gust.")
+        t0, dur = r.number("start_time", required=True), r.number("duration", required=True)
+        amp = tuple(r.number(k, default=0.0) for k in ("east", "north", "up"))
+        for i, k in enumerate(("east", "north", "up")):
+            if r.has(k):
+                ctx.prov[f"gust.amplitude_enu[{i}]"] = r.loc(k)
+        if t0 is not None and dur is not None:
+            gust = Gust(t0, dur, amp)
+    if group is None:
+        return Wind(gust=gust)
+    columns = {"altitude": "length", "east": "speed", "north": "speed", "up": "speed"}
+    r = GroupReader(ctx, group, {"file": None, "scale": None, **columns}, prefix="wind.")
+    scale = r.number("scale", default=1.0)
+    if not r.has("file") and not any(r.has(k) for k in columns):
+        return Wind(gust=gust, scale=scale)
+    table = _table_source(ctx, r, read_table, columns, ("altitude",))
+    if table is None:
+        return Wind(gust=gust, scale=scale)
+    zeros = tuple(0.0 for _ in table["altitude"])
+    return Wind(
+        altitude=table["altitude"], east=table.get("east", zeros), north=table.get("north", zeros),
+        up=table.get("up", zeros), gust=gust, scale=scale,
+    )
+
+
+def _read_solver(ctx, group) -> SolverOptions:
+    if group is None:
+        return SolverOptions()
+    default = SolverOptions()
+    allowed = {f.name: paths.FIELD_DIMENSION.get(f.name) for f in fields(SolverOptions)}
+    r = GroupReader(ctx, group, allowed, prefix="solver.")
+    vals = {}
+    for k in allowed:
+        integer = isinstance(getattr(default, k), int)
+        vals[k] = r.number(k, default=getattr(default, k), integer=integer)
+    return SolverOptions(**vals)
+
+
+# -- bodies, confluences, lines ----------------------------------------------
+def _read_body(ctx, group) -> Body | None:
+    allowed = {"name": None, "dof": None, "mass": "mass", "inertia": "inertia", "cd": None,
+               "sref": "area", "cp": "length", "attach": "length", "shape": None}
+    name = peek_text(group, "name") or "?"
+    r = GroupReader(ctx, group, allowed, multi=("attach",), prefix=name + ".")
+    ctx.prov[name] = group.loc
+    name = r.text("name", required=True)
+    dof = r.number("dof", default=6, integer=True)
+    if dof not in (3, 6):
+        ctx.error(r.loc("dof"), f"dof must be 3 or 6, not {dof}")
+    mass = r.number("mass", required=True)
+    inertia = r.numbers("inertia", counts=(3, 6, 9), required=(dof == 6))
+    if dof == 3 and inertia is not None:
+        ctx.error(r.loc("inertia"), "a dof = 3 body (point mass) takes no inertia")
+    cd, sref = r.number("cd", default=0.0), r.number("sref", default=0.0)
+    cp = r.numbers("cp", counts=(3,), default=(0.0, 0.0, 0.0))
+    shape = r.text("shape", SHAPES, default="capsule")
+    attach = []
+    for entry, factor in r.entries("attach"):
+        vals = entry.values
+        if not vals or len(vals) % 4:
+            ctx.error(entry.loc, "'attach' takes groups of a quoted name and x, y, z: attach = 'riser', -8.0, 0.0, 0.0")
+            continue
+        for i in range(0, len(vals), 4):
+            pname, xyz = vals[i], vals[i + 1 : i + 4]
+            if not isinstance(pname.value, str) or not all(
+                isinstance(v.value, int | float) and not isinstance(v.value, bool) for v in xyz
+            ):
+                ctx.error(pname.loc, "'attach' takes groups of a quoted name and x, y, z: attach = 'riser', -8.0, 0.0, 0.0")
+                continue
+            if not _NAME_RE.match(pname.value):
+                ctx.error(pname.loc, f"attach point name '{pname.value}' must be letters, digits and _")
+                continue
+            if any(p == pname.value for p, _ in attach):
+                ctx.error(pname.loc, f"attach point '{pname.value}' is defined twice on body '{name}'")
+                continue
+            attach.append((pname.value, tuple(float(v.value) * factor for v in xyz)))
+            ctx.prov[f"{name}.attach.{pname.value}"] = pname.loc
+    if name is None or mass is None or dof not in (3, 6) or (dof == 6 and inertia is None):
+        return None
+    tensor = inertia_tensor(inertia) if (dof == 6 and inertia) else Body.__dataclass_fields__["inertia"].default
+    return Body(name=name, mass=mass, dof=dof, inertia=tensor, cd=cd, sref=sref, cp=cp,
+                attach=tuple(attach), shape=shape)
+
+
+def _read_confluence(ctx, group) -> Confluence | None:
+    name = peek_text(group, "name") or "?"
+    ctx.prov[name] = group.loc
+    r = GroupReader(ctx, group, {"name": None, "model": None, "mass": "mass"}, prefix=name + ".")
+    name = r.text("name", required=True)
+    model = r.text("model", CONFLUENCE_MODELS, default="equilibrium")
+    mass = r.number("mass", default=0.0)
+    if name is None or model is None:
+        return None
+    return Confluence(name=name, model=model, mass=mass)
+
+
+def _check_names(ctx, bodies, confluences, groups) -> _Names:
+    seen: dict[str, tuple[str, Loc]] = {}
+    items = [("body", b.name) for b in bodies] + [("confluence", c.name) for c in confluences]
+    items += [("line", peek_text(g, "name")) for g in groups.get("line", [])]
+    for kind, name in items:
+        if not name:
+            continue
+        loc = ctx.prov.get(name) if kind != "line" else None
+        loc = loc or _group_loc_by_name(groups, kind, name)
+        if not _NAME_RE.match(name):
+            ctx.error(loc, f"{kind} name '{name}' must be letters, digits and _ (it is used in value paths)")
+        elif name in paths.RESERVED:
+            ctx.error(loc, f"'{name}' is a reserved word and cannot name a {kind}")
+        elif name in seen:
+            other, first = seen[name]
+            ctx.error(loc, f"duplicate name '{name}': already used by the {other} on line {first.line}")
+        seen.setdefault(name, (kind, loc))
+    return _Names({b.name: b for b in bodies}, {}, {c.name: c for c in confluences})
+
+
+def _group_loc_by_name(groups, kind, name):
+    found = [g for g in groups.get(kind, []) if peek_text(g, "name") == name]
+    return found[-1].loc if found else None
+
+
+def _endpoints(names: _Names) -> list[str]:
+    ends = [f"{b.name}.{p}" for b in names.bodies.values() for p, _ in b.attach]
+    return ends + list(names.confluences)
+
+
+def _read_line(ctx, group, names: _Names) -> Line | None:
+    name = peek_text(group, "name") or "?"
+    ctx.prov[name] = group.loc
+    allowed = {"name": None, "from": None, "to": None, "l0": "length", "k": "stiffness", "c": "damping"}
+    r = GroupReader(ctx, group, allowed, prefix=name + ".")
+    name = r.text("name", required=True)
+    ends = []
+    for key in ("from", "to"):
+        end = r.text(key, required=True)
+        if end is not None and not _endpoint_ok(ctx, r.loc(key), end, names):
+            end = None
+        ends.append(end)
+    if ends[0] is not None and ends[0] == ends[1]:
+        ctx.error(r.loc("to"), f"line '{name}' starts and ends at '{ends[0]}'")
+    l0, k = r.number("l0", required=True), r.number("k", required=True)
+    c = r.number("c", default=0.0)
+    if None in (name, ends[0], ends[1], l0, k):
+        return None
+    return Line(name=name, end_a=ends[0], end_b=ends[1], l0=l0, k=k, c=c)
+
+
+def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
+    if end in names.confluences:
+        return True
+    body, _, point = end.partition(".")
+    if body in names.bodies:
+        points = [p for p, _ in names.bodies[body].attach]
+        if point in points:
+            return True
+        if not point:
+            opts = ", ".join(f"'{body}.{p}'" for p in points) or "none defined"
+            ctx.error(loc, f"'{end}' is a body: name one of its attach points ({opts})")
+        else:
+            ctx.error(loc, f"body '{body}' has no attach point '{point}'{suggest(point, points)}")
+        return False
+    ctx.error(loc, f"line end '{end}' is neither a confluence nor body.attach_point{suggest(end, _endpoints(names))}")
+    return False
+
+
+def _check_confluences_used(ctx, confluences, lines) -> None:
+    for conf in confluences:
+        if not any(conf.name in (ln.end_a, ln.end_b) for ln in lines):
+            ctx.error(ctx.prov.get(conf.name), f"confluence '{conf.name}' has no lines")
+
+
+# -- initial state ------------------------------------------------------------
+def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
+    bodies: dict[str, BodyInitial] = {}
+    confs: dict[str, ConfluenceInitial] = {}
+    locs: dict[str, Loc] = {}
+    allowed = {"body": None, "confluence": None, "relative_to": None, "altitude": "length",
+               "latitude": "angle", "longitude": "angle", "offset_enu": "length",
+               "velocity_enu": "speed", "euler": "angle", "omega": "rate"}
+    for g in groups:
+        target = peek_text(g, "body") or peek_text(g, "confluence") or "?"
+        r = GroupReader(ctx, g, allowed, prefix=f"initial.{target}.")
+        ctx.prov[f"initial.{target}"] = g.loc
+        body, conf = r.text("body"), r.text("confluence")
+        if (body is None) == (conf is None):
+            if not (r.has("body") or r.has("confluence")) or (body and conf):
+                ctx.error(g.loc, "$initial needs exactly one of body = '...' or confluence = '...'")
+            continue
+        name = body or conf
+        if name in locs:
+            ctx.error(g.loc, f"'{name}' has two $initial groups (first on line {locs[name].line})")
+            continue
+        pool = names.bodies if body else names.confluences
+        if name not in pool:
+            kind = "body" if body else "confluence"
+            ctx.error(r.loc(kind), f"$initial names {kind} '{name}', which does not exist{suggest(name, pool)}")
+            continue
+        locs[name] = g.loc
+        rel = r.text("relative_to")
+        vec = lambda key: r.numbers(key, counts=(3,), default=(0.0, 0.0, 0.0))  # noqa: E731
+        if rel is not None and rel not in names.bodies:
+            ctx.error(r.loc("relative_to"), f"relative_to names '{rel}', which is not a body{suggest(rel, names.bodies)}")
+            continue
+        if body:
+            if rel is not None:
+                for key in ("altitude", "latitude", "longitude"):
+                    if r.has(key):
+                        ctx.error(r.loc(key), f"'{key}' does not apply with relative_to (use offset_enu)")
+            omega = r.numbers("omega", counts=(3,), default=(0.0, 0.0, 0.0))
+            if r.has("omega"):
+                ctx.prov[f"initial.{name}.omega_B"] = r.loc("omega")
+            bodies[name] = BodyInitial(
+                name=name, latitude=r.number("latitude", default=0.0),
+                longitude=r.number("longitude", default=0.0),
+                altitude=r.number("altitude", default=0.0, required=(rel is None)),
+                relative_to=rel, offset_enu=vec("offset_enu"), velocity_enu=vec("velocity_enu"),
+                euler=vec("euler"), omega_B=omega,
+            )
+        else:
+            for key in ("altitude", "latitude", "longitude", "euler", "omega"):
+                if r.has(key):
+                    ctx.error(r.loc(key), f"'{key}' does not apply to a confluence (it is a point)")
+            if rel is None:
+                ctx.error(g.loc, "a confluence's $initial needs relative_to = '<body>'")
+                continue
+            confs[name] = ConfluenceInitial(name=name, relative_to=rel, offset_enu=vec("offset_enu"),
+                                            velocity_enu=vec("velocity_enu"))
+    for body in names.bodies:
+        if body not in bodies and body not in locs:
+            ctx.error(ctx.prov.get(body), f"body '{body}' has no $initial group")
+    for conf in names.confluences.values():
+        if conf.model == "point_mass" and conf.name not in confs:
+            ctx.error(ctx.prov.get(conf.name), f"point-mass confluence '{conf.name}' has no $initial group")
+    for name, bi in bodies.items():  # relative_to chains must end at an absolute body
+        chain, cur = [name], bi
+        while cur is not None and cur.relative_to is not None:
+            nxt = cur.relative_to
+            if nxt in chain:
+                ctx.error(locs[name], f"relative_to chain of '{name}' loops: {' -> '.join(chain + [nxt])}")
+                break
+            chain.append(nxt)
+            cur = bodies.get(nxt)
+            if cur is None:
+                ctx.error(locs[name], f"'{nxt}' (relative_to of '{chain[-2]}') has no $initial group")
+                break
+    for ci in confs.values():
+        if ci.relative_to not in bodies:
+            ctx.error(locs[ci.name], f"'{ci.relative_to}' (relative_to) has no $initial group")
+    order = [b for b in names.bodies if b in bodies]
+    return InitialState(time=t_start, bodies=tuple(bodies[b] for b in order),
+                        confluences=tuple(confs[c] for c in names.confluences if c in confs))
+
+
+# -- phases -------------------------------------------------------------------
+def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
+    phases: list[Phase] = []
+    released: dict[str, int] = {}
+    model_paths = [p for p in paths.list_paths(run) if p.split(".")[0] in
+                   (*names.bodies, *names.lines, *names.confluences, "planet", "atmosphere", "wind", "gust")]
+    for g in groups:
+        pname = peek_text(g, "name") or "?"
+        kind = peek_text(g, "end")
+        allowed = {"name": None, "dt": "time", "integrator": None, "output_dt": "time", "end": None,
+                   "value": EVENT_DIMENSION.get(kind), "target": None, "direction": None,
+                   "set": None, "release": None, "fill": None, "fill_time": "time",
+                   "fill_initial_fraction": None}
+        r = GroupReader(ctx, g, allowed, multi=("set", "release", "fill"), prefix=f"phase.{pname}.")
+        ctx.prov[f"phase.{pname}"] = g.loc
+        name = r.text("name", required=True)
+        if name is not None and not _NAME_RE.match(name):
+            ctx.error(r.loc("name"), f"phase name '{name}' must be letters, digits and _")
+        if name is not None and any(p.name == name for p in phases):
+            ctx.error(r.loc("name"), f"duplicate phase name '{name}'")
+        kind = r.text("end", EVENT_KINDS, required=True)
+        value = r.number("value", default=0.0, required=kind not in (None, "taut", "slack"))
+        if kind in ("taut", "slack") and r.has("value"):
+            ctx.error(r.loc("value"), f"end = '{kind}' takes no value")
+        target = r.text("target", default="")
+        if kind in ("time", "phase_time") and target:
+            ctx.error(r.loc("target"), f"end = '{kind}' takes no target")
+        elif kind in ("altitude", "speed", "dynamic_pressure"):
+            if not target:
+                ctx.error(r.loc("end"), f"end = '{kind}' needs target = '<body>'")
+            elif target not in names.bodies:
+                ctx.error(r.loc("target"), f"event target '{target}' is not a body{suggest(target, names.bodies)}")
+        elif kind in ("tension", "taut", "slack"):
+            if not target:
+                ctx.error(r.loc("end"), f"end = '{kind}' needs target = '<line>'")
+            elif target not in names.lines:
+                ctx.error(r.loc("target"), f"event target '{target}' is not a line{suggest(target, names.lines)}")
+            elif target in released:
+                ctx.error(r.loc("target"), f"line '{target}' was released in an earlier phase")
+        direction = _direction(ctx, r)
+        sets = _read_sets(ctx, r, run, model_paths)
+        release = []
+        for entry, _ in r.entries("release"):
+            for v in entry.values:
+                if not isinstance(v.value, str) or v.value not in names.lines:
+                    ctx.error(v.loc, f"release names '{v.value}', which is not a line{suggest(str(v.value), names.lines)}")
+                elif v.value in released:
+                    ctx.error(v.loc, f"line '{v.value}' is already released (phase {released[v.value] + 1})")
+                else:
+                    release.append(v.value)
+                    released[v.value] = len(phases)
+        fill = []
+        for entry, _ in r.entries("fill"):
+            for v in entry.values:
+                if not isinstance(v.value, str) or v.value not in names.bodies:
+                    ctx.error(v.loc, f"fill names '{v.value}', which is not a body{suggest(str(v.value), names.bodies)}")
+                else:
+                    fill.append(v.value)
+        fill_time = r.number("fill_time", default=0.0)
+        fraction = r.number("fill_initial_fraction", default=0.0)
+        if fill and not r.has("fill_time"):
+            ctx.error(r.loc("fill"), "fill needs fill_time = <seconds>")
+        if (r.has("fill_time") or r.has("fill_initial_fraction")) and not fill:
+            ctx.error(r.loc("fill_time" if r.has("fill_time") else "fill_initial_fraction"),
+                      "fill_time and fill_initial_fraction need fill = '<body>'")
+        dt, output_dt = r.number("dt"), r.number("output_dt")
+        integrator = r.text("integrator", INTEGRATORS)
+        if name is None or kind is None:
+            continue
+        phases.append(Phase(
+            name=name, end=Event(kind=kind, value=value, target=target, direction=direction),
+            dt=dt, integrator=integrator, output_dt=output_dt, set=tuple(sets),
+            release=tuple(release), fill=tuple(fill), fill_time=fill_time,
+            fill_initial_fraction=fraction,
+        ))
+    return phases
+
+
+def _direction(ctx, r: GroupReader) -> int:
+    if not r.has("direction"):
+        return 0
+    entry = r.found["direction"][0][0]
+    ctx.prov[r.prefix + "direction"] = entry.loc
+    v = entry.values[0].value if len(entry.values) == 1 else None
+    if isinstance(v, str) and v in DIRECTIONS:
+        return DIRECTIONS[v]
+    if isinstance(v, int) and not isinstance(v, bool) and v in (-1, 0, 1):
+        return v
+    ctx.error(entry.loc, f"direction must be 'falling', 'rising', 'either' (or -1, 1, 0), not {v!r}"
+              + (suggest(v, DIRECTIONS) if isinstance(v, str) else ""))
+    return 0
+
+
+def _read_sets(ctx, r: GroupReader, run: RunSpec, model_paths) -> list:
+    out = []
+    for entry, _ in r.entries("set"):
+        vals = entry.values
+        if not vals or len(vals) % 2:
+            ctx.error(entry.loc, "'set' takes pairs of a quoted path and a value: set = 'parachute.cd', 0.5")
+            continue
+        for i in range(0, len(vals), 2):
+            p, v = vals[i], vals[i + 1]
+            if not isinstance(p.value, str):
+                ctx.error(p.loc, "'set' takes pairs of a quoted path and a value: set = 'parachute.cd', 0.5")
+                continue
+            path, factor = p.value, 1.0
+            if path not in model_paths:
+                base, unit = split_unit(path)
+                if unit and base in model_paths and paths.path_dimension(run, base) == UNIT_TO_SI[unit][1]:
+                    path, factor = base, UNIT_TO_SI[unit][0]
+                else:
+                    ctx.error(p.loc, f"'set' path '{p.value}' is not a model value{suggest(p.value, model_paths)}")
+                    continue
+            kind = paths.path_kind(run, path)
+            if kind == "str":
+                if not isinstance(v.value, str):
+                    ctx.error(v.loc, f"'{path}' takes quoted text, not {v.value!r}")
+                    continue
+                if path.endswith(".model") and v.value not in CONFLUENCE_MODELS:
+                    ctx.error(v.loc, f"confluence model must be one of {', '.join(CONFLUENCE_MODELS)}")
+                    continue
+                out.append((path, v.value))
+            elif kind in ("float", "int") and isinstance(v.value, int | float) and not isinstance(v.value, bool):
+                out.append((path, float(v.value) * factor if kind == "float" else v.value))
+            else:
+                ctx.error(v.loc, f"'{path}' takes a number here, not {v.value!r}")
+                continue
+            ctx.prov[f"{r.prefix}set.{path}"] = p.loc
+    return out
+
+
+# -- overrides ----------------------------------------------------------------
+def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
+    for i, text in enumerate(overrides, start=1):
+        label = f"--set#{i}"
+        ctx.lines[label] = (text,)
+        loc = Loc(label, 1, 1)
+        if "=" not in text:
+            ctx.error(loc, f"--set needs key=value, got '{text}'")
+            continue
+        path, _, rhs = text.partition("=")
+        path = path.strip()
+        vloc = Loc(label, 1, len(path) + 2)
+        try:
+            values = parse_values(rhs.strip())
+        except ValueError:
+            values = (rhs.strip(),) if _NAME_RE.match(rhs.strip()) else None
+        if not values:
+            ctx.error(vloc, f"bad value '{rhs.strip()}' in --set")
+            continue
+        value = values[0] if len(values) == 1 else values
+        factor = 1.0
+        if not paths.is_path(run, path):
+            base, unit = split_unit(path)
+            if unit and paths.is_path(run, base) and paths.path_dimension(run, base) == UNIT_TO_SI[unit][1]:
+                path, factor = base, UNIT_TO_SI[unit][0]
+        if factor != 1.0:
+            try:
+                value = tuple(float(v) * factor for v in values) if len(values) > 1 else float(value) * factor
+            except (TypeError, ValueError):
+                ctx.error(vloc, f"'{path}' takes numbers, not {rhs.strip()!r}")
+                continue
+        try:
+            run = paths.set_value(run, path, value)
+        except paths.PathError as exc:
+            ctx.error(loc, str(exc))
+            continue
+        for key in list(ctx.prov):
+            if key == path or key.startswith(path + "["):
+                ctx.prov[key] = loc
+        ctx.prov[path] = loc
+    return run
