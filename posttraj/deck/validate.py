@@ -338,13 +338,14 @@ def _read_confluence(ctx, group) -> Confluence | None:
 
 def _check_names(ctx, bodies, confluences, groups) -> _Names:
     seen: dict[str, tuple[str, Loc]] = {}
-    items = [("body", b.name) for b in bodies] + [("confluence", c.name) for c in confluences]
-    items += [("line", peek_text(g, "name")) for g in groups.get("line", [])]
-    for kind, name in items:
+    items = [("body", g) for g in groups.get("body", [])]
+    items += [("confluence", g) for g in groups.get("confluence", [])]
+    items += [("line", g) for g in groups.get("line", [])]
+    for kind, group in items:
+        name = peek_text(group, "name")
         if not name:
             continue
-        loc = ctx.prov.get(name) if kind != "line" else None
-        loc = loc or _group_loc_by_name(groups, kind, name)
+        loc = group.loc
         if not _NAME_RE.match(name):
             ctx.error(loc, f"{kind} name '{name}' must be letters, digits and _ (it is used in value paths)")
         elif name in paths.RESERVED:
@@ -354,11 +355,6 @@ def _check_names(ctx, bodies, confluences, groups) -> _Names:
             ctx.error(loc, f"duplicate name '{name}': already used by the {other} on line {first.line}")
         seen.setdefault(name, (kind, loc))
     return _Names({b.name: b for b in bodies}, {}, {c.name: c for c in confluences})
-
-
-def _group_loc_by_name(groups, kind, name):
-    found = [g for g in groups.get(kind, []) if peek_text(g, "name") == name]
-    return found[-1].loc if found else None
 
 
 def _endpoints(names: _Names) -> list[str]:

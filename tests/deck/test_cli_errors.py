@@ -1,0 +1,179 @@
+"""`posttraj check`: one test per error class (line number, message, exit 1, no traceback)."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+from click.testing import CliRunner
+
+from posttraj.cli import main
+from deck_helpers import DECKS, edit, line_of
+
+LANDER_INIT = "  body = 'lander', altitude = 8400.0, latitude_deg = 0.0, longitude_deg = 0.0"
+
+
+def run_check(tmp_path, text: str, *extra: str, name: str = "bad.deck"):
+    path = tmp_path / name
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path), *extra])
+    return path, result
+
+
+# (old text, new text, text on the reported line (None: same as new), message)
+CASES = [
+    ("mass = 16.0", "mas = 16.0", None, "unknown key 'mas' in $body; did you mean 'mass'?"),
+    ("cd = 0.46", "cd 0.46", None, "missing '=' after key 'cd'"),
+    ("sref = 178.47", "sref = 178.47.0", None, "bad number '178.47.0'"),
+    ("name = 'parachute'", "name = 'parachute", None, "unterminated string"),
+    ("$atmosphere  model = 'constant', density = 0.0135  $end",
+     "$atmosphere  model = 'constant', density = 0.0135", None, "group '$atmosphere' is not closed"),
+    ("$confluence  name", "$confluense  name", None, "unknown group '$confluense'; did you mean 'confluence'?"),
+    ("$line  name = 'riser_2'", "$line  name = 'riser_1'", "to = 'lander.riser_2'", "duplicate name 'riser_1'"),
+    ("name = 'confluence', model", "name = 'lander', model", None, "duplicate name 'lander'"),
+    ("to = 'lander.riser_3'", "to = 'lander.riser_9'", None, "body 'lander' has no attach point 'riser_9'"),
+    ("from = 'parachute.riser'", "from = 'parachut.riser'", None,
+     "line end 'parachut.riser' is neither a confluence nor body.attach_point; did you mean 'parachute.riser'?"),
+    ("from = 'parachute.riser'", "from = 'parachute'", None, "'parachute' is a body: name one of its attach points"),
+    ("to = 'confluence',", "to = 'confluenc',", None, "neither a confluence"),
+    ("end = 'time', value = 60.0", "end = 'tension', target = 'riser_4', value = 60.0", None,
+     "event target 'riser_4' is not a line; did you mean"),
+    ("end = 'time', value = 60.0", "end = 'altitude', target = 'landr', value = 60.0", None,
+     "event target 'landr' is not a body; did you mean 'lander'?"),
+    ("end = 'time', value = 60.0", "end = 'time', value = 60.0, release = 'riser_7'", None,
+     "release names 'riser_7', which is not a line"),
+    ("mass = 761.0", "mass = 0.0", None, "mass of 'lander' must be > 0"),
+    ("mass = 16.0", "mass = -16.0", None, "mass of 'parachute' must be > 0"),
+    ("l0 = 1.832", "l0 = 0.0", None, "l0 of line 'single_riser' must be > 0"),
+    ("k = 60000.0", "k = -1.0", None, "k of line 'single_riser' must be >= 0"),
+    ("c = 600.0", "c = -600.0", None, "c of line 'single_riser' must be >= 0"),
+    ("inertia = 238.02, 179.13, 212.51", "inertia = 238.02, -179.13, 212.51", None, "not positive definite"),
+    ("inertia = 253.7, 1126.5, 1126.5", "inertia = 2537.0, 1126.5, 1126.5", None, "triangle inequality"),
+    ("density = 0.0135", "density = -0.0135", None, "density must be >= 0"),
+    ("r_polar = 3376780.0", "r_polar = 3476780.0", None, "r_polar (3476780.0 m) must not exceed r_equator"),
+    ("dt = 0.01", "dt = 0.0", None, "dt must be > 0"),
+    ("altitude = 8400.0", "altitude = -5.0", None, "below the surface"),
+    ("offset_enu = 0.0, 0.0, 11.333415", "offset_enu = 0.0, 0.0, -9000.0", None, "below the surface"),
+    ("altitude = 8400.0", "altitude_deg = 8400.0", None, "unit 'deg' does not fit 'altitude'"),
+    ("dof = 6, mass = 761.0", "dof = 4, mass = 761.0", None, "dof must be 3 or 6"),
+    ("model = 'equilibrium'", "model = 'equilibrum'", None, "did you mean 'equilibrium'?"),
+]
+
+
+@pytest.mark.parametrize("old, new, marker, message", CASES, ids=[c[3][:40] for c in CASES])
+def test_error_class(tmp_path, case2_text, old, new, marker, message):
+    text = edit(case2_text, old, new)
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output
+    line = line_of(text, marker or new)
+    assert f"{path}:{line}:" in result.stderr, result.stderr
+    assert message in result.stderr, result.stderr
+    assert "^" in result.stderr
+
+
+def test_body_without_initial(tmp_path, case2_text):
+    start = case2_text.index("$initial                                  ! 1 cm")
+    end = case2_text.index("$end", start) + 4
+    text = case2_text[:start] + case2_text[end:]
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    body_line = line_of(text, "name = 'parachute'") - 1
+    assert f"{path}:{body_line}:" in result.stderr
+    assert "body 'parachute' has no $initial group" in result.stderr
+
+
+def test_all_problems_in_one_pass(tmp_path, case2_text):
+    text = edit(case2_text, "mass = 16.0", "mas = 16.0")
+    text = edit(text, "to = 'lander.riser_3'", "to = 'lander.riser_9'")
+    text = edit(text, "density = 0.0135", "density = 0.0135, colour = 'red'")
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1
+    assert "unknown key 'mas'" in result.stderr
+    assert "no attach point 'riser_9'" in result.stderr
+    assert "unknown key 'colour'" in result.stderr
+    assert "problems found" in result.stderr
+
+
+def test_missing_table_file(tmp_path, case2_text):
+    text = edit(case2_text, "model = 'constant', density = 0.0135", "model = 'table', file = 'nope.csv'")
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert f"{path}:{line_of(text, 'nope.csv')}:" in result.stderr
+    assert "cannot read table file 'nope.csv'" in result.stderr
+
+
+def test_table_path_cannot_escape_deck_folder(tmp_path, case2_text):
+    outside = tmp_path / "atm.csv"
+    outside.write_text("altitude,density\n0,0.02\n10000,0.01\n")
+    deck_dir = tmp_path / "decks"
+    deck_dir.mkdir()
+    text = edit(case2_text, "model = 'constant', density = 0.0135", "model = 'table', file = '../atm.csv'")
+    path = deck_dir / "x.deck"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "leaves the deck's folder" in result.stderr
+    assert f"{path}:{line_of(text, 'atm.csv')}:" in result.stderr
+    ok = CliRunner().invoke(main, ["check", str(path), "--allow-path", str(outside)])
+    assert ok.exit_code == 0, ok.output
+
+
+def test_bad_table_contents_point_at_csv_line(tmp_path, case2_text):
+    (tmp_path / "atm.csv").write_text("altitude_km,density\n0,0.02\n1,oops\n")
+    text = edit(case2_text, "model = 'constant', density = 0.0135", "model = 'table', file = 'atm.csv'")
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1
+    assert "atm.csv:3:3: bad number 'oops'" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "group, message",
+    [
+        ("target = 'parachute.cdd', distribution = 'normal', sigma = 0.1",
+         "unknown dispersion target 'parachute.cdd'; did you mean 'parachute.cd'"),
+        ("target = 'parachute.cd', distribution = 'normal', sigma = -0.1", "sigma must be >= 0"),
+        ("target = 'parachute.cd', distribution = 'uniform', low = 0.5, high = 0.4", "must be below high"),
+        ("target = 'confluence.model', distribution = 'choice', choices = ", "no value after '='"),
+        ("target = 'initial.lander.euler[1]', distribution = 'lognormal', sigma_percent = 5",
+         "lognormal needs a positive quantity"),
+        ("target = 'parachute.cd', distribution = 'normall', sigma = 0.1", "did you mean 'normal'"),
+        ("target = 'parachute.cd', distribution = 'uniform', sigma = 0.1", "needs low and high"),
+    ],
+)
+def test_dispersion_errors(tmp_path, case2_text, group, message):
+    text = case2_text + f"\n$dispersion  {group}  $end\n"
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert f"{path}:{line_of(text, group)}:" in result.stderr, result.stderr
+    assert message in result.stderr, result.stderr
+
+
+def test_override_errors_and_success(tmp_path):
+    deck = tmp_path / "case2.deck"
+    shutil.copy(DECKS / "case2_equilibrium.deck", deck)
+    bad = CliRunner().invoke(main, ["check", str(deck), "--set", "parachute.cdd=0.5"])
+    assert bad.exit_code == 1 and "Traceback" not in bad.output
+    assert "--set#1:1:1: unknown value path 'parachute.cdd'; did you mean 'parachute.cd'" in bad.stderr
+    neg = CliRunner().invoke(main, ["check", str(deck), "--set", "lander.mass=-1"])
+    assert neg.exit_code == 1 and "mass of 'lander' must be > 0" in neg.stderr
+    assert "--set#1:1:1" in neg.stderr
+    good = CliRunner().invoke(main, ["check", str(deck), "--set", "parachute.cd=0.5",
+                                     "--set", "initial.lander.altitude_km=9"])
+    assert good.exit_code == 0, good.output
+
+
+def test_good_decks_print_ok(tmp_path):
+    result = CliRunner().invoke(main, ["check", str(DECKS)])
+    assert result.exit_code == 0, result.output
+    assert result.stdout.count("OK ") == len(list(DECKS.glob("*.deck")))
+
+
+def test_unreadable_and_binary_files(tmp_path):
+    result = CliRunner().invoke(main, ["check", str(tmp_path / "missing.deck")])
+    assert result.exit_code == 1 and "cannot read the deck" in result.stderr
+    binary = tmp_path / "bin.deck"
+    binary.write_bytes(b"$run\n\xff\xfe $end")
+    result = CliRunner().invoke(main, ["check", str(binary)])
+    assert result.exit_code == 1 and f"{binary}:2:1: the file is not UTF-8 text" in result.stderr
+    assert "Traceback" not in result.output
