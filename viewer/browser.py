@@ -27,8 +27,8 @@ CHROMIUM_ARGS = (
 
 
 @contextmanager
-def chromium_page(width: int = 1280, height: int = 800):
-    """Yield a playwright page in a fresh chromium profile; close everything afterwards."""
+def chromium_context(width: int = 1280, height: int = 800):
+    """Yield a playwright browser context in a fresh chromium profile; close it afterwards."""
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():
@@ -42,16 +42,48 @@ def chromium_page(width: int = 1280, height: int = 800):
             viewport={"width": width, "height": height},
         )
         try:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            yield page
+            yield ctx
         finally:
             ctx.close()
 
 
-def wait_for_canvas(page, timeout_s: float = 20.0) -> None:
-    """Wait until a WebGL canvas is in the page and has drawn (viser fades the scene in)."""
+@contextmanager
+def chromium_page(width: int = 1280, height: int = 800):
+    """Yield one page of a fresh :func:`chromium_context`."""
+    with chromium_context(width, height) as ctx:
+        yield ctx.pages[0] if ctx.pages else ctx.new_page()
+
+
+SCENE_REGION = (0, 0, 860, 800)
+"""Part of a 1280x800 screenshot left of viser's control panel."""
+
+
+def wait_for_scene(page, min_fraction: float = 0.02, timeout_s: float = 30.0,
+                   region=SCENE_REGION, settle_ms: int = 1200) -> bytes:
+    """Wait until the canvas shows something (viser fades the scene in); return the PNG.
+
+    Polls screenshots until more than ``min_fraction`` of ``region`` differs from the
+    background, then waits ``settle_ms`` for the fade-in to finish.
+    """
+    import time
+
     page.wait_for_selector("canvas", timeout=timeout_s * 1000)
-    page.wait_for_timeout(1500)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if non_background_fraction(page.screenshot(), region) > min_fraction:
+            page.wait_for_timeout(settle_ms)
+            return page.screenshot()
+        page.wait_for_timeout(300)
+    raise TimeoutError(f"scene did not appear within {timeout_s} s")
+
+
+def dismiss_notifications(page) -> None:
+    """Close viser's toasts (e.g. "Software WebGL rendering detected") before a screenshot."""
+    for button in page.locator(".mantine-Notification-closeButton").all():
+        try:
+            button.click(timeout=1000)
+        except Exception:
+            pass
 
 
 def non_background_fraction(png: bytes, region=None) -> float:

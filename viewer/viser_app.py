@@ -27,7 +27,7 @@ CANOPY_RGB = (235, 120, 40)
 CAPSULE_RGB = (200, 205, 215)
 TRAIL_RGB = {"parachute": (255, 150, 60), "lander": (80, 160, 255)}
 LINE_PLOT_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf")
-CAMERA_OFFSET = np.array([28.0, -34.0, 14.0])  # [m] from the system centroid
+CAMERA_OFFSET = np.array([19.0, -24.0, 7.0])  # [m] from the system centroid
 FPS = 30.0
 
 
