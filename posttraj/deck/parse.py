@@ -27,9 +27,11 @@ from posttraj.deck.errors import DeckError, Loc, Problem
 
 MAX_REPEAT = 100_000  # n*value: a mutated deck must not allocate without bound
 
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?")
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_JUNK = re.compile(r"[A-Za-z0-9_.+\-]*")
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?", re.ASCII)
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
+_JUNK = re.compile(r"[A-Za-z0-9_.+\-]*", re.ASCII)
+_DIGITS = frozenset("0123456789")
+_LETTERS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_")
 _LOGICAL_DOT = re.compile(r"\.(true|false|t|f)\.", re.IGNORECASE)
 _BARE_LOGICALS = {"t": True, "f": False, "true": True, "false": False}
 
@@ -92,7 +94,7 @@ class _Problems:
 
 def _number(text: str):
     """Fortran number text -> int or float (None if out of range)."""
-    if re.fullmatch(r"[+-]?\d+", text):
+    if re.fullmatch(r"[+-]?[0-9]+", text):
         if len(text.lstrip("+-")) > 18:
             return None
         return int(text)
@@ -162,7 +164,7 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
                 word = m.group(1).lower()
                 toks.append(Token("VALUE", m.group(), word.startswith("t"), ln, col))
                 i = m.end()
-            elif ch.isdigit() or ch in "+-.":
+            elif ch in _DIGITS or ch in "+-.":
                 m = _NUMBER.match(line, i)
                 end = m.end() if m else i
                 junk = _JUNK.match(line, end).end()
@@ -179,7 +181,7 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
                 else:
                     toks.append(Token("VALUE", m.group(), value, ln, col))
                 i = end
-            elif ch.isalpha() or ch == "_":
+            elif ch in _LETTERS:
                 m = _NAME.match(line, i)
                 toks.append(Token("KEY", m.group(), m.group().lower(), ln, col))
                 i = m.end()
