@@ -298,7 +298,8 @@ class ViewerApp:
             finals.append(s.body(body).position[-1])
             peaks.append(s.max_tension)
         peaks = np.asarray(peaks)
-        rgb = sc.tension_rgb(peaks, np.ones(len(peaks), bool), float(peaks.max()) or 1.0)
+        span = float(peaks.max() - peaks.min()) or 1.0  # colour by rank in the campaign
+        rgb = sc.tension_rgb(peaks - peaks.min() + 1e-9 * span, np.ones(len(peaks), bool), span)
         self.drawing.add_cloud(trails, np.asarray(finals), rgb)
 
     def _show_run(self, run_id, df, meta) -> None:
