@@ -74,6 +74,7 @@ class _Acc:
     set: Callable[[RunSpec, Any], RunSpec]
     kind: str  # 'float' | 'int' | 'str' | 'vector'
     dim: str | None
+    optional: bool = False  # None allowed (a phase's dt: inherit)
 
 
 def _get_steps(obj, steps):
@@ -203,7 +204,7 @@ def _accessors(run: RunSpec) -> dict[str, _Acc]:
             acc[pre + name] = _Acc(
                 (lambda s, n: lambda r: _get_steps(r, s + (n,)))(steps, name),
                 (lambda s, n: lambda r, v: _set_steps(r, s + (n,), v))(steps, name),
-                "float", "time",
+                "float", "time", True,
             )
         for name in ("fill_time", "fill_initial_fraction"):
             _add_field(acc, pre, steps, ph, name)
@@ -228,6 +229,8 @@ def unknown_path_message(path: str, acc) -> str:
 
 
 def _coerce(path: str, acc: _Acc, value):
+    if value is None and acc.optional:
+        return None
     if acc.kind == "str":
         if not isinstance(value, str):
             raise PathError(f"'{path}' takes text, not {value!r}")
