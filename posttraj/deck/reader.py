@@ -20,6 +20,7 @@ class Context:
         self.lines = {source: tuple(lines)}
         self.problems: list[Problem] = []
         self.prov: dict[str, Loc] = {}
+        self.broken: set[str] = set()  # names whose group failed: no follow-on errors about them
 
     def error(self, loc: Loc | None, message: str) -> None:
         if loc is None:
@@ -59,6 +60,7 @@ class GroupReader:
     def __init__(self, ctx: Context, group: RawGroup, allowed: dict, multi=(), prefix=""):
         self.ctx, self.group, self.allowed, self.prefix = ctx, group, allowed, prefix
         self.found: dict[str, list[tuple[RawEntry, float]]] = {}
+        self.suggested: set[str] = set()  # keys offered as "did you mean" (not reported missing)
         for entry in group.entries:
             base, factor = self._base(entry)
             if base is None:
@@ -89,6 +91,8 @@ class GroupReader:
             hint = suggest(key, options) or suggest(key, self.allowed)
         else:
             hint = suggest(key, self.allowed)
+        self.suggested.update(difflib.get_close_matches(key, list(self.allowed), n=3, cutoff=0.6))
+        self.suggested.update(difflib.get_close_matches(base, list(self.allowed), n=3, cutoff=0.6))
         self.ctx.error(entry.loc, f"unknown key '{key}' in ${self.group.name}{hint}")
         return None, 1.0
 
@@ -110,6 +114,8 @@ class GroupReader:
         return entry, factor
 
     def _missing(self, key):
+        if key in self.suggested:
+            return  # the misspelt key was already reported with this name as the hint
         self.ctx.error(self.group.loc, f"${self.group.name} is missing '{key}'")
 
     def number(self, key, default=None, required=False, integer=False):

@@ -318,6 +318,8 @@ def _read_body(ctx, group) -> Body | None:
             attach.append((pname.value, tuple(float(v.value) * factor for v in xyz)))
             ctx.prov[f"{name}.attach.{pname.value}"] = pname.loc
     if name is None or mass is None or dof not in (3, 6) or (dof == 6 and inertia is None):
+        if name:
+            ctx.broken.add(name)
         return None
     tensor = inertia_tensor(inertia) if (dof == 6 and inertia) else Body.__dataclass_fields__["inertia"].default
     return Body(name=name, mass=mass, dof=dof, inertia=tensor, cd=cd, sref=sref, cp=cp,
@@ -332,6 +334,8 @@ def _read_confluence(ctx, group) -> Confluence | None:
     model = r.text("model", CONFLUENCE_MODELS, default="equilibrium")
     mass = r.number("mass", default=0.0)
     if name is None or model is None:
+        if name:
+            ctx.broken.add(name)
         return None
     return Confluence(name=name, model=model, mass=mass)
 
@@ -379,6 +383,8 @@ def _read_line(ctx, group, names: _Names) -> Line | None:
     l0, k = r.number("l0", required=True), r.number("k", required=True)
     c = r.number("c", default=0.0)
     if None in (name, ends[0], ends[1], l0, k):
+        if name:
+            ctx.broken.add(name)
         return None
     return Line(name=name, end_a=ends[0], end_b=ends[1], l0=l0, k=k, c=c)
 
@@ -387,6 +393,8 @@ def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
     if end in names.confluences:
         return True
     body, _, point = end.partition(".")
+    if body in ctx.broken:
+        return False
     if body in names.bodies:
         points = [p for p, _ in names.bodies[body].attach]
         if point in points:
@@ -402,6 +410,8 @@ def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
 
 
 def _check_confluences_used(ctx, confluences, lines) -> None:
+    if ctx.broken:
+        return  # a broken line may be the one that uses it
     for conf in confluences:
         if not any(conf.name in (ln.end_a, ln.end_b) for ln in lines):
             ctx.error(ctx.prov.get(conf.name), f"confluence '{conf.name}' has no lines")
@@ -429,6 +439,8 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
             ctx.error(g.loc, f"'{name}' has two $initial groups (first on line {locs[name].line})")
             continue
         pool = names.bodies if body else names.confluences
+        if name in ctx.broken:
+            continue
         if name not in pool:
             kind = "body" if body else "confluence"
             ctx.error(r.loc(kind), f"$initial names {kind} '{name}', which does not exist{suggest(name, pool)}")
@@ -436,6 +448,8 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
         locs[name] = g.loc
         rel = r.text("relative_to")
         vec = lambda key: r.numbers(key, counts=(3,), default=(0.0, 0.0, 0.0))  # noqa: E731
+        if rel is not None and rel in ctx.broken:
+            continue
         if rel is not None and rel not in names.bodies:
             ctx.error(r.loc("relative_to"), f"relative_to names '{rel}', which is not a body{suggest(rel, names.bodies)}")
             continue
@@ -464,7 +478,7 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
             confs[name] = ConfluenceInitial(name=name, relative_to=rel, offset_enu=vec("offset_enu"),
                                             velocity_enu=vec("velocity_enu"))
     for body in names.bodies:
-        if body not in bodies and body not in locs:
+        if body not in bodies and body not in locs and body not in ctx.broken:
             ctx.error(ctx.prov.get(body), f"body '{body}' has no $initial group")
     for conf in names.confluences.values():
         if conf.model == "point_mass" and conf.name not in confs:
@@ -519,12 +533,12 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
         elif kind in ("altitude", "speed", "dynamic_pressure"):
             if not target:
                 ctx.error(r.loc("end"), f"end = '{kind}' needs target = '<body>'")
-            elif target not in names.bodies:
+            elif target not in names.bodies and target not in ctx.broken:
                 ctx.error(r.loc("target"), f"event target '{target}' is not a body{suggest(target, names.bodies)}")
         elif kind in ("tension", "taut", "slack"):
             if not target:
                 ctx.error(r.loc("end"), f"end = '{kind}' needs target = '<line>'")
-            elif target not in names.lines:
+            elif target not in names.lines and target not in ctx.broken:
                 ctx.error(r.loc("target"), f"event target '{target}' is not a line{suggest(target, names.lines)}")
             elif target in released:
                 ctx.error(r.loc("target"), f"line '{target}' was released in an earlier phase")
@@ -533,6 +547,8 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
         release = []
         for entry, _ in r.entries("release"):
             for v in entry.values:
+                if isinstance(v.value, str) and v.value in ctx.broken:
+                    continue
                 if not isinstance(v.value, str) or v.value not in names.lines:
                     ctx.error(v.loc, f"release names '{v.value}', which is not a line{suggest(str(v.value), names.lines)}")
                 elif v.value in released:
