@@ -144,11 +144,13 @@ class SceneDrawing:
             h.position = tuple(float(v) for v in b.position[i])
             h.wxyz = tuple(float(v) for v in b.wxyz[i])
             tr = self._handles[f"trail:{b.name}"]
+            tr.visible = self.show_trails
+            if not self.show_trails:
+                continue
             pts = s.trail(b.name, i, max_points=600)
             if len(pts) < 2:
                 pts = np.repeat(pts, 2, axis=0)
             tr.points = sc.polyline_segments(pts).astype(np.float32)
-            tr.visible = self.show_trails
         if "lines" in self._handles:
             h = self._handles["lines"]
             h.points = s.segments(i)
@@ -235,6 +237,7 @@ class ViewerApp:
         run_id = self.folder.resolve_run(run)
         df, meta = load_run(self.folder, run_id)
         self.frame = sc.LocalFrame.at(sc.reference_point_N(df, meta))
+        self._meta = meta
         self._add_gui(sc.build_scene(df, meta, self.frame))
         self._show_run(run_id, df, meta)
         if self.folder.is_montecarlo:
@@ -288,16 +291,23 @@ class ViewerApp:
         peak_txt = f", peak {peak / 1000:.1f} kN" if peak is not None else ""
         return f"run {rid} ({self.folder.status(rid) or '?'}{peak_txt})"
 
-    def _draw_cloud(self) -> None:
+    def _draw_cloud(self, max_runs: int = 2000) -> None:
+        """Every run's lander path and final point, coloured by the run's peak tension."""
+        import pandas as pd
+
+        bodies = [b["name"] for b in self._meta.get("bodies", [])]
+        body = "lander" if "lander" in bodies else bodies[-1]
+        cols = [f"{body}.r_BN_N[{k}]" for k in range(3)]
         trails, finals, peaks = [], [], []
-        for rid in self.folder.run_ids:
-            df, meta = load_run(self.folder, rid)
-            s = sc.build_scene(df, meta, self.frame)
-            body = "lander" if any(b.name == "lander" for b in s.bodies) else s.bodies[-1].name
-            trails.append(s.trail(body, max_points=300))
-            finals.append(s.body(body).position[-1])
-            peaks.append(s.max_tension)
-        peaks = np.asarray(peaks)
+        for rid in self.folder.run_ids[:max_runs]:
+            df = pd.read_parquet(self.folder.trajectory_path(rid), columns=cols)
+            r = self.frame.to_scene(df[cols].to_numpy(np.float64))
+            step = max(1, len(r) // 300)
+            trails.append(np.concatenate([r[::step], r[-1:]]))
+            finals.append(r[-1])
+            peak = self.folder.peak_tension(rid)
+            peaks.append(np.nan if peak is None else peak)
+        peaks = np.nan_to_num(np.asarray(peaks), nan=0.0)
         span = float(peaks.max() - peaks.min()) or 1.0  # colour by rank in the campaign
         rgb = sc.tension_rgb(peaks - peaks.min() + 1e-9 * span, np.ones(len(peaks), bool), span)
         self.drawing.add_cloud(trails, np.asarray(finals), rgb)
@@ -468,6 +478,7 @@ def export_viser(outdir, path, run: str | int | None = None, fps: float = 20.0,
         server.initial_camera.position = tuple(CAMERA_OFFSET)
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
         drawing = SceneDrawing(server.scene, s, follow=True)
+        drawing.show_trails = False  # the whole path is drawn; per-frame trails bloat the file
         serializer = server.get_scene_serializer()
         drawing.draw()
         t0, t1 = float(s.time[0]), float(s.time[-1])

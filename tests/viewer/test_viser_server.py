@@ -102,22 +102,22 @@ def test_cli_view_reports_busy_port_and_stops_on_ctrl_c(run_dir):
         blocker.listen()
         busy = blocker.getsockname()[1]
         exe = os.path.join(os.path.dirname(sys.executable), "posttraj")
-        proc = subprocess.Popen([exe, "view", str(run_dir), "--port", str(busy)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        try:
-            line = ""
-            deadline = time.time() + 30
-            while "posttraj viewer:" not in line and time.time() < deadline:
-                line = proc.stdout.readline()
-            assert "posttraj viewer: http://127.0.0.1:" in line
-            port = int(line.split("127.0.0.1:")[1].split("/")[0])
-            assert port != busy
-            with socket.create_connection(("127.0.0.1", port), timeout=2.0):
-                pass
-            proc.send_signal(signal.SIGINT)
-            assert proc.wait(timeout=15) == 0
-            assert f"port {busy} is busy; using {port}" in proc.stderr.read()
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+        with subprocess.Popen([exe, "view", str(run_dir), "--port", str(busy)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+            try:
+                line = ""
+                deadline = time.time() + 30
+                while "posttraj viewer:" not in line and time.time() < deadline:
+                    line = proc.stdout.readline()
+                assert "posttraj viewer: http://127.0.0.1:" in line
+                port = int(line.split("127.0.0.1:")[1].split("/")[0])
+                assert port != busy
+                with socket.create_connection(("127.0.0.1", port), timeout=2.0):
+                    pass
+                proc.send_signal(signal.SIGINT)
+                assert proc.wait(timeout=15) == 0
+                assert f"port {busy} is busy; using {port}" in proc.stderr.read()
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
