@@ -1,0 +1,49 @@
+"""The ``jit`` decorator used by every compiled kernel in ``posttraj.core``.
+
+numba's on-disk cache keys a function on its own file only, so a cached caller
+keeps calling an old version of a callee that was edited in another file.  We
+therefore point numba's cache at a folder named after a hash of *all* core
+sources: editing any kernel starts a fresh cache, and an unchanged tree reuses
+its cache from process to process (cold compile ~ seconds, warm ~ 0.3 s).
+
+``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (for coverage).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+
+def _source_hash() -> str:
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    base = os.environ.get("POSTTRAJ_CACHE_DIR")
+    if base is None:
+        base = os.path.join(
+            os.environ.get("XDG_CACHE_HOME", os.path.join(os.path.expanduser("~"), ".cache")),
+            "posttraj",
+            "numba",
+        )
+    return os.path.join(base, _source_hash())
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:
+    os.environ["NUMBA_CACHE_DIR"] = _cache_dir()
+
+import numba  # noqa: E402
+
+if numba.config.CACHE_DIR != os.environ["NUMBA_CACHE_DIR"]:  # numba imported earlier
+    numba.config.reload_config()
+
+
+def jit(func):
+    """``numba.njit(cache=True, fastmath=False)``: same bits on every run."""
+    return numba.njit(cache=True, fastmath=False, error_model="numpy")(func)

@@ -1,0 +1,330 @@
+"""Line tension law and the equilibrium-point solver (Raiszadeh, AAS 2003).
+
+Tension law (every line)::
+
+    x = L - L0                          stretch [m]
+    T = K x + C L_dot r(x)   if x > 0   r(x) = min(1, x / onset)
+    T = max(T, 0)                       tension-only, never negative
+    T = 0                    if x <= 0
+
+Damping sign.  The paper prints e_dot = (L_{t-1} - L_t)/(L0 dt) with the damping
+force "opposite to the strain rate"; read literally, f_c = L0 C e_dot u points
+the *wrong* way (tension falls while the line lengthens: anti-damping).  We
+implement physical damping, tension rising while the line lengthens:
+L_dot = (L_t - L_{t-1}) / (t - t_{t-1}).
+
+Damping onset.  With C L_dot > 0 at the instant a line becomes taut, T would jump
+from 0 to C L_dot.  A jump has no root for Newton to find, so the damping term
+ramps in over the first ``onset`` metres of stretch (default 1e-5 m, reached in
+~0.2 ms at the case-2 snatch speed), keeping T continuous and non-decreasing in L.
+
+Equilibrium points.  For each massless confluence point p, solve
+
+    F(p) = sum_i T_i(L_i(p)) u_i = 0,   u_i unit vector from p to the other end
+
+by Newton's method with the analytic Jacobian
+``dF/dp = -sum_i [T_i' u u^T + (T_i / L_i)(I - u u^T)]`` and a backtracking
+line search on |F|.  Several equilibrium points joined by lines are solved
+together (3 n_ep unknowns).  Lines whose other end is a known point use, for
+L_dot, the paper's backward difference against the last accepted step.
+
+All lines slack.  Then every point of the intersection of the balls
+|p - a_i| <= L0_i is an equilibrium and p is not unique.  Rule: in the solve
+only, a slack line acts as a very soft bilateral spring of stiffness
+eta K_i (eta = 1e-9): p is the unique minimiser of sum eta K_i (L_i - L0_i)^2
+over that set, i.e. where the slack lines are "equally short" in a stiffness-
+weighted sense.  It moves continuously with the attach points and shrinks onto
+the taut solution as the lines come taut.  These forces (~1e-6 N) are never
+applied to the bodies and never reported as tension; the status is
+``ALL_SLACK``.
+
+Coordinates.  Everything is solved in coordinates local to an origin near the
+attach points (the caller subtracts it): at a planet radius of 3.4e6 m float64
+resolves only 5e-10 m, 3e-5 N of noise at K = 6e4 N/m.
+
+References
+----------
+Raiszadeh, B., "Multibody Parachute Flight Simulations for Planetary Entry
+Trajectories Using 'Equilibrium Points'", AAS 03-163, 2003, "Algorithm" section.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from posttraj.core._jit import jit
+from posttraj.core.params import POINT_CONFLUENCE
+
+EP_CONVERGED = 0
+EP_ALL_SLACK = 1
+EP_MAX_ITER = 2
+EP_SINGULAR = 3
+EP_NONFINITE = 4
+
+EP_STATUS_NAMES = ("CONVERGED", "ALL_SLACK", "MAX_ITER", "SINGULAR_JACOBIAN", "NONFINITE")
+
+
+@jit
+def tension_law(L, L_dot, l0, k, c, onset):
+    """Tension T [N] and dT/dL_dot... of one line; returns (T, dT_dL, dT_dLdot).
+
+    ``L`` length [m], ``L_dot`` rate [m/s]; see the module docstring for the law.
+    """
+    x = L - l0
+    if x <= 0.0:
+        return 0.0, 0.0, 0.0
+    if x < onset:
+        r = x / onset
+        dr = 1.0 / onset
+    else:
+        r = 1.0
+        dr = 0.0
+    T = k * x + c * L_dot * r
+    if T <= 0.0:
+        return 0.0, 0.0, 0.0
+    return T, k + c * L_dot * dr, c * r
+
+
+@jit
+def _is_converged(f_norm, f_tol):
+    return f_norm <= f_tol
+
+
+@jit
+def _is_stalled(step_norm, x_tol):
+    return step_norm <= x_tol
+
+
+@jit
+def _solve_dense(H, rhs_vec):
+    """Solve H x = rhs by Gaussian elimination with partial pivoting.
+
+    Returns (x, ok); ok is False if a pivot is below 1e-14 of the largest entry.
+    """
+    n = rhs_vec.shape[0]
+    a = H.copy()
+    b = rhs_vec.copy()
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(a[i, j]))
+    if not (scale > 0.0) or not np.isfinite(scale):
+        return b, False
+    for col in range(n):
+        piv = col
+        for r in range(col + 1, n):
+            if abs(a[r, col]) > abs(a[piv, col]):
+                piv = r
+        if abs(a[piv, col]) <= 1e-14 * scale:
+            return b, False
+        if piv != col:
+            for j in range(n):
+                a[col, j], a[piv, j] = a[piv, j], a[col, j]
+            b[col], b[piv] = b[piv], b[col]
+        for r in range(col + 1, n):
+            f = a[r, col] / a[col, col]
+            if f != 0.0:
+                for j in range(col, n):
+                    a[r, j] -= f * a[col, j]
+                b[r] -= f * b[col]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= a[i, j] * x[j]
+        x[i] = s / a[i, i]
+    return x, True
+
+
+@jit
+def ep_forces(x_ep, pts, P, len_prev, inv_dt, want_jac):
+    """Allocating wrapper of :func:`ep_forces_into`: returns (F, J, F_real, n_taut)."""
+    n = 3 * P.n_ep
+    F = np.empty(n)
+    F_real = np.empty(n)
+    J = np.empty((n, n))
+    n_taut = ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real)
+    return F, J, F_real, n_taut
+
+
+@jit
+def ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real):
+    """Net line force on every equilibrium point, and its Jacobian.
+
+    Parameters
+    ----------
+    x_ep : ndarray, shape (n_ep, 3)
+        Trial equilibrium-point positions, local frame [m].
+    pts : ndarray, shape (n_points, 3)
+        Known endpoint positions, local frame [m] (rows of equilibrium points ignored).
+    len_prev : ndarray, shape (n_lines,)
+        Line lengths at the last accepted step [m] (backward-difference damping).
+    inv_dt : float
+        1 / (t - t_prev) [1/s].
+
+    Returns
+    -------
+    n_taut : int, lines with real tension; and, written into the buffers,
+    F : (3 n_ep,) total force incl. the slack regularisation [N],
+    J : (3 n_ep, 3 n_ep) dF/dx [N/m], F_real : (3 n_ep,) force of real tensions [N].
+    """
+    F[:] = 0.0
+    F_real[:] = 0.0
+    J[:, :] = 0.0
+    n_taut = 0
+    for li in range(P.line_a.shape[0]):
+        if P.line_active[li] == 0:
+            continue
+        ia = P.line_a[li]
+        ib = P.line_b[li]
+        ja = -1
+        jb = -1
+        if P.pt_kind[ia] == POINT_CONFLUENCE:
+            ja = P.conf_ep_index[P.pt_index[ia]]
+        if P.pt_kind[ib] == POINT_CONFLUENCE:
+            jb = P.conf_ep_index[P.pt_index[ib]]
+        if ja < 0 and jb < 0:
+            continue
+        if ja >= 0:
+            a0, a1, a2 = x_ep[ja, 0], x_ep[ja, 1], x_ep[ja, 2]
+        else:
+            a0, a1, a2 = pts[ia, 0], pts[ia, 1], pts[ia, 2]
+        if jb >= 0:
+            b0, b1, b2 = x_ep[jb, 0], x_ep[jb, 1], x_ep[jb, 2]
+        else:
+            b0, b1, b2 = pts[ib, 0], pts[ib, 1], pts[ib, 2]
+        d0 = b0 - a0
+        d1 = b1 - a1
+        d2 = b2 - a2
+        L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        if L < 1e-12:
+            L = 1e-12
+        u0, u1, u2 = d0 / L, d1 / L, d2 / L
+        l0 = P.line_l0[li]
+        k = P.line_k[li]
+        L_dot = (L - len_prev[li]) * inv_dt
+        T, dT_dL, dT_dLdot = tension_law(L, L_dot, l0, k, P.line_c[li], P.damping_onset)
+        if T > 0.0:
+            n_taut += 1
+            slope = dT_dL + dT_dLdot * inv_dt  # Eq. dT/dL with L_dot = (L - L_prev)/dt
+            geo = T / L
+            T_real = T
+        else:
+            # slack: soft bilateral spring (solve only), Gauss-Newton Jacobian
+            T = P.ep_eta * k * (L - l0) if L <= l0 else 0.0
+            slope = P.ep_eta * k
+            geo = 0.0
+            T_real = 0.0
+        fx, fy, fz = T * u0, T * u1, T * u2
+        if ja >= 0:
+            F[3 * ja] += fx
+            F[3 * ja + 1] += fy
+            F[3 * ja + 2] += fz
+            F_real[3 * ja] += T_real * u0
+            F_real[3 * ja + 1] += T_real * u1
+            F_real[3 * ja + 2] += T_real * u2
+        if jb >= 0:
+            F[3 * jb] -= fx
+            F[3 * jb + 1] -= fy
+            F[3 * jb + 2] -= fz
+            F_real[3 * jb] -= T_real * u0
+            F_real[3 * jb + 1] -= T_real * u1
+            F_real[3 * jb + 2] -= T_real * u2
+        if want_jac:
+            u = (u0, u1, u2)
+            for r in range(3):
+                for s in range(3):
+                    kl = slope * u[r] * u[s] + geo * ((1.0 if r == s else 0.0) - u[r] * u[s])
+                    # d(T u)/d(pb) = +kl, d(T u)/d(pa) = -kl; force on a is +T u, on b -T u
+                    if ja >= 0:
+                        J[3 * ja + r, 3 * ja + s] -= kl
+                        if jb >= 0:
+                            J[3 * ja + r, 3 * jb + s] += kl
+                    if jb >= 0:
+                        J[3 * jb + r, 3 * jb + s] -= kl
+                        if ja >= 0:
+                            J[3 * jb + r, 3 * ja + s] += kl
+    return n_taut
+
+
+@jit
+def _norm(v):
+    return np.sqrt(np.sum(v * v))
+
+
+@jit
+def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
+    """Newton solve for all equilibrium points at once.
+
+    Parameters
+    ----------
+    pts : ndarray, shape (n_points, 3)
+        Known endpoint positions, local frame [m].
+    guess : ndarray, shape (n_ep, 3)
+        Warm start, local frame [m] (the last accepted solution).
+    len_prev, inv_dt : see :func:`ep_forces`.
+
+    Returns
+    -------
+    x : ndarray (n_ep, 3) solution [m]; iterations : int; residual : float
+        |sum of real line forces| [N]; status : int (EP_* code).  Never raises.
+    """
+    n = 3 * P.n_ep
+    x = guess.copy()
+    F = np.empty(n)
+    F_real = np.empty(n)
+    J = np.empty((n, n))
+    F_t = np.empty(n)
+    F_real_t = np.empty(n)
+    J_t = np.empty((n, n))
+    H = np.empty((n, n))
+    x_try = np.empty_like(x)
+    n_taut = ep_forces_into(x, pts, P, len_prev, inv_dt, True, F, J, F_real)
+    f_norm = _norm(F)
+    if not np.isfinite(f_norm):
+        return x, 0, f_norm, EP_NONFINITE
+    for it in range(P.ep_max_iter + 1):
+        tol = P.ep_f_tol if n_taut > 0 else P.ep_f_tol * P.ep_eta
+        if _is_converged(f_norm, tol):
+            status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
+            return x, it, _norm(F_real), status
+        if it == P.ep_max_iter:
+            break
+        # Newton step on H dx = F with H = -J (positive semi-definite), tiny
+        # Levenberg term so that fewer than three line directions stay solvable
+        dmax = 0.0
+        for i in range(n):
+            for j in range(n):
+                H[i, j] = -J[i, j]
+            dmax = max(dmax, H[i, i])
+        for i in range(n):
+            H[i, i] += 1e-12 * dmax
+        dx_flat, ok = _solve_dense(H, F)
+        if not ok:
+            return x, it, _norm(F_real), EP_SINGULAR
+        step = _norm(dx_flat)
+        # backtracking line search on |F|
+        alpha = 1.0
+        n_taut_t = 0
+        f_try = f_norm
+        for _ in range(30):
+            for j in range(P.n_ep):
+                for a in range(3):
+                    x_try[j, a] = x[j, a] + alpha * dx_flat[3 * j + a]
+            n_taut_t = ep_forces_into(x_try, pts, P, len_prev, inv_dt, True, F_t, J_t, F_real_t)
+            f_try = _norm(F_t)
+            if f_try < (1.0 - 1e-4 * alpha) * f_norm or alpha < 1e-3:
+                break
+            alpha *= 0.5
+        if not np.isfinite(f_try):
+            return x, it + 1, f_try, EP_NONFINITE
+        x[:, :] = x_try
+        F[:] = F_t
+        J[:, :] = J_t
+        F_real[:] = F_real_t
+        n_taut = n_taut_t
+        f_norm = f_try
+        if _is_stalled(alpha * step, P.ep_x_tol):
+            status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
+            return x, it + 1, _norm(F_real), status
+    return x, P.ep_max_iter, _norm(F_real), EP_MAX_ITER

@@ -1,0 +1,434 @@
+"""Explicit Runge-Kutta stepping, event location and the compiled phase loop.
+
+Integrators are Butcher tableaux run by one generic explicit step
+(``rk_step``): classical RK4 (fixed step, POST's workhorse) and Dormand-Prince
+5(4) with an embedded error estimate (adaptive, for reference runs).
+
+Events: ``g(t, y) = quantity - value``.  A crossing is a sign change of g over an
+accepted step, filtered by direction; it is located by the Illinois method on
+the step length h' in (0, h], each trial being a real integrator step from the
+step's start, so the run then steps *exactly* onto the event: a line's
+slack/taut kink never falls inside a step (to 1e-10 s).
+
+References
+----------
+Hairer, Norsett, Wanner, *Solving ODEs I*, Table 5.2 (Dormand-Prince 5(4)) and
+Sec. II.4 (step-size control).  Dowell & Jarratt (1971), the Illinois method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from posttraj.core._jit import jit
+from posttraj.core.confluence import EP_CONVERGED
+from posttraj.core.environment import density
+from posttraj.core.planet import geodetic_N
+from posttraj.core.rhs import air_velocity_N, rhs
+
+# ---- tableaux (data, not code) ---------------------------------------------
+RK4_A = np.array([[0.0, 0, 0, 0], [0.5, 0, 0, 0], [0.0, 0.5, 0, 0], [0.0, 0, 1.0, 0]])
+RK4_B = np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6])
+RK4_C = np.array([0.0, 0.5, 0.5, 1.0])
+RK4_E = np.zeros(4)
+
+DP54_A = np.array(
+    [
+        [0, 0, 0, 0, 0, 0, 0],
+        [1 / 5, 0, 0, 0, 0, 0, 0],
+        [3 / 40, 9 / 40, 0, 0, 0, 0, 0],
+        [44 / 45, -56 / 15, 32 / 9, 0, 0, 0, 0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0, 0, 0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0, 0],
+        [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0],
+    ],
+    dtype=np.float64,
+)
+DP54_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
+DP54_C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+# b - b_hat (5th minus 4th order weights)
+DP54_E = DP54_B - np.array(
+    [5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40]
+)
+
+METHOD_RK4 = 0
+METHOD_DP54 = 1
+
+# ---- event kinds --------------------------------------------------------------
+EV_TIME = 0
+EV_PHASE_TIME = 1
+EV_ALTITUDE = 2
+EV_SPEED = 3
+EV_DYNAMIC_PRESSURE = 4
+EV_TENSION = 5
+EV_LINE_LENGTH = 6  # g = L - L0: taut (rising), slack (falling)
+
+# ---- phase loop return codes --------------------------------------------------
+LOOP_STOP_TIME = 1
+LOOP_TERMINAL_EVENT = 2
+LOOP_ROWS_FULL = 3
+LOOP_EP_FAILED = 4
+LOOP_NONFINITE = 5
+LOOP_MAX_STEPS = 6
+LOOP_STEP_TOO_SMALL = 7
+
+
+@jit
+def normalize_quaternions(y, P):
+    """Project the 6DOF attitude blocks of y back onto |q| = 1 (in place)."""
+    for i in range(P.body_mass.shape[0]):
+        if P.body_dof[i] == 6:
+            o = P.body_offset[i] + 6
+            n = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2 + y[o + 3] ** 2)
+            for a in range(4):
+                y[o + a] /= n
+
+
+@jit
+def rk_step(t, y, h, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol):
+    """One explicit RK step from (t, y) with first stage k1 given.
+
+    Returns (y_new, error_norm, status); error_norm is the RMS of the scaled
+    embedded error (0 for tableaux without one).
+    """
+    s = B.shape[0]
+    n = y.shape[0]
+    K = np.empty((s, n))
+    K[0] = k1
+    for i in range(1, s):
+        yi = y.copy()
+        for j in range(i):
+            if A[i, j] != 0.0:
+                yi += (h * A[i, j]) * K[j]
+        out = rhs(t + C[i] * h, yi, P, mem_t, mem_len, mem_p)
+        K[i] = out[0]
+        if out[7] != EP_CONVERGED:
+            return yi, 0.0, out[7]
+    y_new = y.copy()
+    for i in range(s):
+        if B[i] != 0.0:
+            y_new += (h * B[i]) * K[i]
+    err = 0.0
+    if np.any(E != 0.0):
+        acc = 0.0
+        for m in range(n):
+            e = 0.0
+            for i in range(s):
+                e += E[i] * K[i, m]
+            sc = atol + rtol * max(abs(y[m]), abs(y_new[m]))
+            acc += (h * e / sc) ** 2
+        err = np.sqrt(acc / n)
+    return y_new, err, EP_CONVERGED
+
+
+@jit
+def event_value(kind, target, value, t, t_phase0, y, P, tensions, lengths):
+    """g for one event criterion; zero at the event."""
+    if kind == EV_TIME:
+        return t - value
+    if kind == EV_PHASE_TIME:
+        return (t - t_phase0) - value
+    if kind == EV_TENSION:
+        return tensions[target] - value
+    if kind == EV_LINE_LENGTH:
+        return lengths[target] - P.line_l0[target]
+    o = P.body_offset[target]
+    if kind == EV_ALTITUDE:
+        return geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - value
+    v_air, alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], t, P)
+    speed = np.sqrt(np.sum(v_air * v_air))
+    if kind == EV_SPEED:
+        return speed - value
+    return 0.5 * density(alt, P) * speed * speed - value  # EV_DYNAMIC_PRESSURE
+
+
+@jit
+def _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, tensions, lengths):
+    g = np.empty(ev_kind.shape[0])
+    for i in range(ev_kind.shape[0]):
+        g[i] = event_value(
+            ev_kind[i], ev_target[i], ev_value[i], t, t_phase0, y, P, tensions, lengths
+        )
+    return g
+
+
+@jit
+def _crossed(side, g_new, direction):
+    """True if g moved to the other side of zero in the wanted direction."""
+    new_side = 1 if g_new > 0.0 else -1
+    if new_side == side:
+        return False
+    if direction == 0:
+        return True
+    return new_side == direction
+
+
+@jit
+def _hermite(t0, y0, f0, t1, y1, f1, t):
+    """Cubic Hermite interpolant of the state at t in [t0, t1] from values and slopes."""
+    h = t1 - t0
+    s = (t - t0) / h
+    h00 = (1.0 + 2.0 * s) * (1.0 - s) ** 2
+    h10 = s * (1.0 - s) ** 2
+    h01 = s * s * (3.0 - 2.0 * s)
+    h11 = s * s * (s - 1.0)
+    return h00 * y0 + (h10 * h) * f0 + h01 * y1 + (h11 * h) * f1
+
+
+@jit
+def _record(rows, n_rows, t, y, n_body_state, tensions, lengths, conf_r_N, ep_iter, ep_res):
+    r = rows[n_rows]
+    r[0] = t
+    c = 1
+    for i in range(n_body_state):
+        r[c] = y[i]
+        c += 1
+    for i in range(tensions.shape[0]):
+        r[c] = tensions[i]
+        c += 1
+    for i in range(lengths.shape[0]):
+        r[c] = lengths[i]
+        c += 1
+    for i in range(conf_r_N.shape[0]):
+        for a in range(3):
+            r[c] = conf_r_N[i, a]
+            c += 1
+    r[c] = ep_iter
+    r[c + 1] = ep_res
+    return n_rows + 1
+
+
+@jit
+def run_phase(
+    P,
+    y0,
+    t0,
+    t_phase0,
+    mem_t0,
+    mem_len0,
+    mem_p0,
+    h_nominal,
+    method,
+    atol,
+    rtol,
+    t_stop,
+    out_dt,
+    ev_kind,
+    ev_target,
+    ev_value,
+    ev_dir,
+    ev_terminal,
+    side0,
+    record_start,
+    rows,
+    ev_log_t,
+    ev_log_i,
+    max_steps,
+):
+    """Integrate one phase until t_stop, a terminal event, a failure or full buffers.
+
+    ``rows`` (n_cap, n_cols) receives output rows on the absolute ``out_dt`` grid
+    and at events; ``ev_log_t``/``ev_log_i`` receive every event crossing.
+    ``side0`` (n_events,) int: the sign of each g at t0 (0 = compute it).
+
+    Returns a tuple: (code, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side,
+    stats[n_steps, n_rhs, ep_iter_total, ep_iter_max, ep_res_max, h_last], fail_info[t, status, res]).
+    """
+    if method == METHOD_RK4:
+        A, B, C, E = RK4_A, RK4_B, RK4_C, RK4_E
+    else:
+        A, B, C, E = DP54_A, DP54_B, DP54_C, DP54_E
+    n_body_state = 0
+    for i in range(P.body_mass.shape[0]):
+        n_body_state += 13 if P.body_dof[i] == 6 else 6
+    t = t0
+    y = y0.copy()
+    mem_t = mem_t0
+    mem_len = mem_len0.copy()
+    mem_p = mem_p0.copy()
+    stats = np.zeros(6)
+    fail = np.zeros(3)
+    n_rows = 0
+    n_ev = 0
+    n_events = ev_kind.shape[0]
+
+    k1, T, L, pc, prel, it, res, st = rhs(t, y, P, mem_t, mem_len, mem_p)
+    stats[1] += 1
+    if st != EP_CONVERGED:
+        fail[0], fail[1], fail[2] = t, st, res
+        return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side0, stats, fail)
+    g = _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, T, L)
+    side = side0.copy()
+    for i in range(n_events):
+        if side[i] == 0:
+            side[i] = 1 if g[i] > 0.0 else -1
+    if record_start:
+        n_rows = _record(rows, n_rows, t, y, n_body_state, T, L, pc, it, res)
+    h = h_nominal
+    k_out = np.floor(t / out_dt + 1e-9) + 1.0
+    # outputs finer than the step are interpolated; otherwise steps are clipped onto them
+    dense = out_dt < h_nominal * (1.0 - 1e-9)
+    t_prev, y_prev, k_prev = t, y, k1
+    while True:
+        if stats[0] >= max_steps:
+            return (LOOP_MAX_STEPS, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        if n_rows >= rows.shape[0] - 2 or n_ev >= ev_log_t.shape[0] - n_events - 1:
+            return (LOOP_ROWS_FULL, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        t_out = k_out * out_dt
+        t_new = t + h
+        out_hit = False
+        stop_hit = False
+        if not dense and t_out <= t_new + 1e-9 * h:
+            t_new = t_out
+            out_hit = True
+        if t_stop <= t_new + 1e-9 * h:
+            t_new = t_stop
+            stop_hit = True
+            out_hit = abs(t_out - t_stop) <= 1e-9 * h
+        hh = t_new - t
+        y_new, err, st = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+        stats[1] += B.shape[0] - 1
+        if st != EP_CONVERGED:
+            fail[0], fail[1], fail[2] = t, st, 0.0
+            return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        if method == METHOD_DP54:
+            if not np.isfinite(err):
+                err = 1e10
+            if err > 1.0:
+                h = hh * max(0.2, 0.9 * err**-0.2)
+                if h < 1e-12 * max(1.0, abs(t)):
+                    return (LOOP_STEP_TOO_SMALL, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+                continue
+        normalize_quaternions(y_new, P)
+        if not np.all(np.isfinite(y_new)):
+            fail[0] = t
+            return (LOOP_NONFINITE, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        # memory after accepting this step: the values at its start
+        mem2_t = t
+        mem2_len = L
+        mem2_p = np.empty_like(mem_p)
+        for c in range(prel.shape[0]):
+            for a in range(3):
+                mem2_p[c, a] = prel[c, a]
+                mem2_p[c, 3 + a] = (prel[c, a] - mem_p[c, a]) / (t - mem_t)
+        k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
+        stats[1] += 1
+        if stn != EP_CONVERGED:
+            fail[0], fail[1], fail[2] = t_new, stn, resn
+            return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        g_new = _all_events(ev_kind, ev_target, ev_value, t_new, t_phase0, y_new, P, Tn, Ln)
+
+        # ---- event location: earliest crossing inside (t, t_new] ----------
+        first = -1
+        h_first = hh
+        for i in range(n_events):
+            if not _crossed(side[i], g_new[i], ev_dir[i]):
+                continue
+            if ev_kind[i] == EV_TIME:  # time events are hit by step clipping
+                h_i = hh
+            else:
+                lo, g_lo, hi, g_hi = 0.0, g[i], hh, g_new[i]
+                retained = 0
+                for _ in range(80):
+                    if hi - lo <= 1e-10:
+                        break
+                    hm = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+                    if not (lo < hm < hi):
+                        hm = 0.5 * (lo + hi)
+                    y_m, _e, st_m = rk_step(t, y, hm, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+                    normalize_quaternions(y_m, P)
+                    o = rhs(t + hm, y_m, P, mem2_t, mem2_len, mem2_p)
+                    stats[1] += B.shape[0]
+                    g_m = event_value(ev_kind[i], ev_target[i], ev_value[i], t + hm, t_phase0, y_m, P, o[1], o[2])
+                    if (g_m > 0.0) == (g_hi > 0.0):
+                        hi, g_hi = hm, g_m
+                        if retained == -1:
+                            g_lo *= 0.5
+                        retained = -1
+                    else:
+                        lo, g_lo = hm, g_m
+                        if retained == 1:
+                            g_hi *= 0.5
+                        retained = 1
+                h_i = hi
+            if first < 0 or h_i < h_first:
+                first = i
+                h_first = h_i
+        if first >= 0 and h_first < hh:
+            hh = h_first
+            t_new = t + hh
+            out_hit = abs(t_new - t_out) <= 1e-9 * h
+            stop_hit = False
+            y_new, err, st = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+            normalize_quaternions(y_new, P)
+            k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
+            stats[1] += B.shape[0]
+            if stn != EP_CONVERGED:
+                fail[0], fail[1], fail[2] = t_new, stn, resn
+                return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+            g_new = _all_events(ev_kind, ev_target, ev_value, t_new, t_phase0, y_new, P, Tn, Ln)
+
+        # ---- accept -------------------------------------------------------
+        terminal = False
+        logged = False
+        for i in range(n_events):
+            new_side = 1 if g_new[i] > 0.0 else -1
+            if new_side != side[i]:
+                if _crossed(side[i], g_new[i], ev_dir[i]) or ev_kind[i] == EV_LINE_LENGTH:
+                    ev_log_t[n_ev] = t_new
+                    ev_log_i[n_ev] = i * (1 if new_side > 0 else -1) + (1 if new_side > 0 else -1)
+                    n_ev += 1
+                    logged = True
+                    if ev_terminal[i] and _crossed(side[i], g_new[i], ev_dir[i]):
+                        terminal = True
+                side[i] = new_side
+        t_prev, y_prev, k_prev = t, y, k1
+        t = t_new
+        y = y_new
+        k1, T, L, pc, prel, it, res = k1n, Tn, Ln, pcn, preln, itn, resn
+        g = g_new
+        mem_t, mem_len, mem_p = mem2_t, mem2_len, mem2_p
+        stats[0] += 1
+        stats[2] += it
+        stats[3] = max(stats[3], it)
+        stats[4] = max(stats[4], res)
+        stats[5] = hh
+        if dense:
+            # output times strictly inside the step: cubic Hermite state, aux re-evaluated
+            while k_out * out_dt < t_new - 1e-9 * h:
+                t_o = k_out * out_dt
+                if t_o > t_prev:
+                    y_o = _hermite(t_prev, y_prev, k_prev, t_new, y_new, k1n, t_o)
+                    normalize_quaternions(y_o, P)
+                    o = rhs(t_o, y_o, P, mem2_t, mem2_len, mem2_p)
+                    stats[1] += 1
+                    n_rows = _record(rows, n_rows, t_o, y_o, n_body_state, o[1], o[2], o[3], o[5], o[6])
+                k_out += 1.0
+                if n_rows >= rows.shape[0] - 2:
+                    break
+            out_hit = abs(k_out * out_dt - t_new) <= 1e-9 * h
+        if out_hit:
+            k_out += 1.0
+        if out_hit or logged or stop_hit:
+            n_rows = _record(rows, n_rows, t, y, n_body_state, T, L, pc, it, res)
+        if terminal:
+            return (LOOP_TERMINAL_EVENT, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        if stop_hit:
+            return (LOOP_STOP_TIME, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+        if method == METHOD_DP54:
+            h = min(h_nominal, hh * min(5.0, 0.9 * max(err, 1e-10) ** -0.2))
+        else:
+            h = h_nominal
+
+
+@jit
+def body_air_rows(r_N, v_N, t, P):
+    """Air-relative speed [m/s] and dynamic pressure [Pa], each (n,), for rows r_N, v_N (n, 3)."""
+    n = r_N.shape[0]
+    speed = np.empty(n)
+    qbar = np.empty(n)
+    for i in range(n):
+        v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
+        speed[i] = np.sqrt(np.sum(v_air * v_air))
+        qbar[i] = 0.5 * density(alt, P) * speed[i] ** 2
+    return speed, qbar

@@ -1,0 +1,325 @@
+"""Right-hand side of the multibody equations of motion.
+
+``rhs(t, y, P, mem_t, mem_len, mem_p_N)`` returns ``(y_dot, aux...)``; it reads
+``memory`` (the last accepted step: time, line lengths, confluence positions)
+but never changes it.  Only the executive loop replaces memory, after an
+accepted step, so Runge-Kutta stages cannot corrupt it and the same inputs give
+the same bits.
+
+Per body (Newton-Euler about the CG, B frame for rotation)::
+
+    m r_ddot_N = m g(r_N) + D_N + sum_lines T u_N
+    I w_dot_B = M_B - w x (I w)      M_B = r_cp x D_B + sum r_att x F_att_B
+    q_dot = 1/2 q (x) (0, w)
+
+Drag D = -1/2 rho |V| V CD Sref, V = v_N - omega_planet x r_N - wind_N (air-relative).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from posttraj.core._jit import jit
+from posttraj.core.confluence import (
+    EP_ALL_SLACK,
+    EP_CONVERGED,
+    solve_equilibrium_points,
+    tension_law,
+)
+from posttraj.core.environment import density, wind_enu
+from posttraj.core.params import (
+    ATM_CONSTANT,
+    CONF_EQUILIBRIUM,
+    POINT_BODY,
+)
+from posttraj.core.planet import dcm_PL, geodetic_N, gravity_xyz, rotate_P_to_N
+
+
+@jit
+def body_dcms(y, P):
+    """DCMs (n_bodies, 3, 3) B -> N; identity for 3DOF bodies."""
+    nb = P.body_mass.shape[0]
+    out = np.zeros((nb, 3, 3))
+    for i in range(nb):
+        if P.body_dof[i] == 6:
+            o = P.body_offset[i] + 6
+            n = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2 + y[o + 3] ** 2)
+            w, x, yy, z = y[o] / n, y[o + 1] / n, y[o + 2] / n, y[o + 3] / n
+            out[i, 0, 0] = 1.0 - 2.0 * (yy * yy + z * z)
+            out[i, 0, 1] = 2.0 * (x * yy - w * z)
+            out[i, 0, 2] = 2.0 * (x * z + w * yy)
+            out[i, 1, 0] = 2.0 * (x * yy + w * z)
+            out[i, 1, 1] = 1.0 - 2.0 * (x * x + z * z)
+            out[i, 1, 2] = 2.0 * (yy * z - w * x)
+            out[i, 2, 0] = 2.0 * (x * z - w * yy)
+            out[i, 2, 1] = 2.0 * (yy * z + w * x)
+            out[i, 2, 2] = 1.0 - 2.0 * (x * x + yy * yy)
+        else:
+            out[i, 0, 0] = out[i, 1, 1] = out[i, 2, 2] = 1.0
+    return out
+
+
+@jit
+def _mv(M, a, b, c):
+    """M @ (a, b, c) for M (3, 3), as a tuple."""
+    return (
+        M[0, 0] * a + M[0, 1] * b + M[0, 2] * c,
+        M[1, 0] * a + M[1, 1] * b + M[1, 2] * c,
+        M[2, 0] * a + M[2, 1] * b + M[2, 2] * c,
+    )
+
+
+@jit
+def _mtv(M, a, b, c):
+    """M.T @ (a, b, c) for M (3, 3), as a tuple."""
+    return (
+        M[0, 0] * a + M[1, 0] * b + M[2, 0] * c,
+        M[0, 1] * a + M[1, 1] * b + M[2, 1] * c,
+        M[0, 2] * a + M[1, 2] * b + M[2, 2] * c,
+    )
+
+
+@jit
+def _cross(a0, a1, a2, b0, b1, b2):
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+@jit
+def has_wind(P):
+    """True if the wind table or gust is not identically zero."""
+    if P.gust_duration > 0.0:
+        return True
+    for i in range(P.wind_enu.shape[0]):
+        for a in range(3):
+            if P.wind_enu[i, a] != 0.0:
+                return True
+    return False
+
+
+@jit
+def air_velocity_N(r_N, v_N, t, P):
+    """Air-relative velocity (3,) [m/s] and geodetic altitude [m] of a point."""
+    w = P.omega_planet
+    v_air = v_N.copy()
+    v_air[0] += w * r_N[1]  # - omega x r, omega = (0, 0, w)
+    v_air[1] -= w * r_N[0]
+    lat, lon, alt = geodetic_N(r_N, t, P.omega_planet, P.r_eq, P.r_pol)
+    if has_wind(P):
+        w_enu = wind_enu(alt, t, P)
+        w_N = rotate_P_to_N(dcm_PL(lat, lon) @ w_enu, P.omega_planet, t)
+        v_air -= w_N
+    return v_air, alt
+
+
+@jit
+def point_positions(y, P, dcms, origin):
+    """Endpoint positions (n_points, 3) relative to ``origin`` [m] and velocities [m/s], N.
+
+    Rows of equilibrium points are left zero (they are solved).
+    """
+    npt = P.pt_kind.shape[0]
+    pos = np.zeros((npt, 3))
+    vel = np.zeros((npt, 3))
+    for i in range(npt):
+        j = P.pt_index[i]
+        if P.pt_kind[i] == POINT_BODY:
+            o = P.body_offset[j]
+            if P.body_dof[j] == 6:
+                D = dcms[j]
+                arm = _mv(D, P.pt_r_B[i, 0], P.pt_r_B[i, 1], P.pt_r_B[i, 2])
+                w = _mv(D, y[o + 10], y[o + 11], y[o + 12])
+                rot = _cross(w[0], w[1], w[2], arm[0], arm[1], arm[2])
+            else:
+                arm = (0.0, 0.0, 0.0)
+                rot = (0.0, 0.0, 0.0)
+            for a in range(3):
+                pos[i, a] = (y[o + a] - origin[a]) + arm[a]
+                vel[i, a] = y[o + 3 + a] + rot[a]
+        elif P.conf_model[j] != CONF_EQUILIBRIUM:
+            o = P.conf_offset[j]
+            for a in range(3):
+                pos[i, a] = y[o + a] - origin[a]
+                vel[i, a] = y[o + 3 + a]
+    return pos, vel
+
+
+@jit
+def rhs(t, y, P, mem_t, mem_len, mem_p_N):
+    """Derivative of the state and diagnostics.
+
+    Parameters
+    ----------
+    t : float [s];  y : ndarray (n_state,) state (see ``core.params``)
+    P : RHSParams;  mem_t : float, time of the last accepted step [s]
+    mem_len : ndarray (n_lines,) line lengths then [m]
+    mem_p_N : ndarray (n_conf, 6) confluence positions then, relative to the CG of
+        body 0, N axes [m], and their rates [m/s]: the Newton warm start is their
+        linear extrapolation to t (the relative geometry changes slowly)
+
+    Returns
+    -------
+    y_dot : (n_state,);  tensions : (n_lines,) [N];  lengths : (n_lines,) [m]
+    conf_r_N : (n_conf, 3) [m];  conf_rel : (n_conf, 3) the same relative to body 0 [m]
+    ep_iter : int;  ep_residual : float [N];  status : int
+    """
+    nb = P.body_mass.shape[0]
+    nl = P.line_a.shape[0]
+    nc = P.conf_model.shape[0]
+    y_dot = np.zeros(P.n_state)
+    dcms = body_dcms(y, P)
+    origin = y[P.body_offset[0] : P.body_offset[0] + 3].copy()
+    pos, vel = point_positions(y, P, dcms, origin)
+
+    # --- equilibrium points -------------------------------------------------
+    ep_iter = 0
+    ep_res = 0.0
+    status = EP_CONVERGED
+    dt_mem = t - mem_t
+    inv_dt = 1.0 / dt_mem if dt_mem > 0.0 else 0.0
+    lead = dt_mem if np.isfinite(dt_mem) else 0.0
+    conf_local = np.zeros((nc, 3))
+    if P.n_ep > 0:
+        guess = np.zeros((P.n_ep, 3))
+        for c in range(nc):
+            j = P.conf_ep_index[c]
+            if j >= 0:
+                for a in range(3):
+                    guess[j, a] = mem_p_N[c, a] + lead * mem_p_N[c, 3 + a]
+        x_ep, ep_iter, ep_res, status = solve_equilibrium_points(pos, guess, P, mem_len, inv_dt)
+        for c in range(nc):
+            j = P.conf_ep_index[c]
+            if j >= 0:
+                conf_local[c] = x_ep[j]
+    for i in range(P.pt_kind.shape[0]):
+        if P.pt_kind[i] != POINT_BODY:
+            c = P.pt_index[i]
+            if P.conf_model[c] == CONF_EQUILIBRIUM:
+                pos[i] = conf_local[c]
+            else:
+                conf_local[c] = pos[i]
+    conf_r_N = np.empty((nc, 3))
+    for c in range(nc):
+        for a in range(3):
+            conf_r_N[c, a] = origin[a] + conf_local[c, a]
+
+    # --- line tensions ------------------------------------------------------
+    npt = P.pt_kind.shape[0]
+    tensions = np.zeros(nl)
+    lengths = np.zeros(nl)
+    force_on_pt = np.zeros((npt, 3))
+    for li in range(nl):
+        ia = P.line_a[li]
+        ib = P.line_b[li]
+        d0 = pos[ib, 0] - pos[ia, 0]
+        d1 = pos[ib, 1] - pos[ia, 1]
+        d2 = pos[ib, 2] - pos[ia, 2]
+        L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        lengths[li] = L
+        if P.line_active[li] == 0 or L <= 0.0:
+            continue
+        u0, u1, u2 = d0 / L, d1 / L, d2 / L
+        ep_line = (P.pt_kind[ia] != POINT_BODY and P.conf_model[P.pt_index[ia]] == CONF_EQUILIBRIUM) or (
+            P.pt_kind[ib] != POINT_BODY and P.conf_model[P.pt_index[ib]] == CONF_EQUILIBRIUM
+        )
+        if ep_line:
+            L_dot = (L - mem_len[li]) * inv_dt  # paper: backward difference
+        else:
+            L_dot = (
+                u0 * (vel[ib, 0] - vel[ia, 0])
+                + u1 * (vel[ib, 1] - vel[ia, 1])
+                + u2 * (vel[ib, 2] - vel[ia, 2])
+            )
+        T, _, _ = tension_law(L, L_dot, P.line_l0[li], P.line_k[li], P.line_c[li], P.damping_onset)
+        tensions[li] = T
+        force_on_pt[ia, 0] += T * u0
+        force_on_pt[ia, 1] += T * u1
+        force_on_pt[ia, 2] += T * u2
+        force_on_pt[ib, 0] -= T * u0
+        force_on_pt[ib, 1] -= T * u1
+        force_on_pt[ib, 2] -= T * u2
+
+    # --- bodies --------------------------------------------------------------
+    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and not has_wind(P)
+    for i in range(nb):
+        o = P.body_offset[i]
+        m = P.body_mass[i]
+        gx, gy, gz = gravity_xyz(y[o], y[o + 1], y[o + 2], P.mu, P.r_eq, P.j2, P.j3, P.j4)
+        fx, fy, fz = m * gx, m * gy, m * gz
+        dx = dy = dz = 0.0
+        cds = P.body_cds[i]
+        if cds > 0.0:
+            if P.body_fill_time[i] > 0.0:
+                frac = (t - P.body_fill_t0[i]) / P.body_fill_time[i]
+                frac = min(1.0, max(0.0, frac))
+                cds *= P.body_fill_frac0[i] + (1.0 - P.body_fill_frac0[i]) * frac
+            if still_air:
+                va0, va1, va2 = y[o + 3], y[o + 4], y[o + 5]
+                rho = P.atm_rho0 * P.atm_scale
+            else:
+                v_air, alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], t, P)
+                va0, va1, va2 = v_air[0], v_air[1], v_air[2]
+                rho = density(alt, P)
+            speed = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+            q = -0.5 * rho * speed * cds
+            dx, dy, dz = q * va0, q * va1, q * va2
+        fx += dx
+        fy += dy
+        fz += dz
+        for a in range(3):
+            y_dot[o + a] = y[o + 3 + a]
+        if P.body_dof[i] == 6:
+            D = dcms[i]
+            cp = P.body_cp_B[i]
+            dB = _mtv(D, dx, dy, dz)
+            mx, my, mz = _cross(cp[0], cp[1], cp[2], dB[0], dB[1], dB[2])
+            for pi in range(npt):
+                if P.pt_kind[pi] == POINT_BODY and P.pt_index[pi] == i:
+                    f0, f1, f2 = force_on_pt[pi, 0], force_on_pt[pi, 1], force_on_pt[pi, 2]
+                    fx += f0
+                    fy += f1
+                    fz += f2
+                    fB = _mtv(D, f0, f1, f2)
+                    rB = P.pt_r_B[pi]
+                    c = _cross(rB[0], rB[1], rB[2], fB[0], fB[1], fB[2])
+                    mx += c[0]
+                    my += c[1]
+                    mz += c[2]
+            w0, w1, w2 = y[o + 10], y[o + 11], y[o + 12]
+            Iw = _mv(P.body_inertia[i], w0, w1, w2)
+            gyro = _cross(w0, w1, w2, Iw[0], Iw[1], Iw[2])
+            wd = _mv(P.body_inertia_inv[i], mx - gyro[0], my - gyro[1], mz - gyro[2])
+            qw, qx, qy, qz = y[o + 6], y[o + 7], y[o + 8], y[o + 9]
+            y_dot[o + 6] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
+            y_dot[o + 7] = 0.5 * (qw * w0 + qy * w2 - qz * w1)
+            y_dot[o + 8] = 0.5 * (qw * w1 + qz * w0 - qx * w2)
+            y_dot[o + 9] = 0.5 * (qw * w2 + qx * w1 - qy * w0)
+            y_dot[o + 10] = wd[0]
+            y_dot[o + 11] = wd[1]
+            y_dot[o + 12] = wd[2]
+        else:
+            for pi in range(npt):
+                if P.pt_kind[pi] == POINT_BODY and P.pt_index[pi] == i:
+                    fx += force_on_pt[pi, 0]
+                    fy += force_on_pt[pi, 1]
+                    fz += force_on_pt[pi, 2]
+        y_dot[o + 3] = fx / m
+        y_dot[o + 4] = fy / m
+        y_dot[o + 5] = fz / m
+
+    # --- point-mass confluences ---------------------------------------------
+    for pi in range(npt):
+        if P.pt_kind[pi] != POINT_BODY:
+            c = P.pt_index[pi]
+            if P.conf_model[c] != CONF_EQUILIBRIUM:
+                o = P.conf_offset[c]
+                m = P.conf_mass[c]
+                gx, gy, gz = gravity_xyz(y[o], y[o + 1], y[o + 2], P.mu, P.r_eq, P.j2, P.j3, P.j4)
+                y_dot[o] = y[o + 3]
+                y_dot[o + 1] = y[o + 4]
+                y_dot[o + 2] = y[o + 5]
+                y_dot[o + 3] = gx + force_on_pt[pi, 0] / m
+                y_dot[o + 4] = gy + force_on_pt[pi, 1] / m
+                y_dot[o + 5] = gz + force_on_pt[pi, 2] / m
+    if status == EP_ALL_SLACK:
+        status = EP_CONVERGED
+    return y_dot, tensions, lengths, conf_r_N, conf_local, ep_iter, ep_res, status

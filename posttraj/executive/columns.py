@@ -1,0 +1,71 @@
+"""Assemble the output columns (docs/FORMATS.md) from the compiled loop's rows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from posttraj.core.integrate import body_air_rows
+from posttraj.core.planet import geodetic_rows
+from posttraj.model.system import build_layout, n_body_states
+
+
+def _u(unit: str, frame: str = "", description: str = "") -> dict[str, str]:
+    return {"unit": unit, "frame": frame, "description": description}
+
+
+def assemble_columns(run, pm, P, chunks, phase_of_chunk):
+    """(columns, units) dicts from the row chunks of every phase."""
+    system = pm.system
+    nb_state = n_body_states(system)
+    nl = len(system.lines)
+    nc = len(system.confluences)
+    ncol = 1 + nb_state + 2 * nl + 3 * nc + 2
+    rows = np.concatenate(chunks) if chunks else np.zeros((0, ncol))
+    phase = np.concatenate([np.full(len(c), name, dtype=object) for c, name in zip(chunks, phase_of_chunk)]) if chunks else np.zeros(0, dtype=object)
+    t = np.ascontiguousarray(rows[:, 0])
+    cols: dict[str, np.ndarray] = {"time": t, "phase": phase.astype(str)}
+    units = {"time": _u("s", "", "simulation time"), "phase": _u("", "", "phase name")}
+    layout = build_layout(system, {c.name: "equilibrium" for c in system.confluences})
+    frames = {"r_BN_N": ("m", "N"), "v_BN_N": ("m/s", "N"), "q_NB": ("1", "N<-B"), "omega_BN_B": ("rad/s", "B")}
+    for name, start, size in layout.blocks:
+        block = name.split(".", 1)[1]
+        unit, frame = frames[block]
+        for i in range(size):
+            key = f"{name}[{i}]"
+            cols[key] = np.ascontiguousarray(rows[:, 1 + start + i])
+            units[key] = _u(unit, frame)
+    for b in system.bodies:
+        sl = layout.slice(f"{b.name}.r_BN_N")
+        r = np.ascontiguousarray(rows[:, 1 + sl.start : 1 + sl.stop])
+        v = np.ascontiguousarray(rows[:, 1 + sl.start + 3 : 1 + sl.stop + 3])
+        lat, lon, alt = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
+        speed, qbar = body_air_rows(r, v, t, P)
+        cols[f"{b.name}.altitude"] = alt
+        units[f"{b.name}.altitude"] = _u("m", "", "geodetic altitude")
+        cols[f"{b.name}.latitude"] = np.degrees(lat)
+        units[f"{b.name}.latitude"] = _u("deg", "", "geodetic latitude")
+        cols[f"{b.name}.longitude"] = np.degrees(lon)
+        units[f"{b.name}.longitude"] = _u("deg", "", "longitude")
+        cols[f"{b.name}.speed"] = speed
+        units[f"{b.name}.speed"] = _u("m/s", "", "air-relative speed of the CG")
+        cols[f"{b.name}.dynamic_pressure"] = qbar
+        units[f"{b.name}.dynamic_pressure"] = _u("Pa", "", "1/2 rho V^2")
+    c0 = 1 + nb_state
+    for i, ln in enumerate(system.lines):
+        cols[f"{ln.name}.tension"] = np.ascontiguousarray(rows[:, c0 + i])
+        units[f"{ln.name}.tension"] = _u("N", "", "line tension")
+        cols[f"{ln.name}.length"] = np.ascontiguousarray(rows[:, c0 + nl + i])
+        units[f"{ln.name}.length"] = _u("m", "", "end-to-end length")
+        cols[f"{ln.name}.taut"] = rows[:, c0 + nl + i] > ln.l0
+        units[f"{ln.name}.taut"] = _u("", "", "L > L0")
+    c1 = c0 + 2 * nl
+    for i, conf in enumerate(system.confluences):
+        for a in range(3):
+            key = f"{conf.name}.r_CN_N[{a}]"
+            cols[key] = np.ascontiguousarray(rows[:, c1 + 3 * i + a])
+            units[key] = _u("m", "N", "confluence point position")
+        cols[f"{conf.name}.ep_iterations"] = rows[:, c1 + 3 * nc].astype(np.int32)
+        units[f"{conf.name}.ep_iterations"] = _u("", "", "Newton iterations at this row")
+        cols[f"{conf.name}.ep_residual"] = np.ascontiguousarray(rows[:, c1 + 3 * nc + 1])
+        units[f"{conf.name}.ep_residual"] = _u("N", "", "|sum of line forces|")
+    return cols, units

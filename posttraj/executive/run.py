@@ -1,0 +1,281 @@
+"""The event-phased executive: ``simulate(run) -> Trajectory``.
+
+A run is a sequence of phases; each phase integrates the compiled loop
+(``core.integrate.run_phase``) until its end event, then the next phase's model
+changes are applied (new parameters, never mutation) and integration restarts
+from the same state.  Every line's slack/taut transition is logged as an event
+in every phase; the integrator steps exactly onto it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time as _time
+
+import numpy as np
+
+from posttraj.core import integrate as ci
+from posttraj.core.confluence import EP_STATUS_NAMES
+from posttraj.core.rhs import rhs
+from posttraj.executive.result import EventRecord, RunStatus, Trajectory
+from posttraj.model.spec import Phase, RunSpec
+from posttraj.model.system import (
+    PhaseModel,
+    build_params,
+    initial_state_vector,
+    n_body_states,
+    with_value,
+)
+
+log = logging.getLogger(__name__)
+
+_KIND_CODES = {
+    "phase_time": ci.EV_PHASE_TIME,
+    "altitude": ci.EV_ALTITUDE,
+    "speed": ci.EV_SPEED,
+    "dynamic_pressure": ci.EV_DYNAMIC_PRESSURE,
+    "tension": ci.EV_TENSION,
+    "taut": ci.EV_LINE_LENGTH,
+    "slack": ci.EV_LINE_LENGTH,
+}
+
+
+def _apply_phase(pm: PhaseModel, phase: Phase, t_start: float) -> PhaseModel:
+    system = pm.system
+    conf_models = dict(pm.conf_models)
+    conf_names = {c.name for c in system.confluences}
+    for path, value in phase.set:
+        name, _, key = path.partition(".")
+        if name in conf_names and key == "model":
+            conf_models[name] = str(value)
+        else:
+            system = with_value(system, path, value)
+    fills = dict((b, (t0, d, f)) for b, t0, d, f in pm.fills)
+    for body in phase.fill:
+        fills[body] = (t_start, phase.fill_time, phase.fill_initial_fraction)
+    return PhaseModel(
+        system=system,
+        released=pm.released | frozenset(phase.release),
+        conf_models=tuple(sorted(conf_models.items())),
+        fills=tuple((b, *v) for b, v in sorted(fills.items())),
+    )
+
+
+def _events(pm: PhaseModel, phase: Phase):
+    """Event arrays for one phase: [phase end?] + ground per body + line state per line.
+
+    Returns (kind, target, value, direction, terminal, labels) where labels[i] is
+    (name_rising, name_falling, role, target, value).
+    """
+    system = pm.system
+    body_names = [b.name for b in system.bodies]
+    line_names = [ln.name for ln in system.lines]
+    rows = []
+    end = phase.end
+    if end.kind in _KIND_CODES:
+        code = _KIND_CODES[end.kind]
+        direction = end.direction
+        if end.kind == "taut":
+            direction = 1
+        elif end.kind == "slack":
+            direction = -1
+        names = line_names if code in (ci.EV_TENSION, ci.EV_LINE_LENGTH) else body_names
+        target = names.index(end.target) if code != ci.EV_PHASE_TIME else 0
+        rows.append((code, target, float(end.value), direction, True,
+                     ("phase_end", "phase_end", "phase_end", end.target, float(end.value))))
+    for i, name in enumerate(body_names):
+        rows.append((ci.EV_ALTITUDE, i, 0.0, -1, True, ("ground", "ground", "ground", name, 0.0)))
+    for i, ln in enumerate(system.lines):
+        if ln.name in pm.released:
+            continue
+        rows.append((ci.EV_LINE_LENGTH, i, 0.0, 0, False,
+                     (f"{ln.name}.taut", f"{ln.name}.slack", "line", ln.name, float("nan"))))
+    kind = np.array([r[0] for r in rows], dtype=np.int64)
+    target = np.array([r[1] for r in rows], dtype=np.int64)
+    value = np.array([r[2] for r in rows], dtype=np.float64)
+    direction = np.array([r[3] for r in rows], dtype=np.int64)
+    terminal = np.array([r[4] for r in rows], dtype=np.bool_)
+    return kind, target, value, direction, terminal, [r[5] for r in rows]
+
+
+def _switch_layout(y, old: PhaseModel, new: PhaseModel, t, mem_t, pc, prel, mem_p):
+    """Map the state between layouts when a confluence changes model."""
+    if old.layout == new.layout:
+        return y
+    nbs = n_body_states(new.system)
+    y_new = np.zeros(new.layout.size)
+    y_new[:nbs] = y[:nbs]
+    names = [c.name for c in new.system.confluences]
+    for ci_, name in enumerate(names):
+        if new.conf_model(name) != "point_mass":
+            continue
+        sl_r = new.layout.slice(f"{name}.r_CN_N")
+        sl_v = new.layout.slice(f"{name}.v_CN_N")
+        if old.conf_model(name) == "point_mass":
+            y_new[sl_r] = y[old.layout.slice(f"{name}.r_CN_N")]
+            y_new[sl_v] = y[old.layout.slice(f"{name}.v_CN_N")]
+        else:  # from an equilibrium point: position, and velocity by backward difference
+            y_new[sl_r] = pc[ci_]
+            dt = t - mem_t
+            v0 = y[old.layout.slice(f"{old.system.bodies[0].name}.v_BN_N")]
+            y_new[sl_v] = v0 + ((prel[ci_] - mem_p[ci_, :3]) / dt if dt > 0 else 0.0)
+    return y_new
+
+
+def _initial_memory(P, t0, y0, h):
+    """Memory at t0: lengths and points of the solve with no damping (L_dot = 0)."""
+    nl = P.line_a.shape[0]
+    nc = P.conf_model.shape[0]
+    from posttraj.core.rhs import body_dcms, point_positions
+
+    origin = y0[P.body_offset[0] : P.body_offset[0] + 3].copy()
+    pos, _ = point_positions(y0, P, body_dcms(y0, P), origin)
+    known = [pos[i] for i in range(len(P.pt_kind)) if not (P.pt_kind[i] == 1 and P.conf_model[P.pt_index[i]] == 0)]
+    guess = np.mean(known, axis=0) if known else np.zeros(3)
+    mem_p = np.zeros((nc, 6))
+    mem_p[:, :3] = guess
+    out = rhs(t0, y0, P, -math.inf, np.zeros(nl), mem_p)
+    mem_p[:, :3] = out[4]
+    return t0 - h, out[2].copy(), mem_p, out
+
+
+def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
+    """Run ``run`` (a ``RunSpec``) through its phases and return its ``Trajectory``.
+
+    Never raises for a physical failure: the status and reason say what happened,
+    and the trajectory holds everything computed until then.
+    """
+    wall0 = _time.perf_counter()
+    system = run.system
+    t = float(run.initial.time)
+    phases = run.phases
+    pm = _apply_phase(PhaseModel(system), phases[0], t)
+    y = initial_state_vector(run, pm)
+    dt = phases[0].dt or run.dt
+    P = build_params(pm)
+    mem_t, mem_len, mem_p, _ = _initial_memory(P, t, y, dt)
+
+    chunks, phase_of_chunk = [], []
+    events: list[EventRecord] = []
+    stats = dict(steps=0, rhs_evals=0, ep_iterations=0, ep_iterations_max=0, ep_residual_max=0.0)
+    status, reason = RunStatus.COMPLETED, ""
+    integrator = run.integrator
+    output_dt = run.output_dt
+    record_start = True
+    for iphase, phase in enumerate(phases):
+        if iphase > 0:
+            new_pm = _apply_phase(pm, phase, t)
+            # the confluence positions of the last accepted point
+            out = rhs(t, y, build_params(pm), mem_t, mem_len, mem_p)
+            y = _switch_layout(y, pm, new_pm, t, mem_t, out[3], out[4], mem_p)
+            pm = new_pm
+            P = build_params(pm)
+        dt = phase.dt or dt
+        integrator = phase.integrator or integrator
+        output_dt = phase.output_dt or output_dt
+        method = ci.METHOD_RK4 if integrator == "rk4" else ci.METHOD_DP54
+        kind, target, value, direction, terminal, labels = _events(pm, phase)
+        t_stop = run.t_max
+        time_end = None
+        if phase.end.kind == "time":
+            time_end = float(phase.end.value)
+        elif phase.end.kind == "phase_time":
+            time_end = t + float(phase.end.value)
+        if time_end is not None and time_end < t_stop:
+            t_stop = time_end
+        side = np.zeros(len(kind), dtype=np.int64)
+        t_phase0 = t
+        log.info("phase %s starts at t = %.6f s", phase.name, t)
+        cap = int(min(2_000_000, max(64, (t_stop - t) / output_dt + 16)))
+        while True:
+            rows = np.empty((cap, 1 + n_body_states(pm.system) + 2 * len(P.line_a) + 3 * len(P.conf_model) + 2))
+            ev_t = np.empty(256 + len(kind))
+            ev_i = np.empty(256 + len(kind), dtype=np.int64)
+            res = ci.run_phase(
+                P, y, t, t_phase0, mem_t, mem_len, mem_p, dt, method,
+                system.solver.atol, system.solver.rtol, t_stop, output_dt,
+                kind, target, value, direction, terminal, side, record_start,
+                rows, ev_t, ev_i, max_steps - stats["steps"],
+            )
+            code, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, st, fail = res
+            record_start = False
+            chunks.append(rows[:n_rows].copy())
+            phase_of_chunk.append(phase.name)
+            for k in range(n_ev):
+                idx = abs(int(ev_i[k])) - 1
+                rising = ev_i[k] > 0
+                lab = labels[idx]
+                name = lab[0] if rising else lab[1]
+                events.append(EventRecord(float(ev_t[k]), name, phase.name, lab[3], lab[4]))
+            stats["steps"] += int(st[0])
+            stats["rhs_evals"] += int(st[1])
+            stats["ep_iterations"] += int(st[2])
+            stats["ep_iterations_max"] = max(stats["ep_iterations_max"], int(st[3]))
+            stats["ep_residual_max"] = max(stats["ep_residual_max"], float(st[4]))
+            if code == ci.LOOP_ROWS_FULL:
+                continue
+            break
+        if code == ci.LOOP_TERMINAL_EVENT:
+            last = events[-1] if events else None
+            ground = [e for e in events[-len(kind):] if e.event == "ground" and e.time == t]
+            if ground:
+                status = RunStatus.GROUND_IMPACT
+                reason = f"{ground[0].target} reached the ground at t = {t:.6f} s in phase {phase.name!r}"
+                break
+            assert last is not None
+        elif code == ci.LOOP_STOP_TIME:
+            if time_end is None or t < time_end - 1e-12:
+                status = RunStatus.MAX_TIME
+                reason = f"t_max = {run.t_max} s reached in phase {phase.name!r} before its end event"
+                break
+            events.append(EventRecord(t, "phase_end", phase.name, "", float(phase.end.value)))
+        else:
+            status, reason = _failure(code, fail, phase, P, pm)
+            break
+        log.info("phase %s ends at t = %.6f s", phase.name, t)
+    if status is RunStatus.COMPLETED:
+        events.append(EventRecord(t, "run_end", phases[-1].name))
+    else:
+        events.append(EventRecord(t, "run_failed", phase.name, "", float("nan")))
+    stats["wall_time_s"] = _time.perf_counter() - wall0
+    from posttraj.executive.columns import assemble_columns
+
+    columns, units = assemble_columns(run, pm, P, chunks, phase_of_chunk)
+    meta = describe(run)
+    return Trajectory(columns, units, tuple(events), status, reason, stats, meta)
+
+
+def _failure(code, fail, phase, P, pm):
+    if code == ci.LOOP_EP_FAILED:
+        name = EP_STATUS_NAMES[int(fail[1])] if 0 <= int(fail[1]) < len(EP_STATUS_NAMES) else str(fail[1])
+        eps = [c.name for c in pm.system.confluences if pm.conf_model(c.name) == "equilibrium"]
+        return RunStatus.EP_FAILED, (
+            f"equilibrium-point solve failed ({name}) at t = {fail[0]:.6f} s for "
+            f"{', '.join(eps)}; residual {fail[2]:.3g} N, phase {phase.name!r}"
+        )
+    if code == ci.LOOP_NONFINITE:
+        return RunStatus.NONFINITE, f"non-finite state at t = {fail[0]:.6f} s in phase {phase.name!r}"
+    if code == ci.LOOP_MAX_STEPS:
+        return RunStatus.MAX_STEPS, f"step limit reached in phase {phase.name!r}"
+    if code == ci.LOOP_STEP_TOO_SMALL:
+        return RunStatus.STEP_TOO_SMALL, f"adaptive step collapsed in phase {phase.name!r}"
+    return RunStatus.ERROR, f"loop code {code}"
+
+
+def describe(run: RunSpec) -> dict:
+    """JSON-able description of the vehicle for result files and viewers."""
+    s = run.system
+    return {
+        "title": run.title,
+        "planet": dataclasses.asdict(s.planet),
+        "bodies": [
+            {"name": b.name, "dof": b.dof, "mass": b.mass, "shape": b.shape, "cp": list(b.cp),
+             "cd": b.cd, "sref": b.sref, "attach": {k: list(v) for k, v in b.attach}}
+            for b in s.bodies
+        ],
+        "confluences": [{"name": c.name, "model": c.model, "mass": c.mass} for c in s.confluences],
+        "lines": [dataclasses.asdict(ln) for ln in s.lines],
+        "phases": [p.name for p in run.phases],
+    }

@@ -1,0 +1,317 @@
+"""Plain-Python model description: the objects a user (or the deck loader) builds.
+
+Everything here is a frozen dataclass holding SI values; nothing computes in a
+constructor.  ``posttraj.model.system.build_params`` turns a :class:`System` into
+the flat arrays the compiled core integrates, and
+``posttraj.executive.run.simulate`` runs it.
+
+Frames: **N** planet-centred inertial (coincides with the planet-fixed frame P
+at t = 0), **L** local level, **B** body (origin at the CG).  Angles are radians,
+lengths metres, masses kilograms, times seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Planet:
+    """Oblate, rotating planet with zonal gravity.
+
+    Attributes
+    ----------
+    mu : float
+        Gravitational parameter [m^3/s^2].
+    r_equator, r_polar : float
+        Semi-axes of the reference ellipsoid [m]; geodetic altitude is measured from it.
+    omega : float
+        Rotation rate about +z of N [rad/s].
+    j2, j3, j4 : float
+        Zonal harmonics (unnormalised), referred to ``r_equator``.
+    """
+
+    mu: float
+    r_equator: float
+    r_polar: float
+    omega: float = 0.0
+    j2: float = 0.0
+    j3: float = 0.0
+    j4: float = 0.0
+    name: str = "planet"
+
+
+@dataclass(frozen=True)
+class ConstantAtmosphere:
+    """Density independent of altitude [kg/m^3]."""
+
+    density: float
+    density_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class ExponentialAtmosphere:
+    """rho = rho0 * exp(-(h - h_ref) / scale_height); h geodetic altitude [m]."""
+
+    density0: float
+    scale_height: float
+    reference_altitude: float = 0.0
+    density_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class TabulatedAtmosphere:
+    """Profile versus geodetic altitude, linear in altitude, log-linear in density.
+
+    ``altitude`` strictly increasing [m], ``density`` [kg/m^3]; the optional
+    columns (temperature [K], pressure [Pa], speed_of_sound [m/s]) may be None.
+    Outside the table the end values are held.
+    """
+
+    altitude: tuple[float, ...]
+    density: tuple[float, ...]
+    temperature: tuple[float, ...] | None = None
+    pressure: tuple[float, ...] | None = None
+    speed_of_sound: tuple[float, ...] | None = None
+    density_scale: float = 1.0
+
+
+Atmosphere = ConstantAtmosphere | ExponentialAtmosphere | TabulatedAtmosphere
+
+
+@dataclass(frozen=True)
+class Gust:
+    """Discrete 1-cosine gust: w(t) = a/2 (1 - cos(2 pi (t - t0)/T)) for t0 <= t <= t0+T.
+
+    ``amplitude_enu`` is the peak wind vector in local east, north, up [m/s].
+    """
+
+    start_time: float
+    duration: float
+    amplitude_enu: Vec3
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Wind relative to the rotating planet: table of east, north, up [m/s] vs altitude [m]."""
+
+    altitude: tuple[float, ...] = (0.0,)
+    east: tuple[float, ...] = (0.0,)
+    north: tuple[float, ...] = (0.0,)
+    up: tuple[float, ...] = (0.0,)
+    gust: Gust | None = None
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class Body:
+    """A 3DOF point mass or a 6DOF rigid body.
+
+    Attributes
+    ----------
+    inertia : tuple of 9 floats
+        Inertia tensor about the CG, B frame, row-major [kg m^2] (6DOF only).
+    cd, sref : float
+        Drag coefficient [-] and reference area [m^2]; drag D = 1/2 rho |V| V CD Sref
+        against the air-relative velocity of the CG.
+    cp : Vec3
+        Centre of pressure, B frame from the CG [m]; the drag acts there.
+    attach : tuple of (name, Vec3)
+        Named attach points, B frame from the CG [m].
+    fill_time : float
+        If > 0, CD*Sref grows linearly from ``fill_initial_fraction`` of its value to
+        the full value over this time after the phase that sets it starts [s].
+    shape : str
+        Viewer hint: 'canopy', 'capsule', 'box' or 'sphere'.
+    """
+
+    name: str
+    mass: float
+    dof: int = 6
+    inertia: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    cd: float = 0.0
+    sref: float = 0.0
+    cp: Vec3 = (0.0, 0.0, 0.0)
+    attach: tuple[tuple[str, Vec3], ...] = ()
+    shape: str = "capsule"
+
+    def attach_point(self, name: str) -> Vec3:
+        for key, r_B in self.attach:
+            if key == name:
+                return r_B
+        raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class Confluence:
+    """A point where lines meet: 'equilibrium' (massless, solved) or 'point_mass'."""
+
+    name: str
+    model: str = "equilibrium"
+    mass: float = 0.0
+
+
+@dataclass(frozen=True)
+class Line:
+    """Tension-only spring-damper between two endpoints.
+
+    ``end_a``/``end_b`` are 'body.attach' or a confluence name.
+    T = K (L - L0) + C dL/dt while L > L0, else 0, never negative.
+    """
+
+    name: str
+    end_a: str
+    end_b: str
+    l0: float
+    k: float
+    c: float = 0.0
+
+
+@dataclass(frozen=True)
+class BodyInitial:
+    """Initial state of one body.
+
+    Either geodetic (``latitude``, ``longitude`` [rad], ``altitude`` [m]) or, when
+    ``relative_to`` names a body, ``offset_enu`` [m] from that body's CG in its local
+    east-north-up frame.  ``velocity_enu`` [m/s] is relative to the rotating planet.
+    The nominal attitude has +x along local up, +y east, +z north; ``euler``
+    (roll, pitch, yaw) [rad] rotates the body from it (3-2-1 sequence, body axes).
+    ``omega_B`` [rad/s] are body rates relative to N.
+    """
+
+    name: str
+    latitude: float = 0.0
+    longitude: float = 0.0
+    altitude: float = 0.0
+    relative_to: str | None = None
+    offset_enu: Vec3 = (0.0, 0.0, 0.0)
+    velocity_enu: Vec3 = (0.0, 0.0, 0.0)
+    euler: Vec3 = (0.0, 0.0, 0.0)
+    omega_B: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class ConfluenceInitial:
+    """Initial state of a point-mass confluence: ``offset_enu`` [m] from a body's CG,
+    with that body's velocity plus ``velocity_enu`` [m/s].  Equilibrium points need
+    none (they are solved)."""
+
+    name: str
+    relative_to: str
+    offset_enu: Vec3 = (0.0, 0.0, 0.0)
+    velocity_enu: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class InitialState:
+    time: float = 0.0
+    bodies: tuple[BodyInitial, ...] = ()
+    confluences: tuple[ConfluenceInitial, ...] = ()
+
+
+# Event criteria understood by the executive.  ``target`` names a body for
+# altitude/speed/dynamic_pressure, a line for tension/taut/slack.
+EVENT_KINDS = (
+    "time",  # absolute time [s]
+    "phase_time",  # time since the phase started [s]
+    "altitude",  # geodetic altitude of target body [m]
+    "speed",  # air-relative speed of target body [m/s]
+    "dynamic_pressure",  # 1/2 rho V^2 of target body [Pa]
+    "tension",  # tension of target line [N]
+    "taut",  # target line goes taut (value ignored)
+    "slack",  # target line goes slack (value ignored)
+)
+
+
+@dataclass(frozen=True)
+class Event:
+    """Phase-ending criterion: g = quantity - value crosses zero in ``direction``
+    (+1 rising, -1 falling, 0 either)."""
+
+    kind: str
+    value: float = 0.0
+    target: str = ""
+    direction: int = 0
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of a run; fields left None keep the previous phase's value.
+
+    ``set`` holds model changes applied when the phase starts, as
+    ``(path, value)`` pairs: ``('parachute.cd', 0.5)``, ``('parachute.sref', 100.)``,
+    ``('confluence.model', 'point_mass')``, ``('riser_1.k', 1e4)``.
+    ``release`` names lines removed from the model when the phase starts.
+    ``fill`` names bodies whose drag area grows over ``fill_time`` from
+    ``fill_initial_fraction`` of its value, starting at the phase start.
+    """
+
+    name: str
+    end: Event
+    dt: float | None = None
+    integrator: str | None = None  # 'rk4' | 'dp54'
+    output_dt: float | None = None
+    set: tuple[tuple[str, float | str], ...] = ()
+    release: tuple[str, ...] = ()
+    fill: tuple[str, ...] = ()
+    fill_time: float = 0.0
+    fill_initial_fraction: float = 0.0
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Equilibrium-point Newton options."""
+
+    f_tol: float = 1e-6  # N, |sum of line forces|
+    x_tol: float = 1e-13  # m, Newton step in local coordinates
+    max_iter: int = 50
+    slack_stiffness_ratio: float = 1e-9  # see core.confluence: all-slack rule
+    damping_onset: float = 1e-5  # m of stretch over which line damping ramps in
+    rtol: float = 1e-9  # dp54 only
+    atol: float = 1e-9  # dp54 only
+
+
+@dataclass(frozen=True)
+class System:
+    """A whole vehicle in its environment; the input to ``simulate``."""
+
+    planet: Planet
+    atmosphere: Atmosphere
+    bodies: tuple[Body, ...]
+    lines: tuple[Line, ...] = ()
+    confluences: tuple[Confluence, ...] = ()
+    wind: Wind = field(default_factory=Wind)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything needed for one run: system, initial state and phases."""
+
+    system: System
+    initial: InitialState
+    phases: tuple[Phase, ...]
+    t_max: float = 1.0e4
+    dt: float = 0.01
+    integrator: str = "rk4"
+    output_dt: float = 0.01
+    title: str = ""
+
+
+def inertia_tensor(values) -> tuple[float, ...]:
+    """Accept 3 (principal), 6 (Ixx Iyy Izz Ixy Ixz Iyz) or 9 values; return 9, row-major [kg m^2]."""
+    v = [float(x) for x in values]
+    if len(v) == 3:
+        m = np.diag(v)
+    elif len(v) == 6:
+        ixx, iyy, izz, ixy, ixz, iyz = v
+        m = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    elif len(v) == 9:
+        m = np.array(v).reshape(3, 3)
+    else:
+        raise ValueError("inertia needs 3, 6 or 9 values")
+    return tuple(float(x) for x in m.ravel())

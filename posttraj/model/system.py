@@ -1,0 +1,296 @@
+"""From the plain-Python model (``model.spec``) to the compiled core's flat arrays.
+
+``StateLayout`` names the blocks of the state vector; ``build_params`` makes the
+``RHSParams`` of one phase; ``initial_state_vector`` turns geodetic / relative
+initial conditions into the inertial state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from posttraj.core import params as cp
+from posttraj.core.kinematics import euler321_dcm, quat_from_dcm
+from posttraj.core.planet import P_from_geodetic, dcm_PL, geodetic_from_P, rotate_P_to_N
+from posttraj.model.spec import (
+    ConstantAtmosphere,
+    ExponentialAtmosphere,
+    Line,
+    RunSpec,
+    System,
+    TabulatedAtmosphere,
+)
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Named blocks of the state vector.
+
+    A 6DOF body is ``r_BN_N (3), v_BN_N (3), q_NB (4), omega_BN_B (3)`` (13 values),
+    a 3DOF body ``r_BN_N, v_BN_N`` (6); bodies come first, in deck order, then
+    point-mass confluences ``r_CN_N, v_CN_N`` (6 each).
+    """
+
+    blocks: tuple[tuple[str, int, int], ...]  # (name, start, size)
+
+    @property
+    def size(self) -> int:
+        return sum(size for _, _, size in self.blocks)
+
+    def slice(self, name: str) -> slice:
+        for key, start, size in self.blocks:
+            if key == name:
+                return slice(start, start + size)
+        raise KeyError(name)
+
+    def column_names(self) -> list[str]:
+        out = []
+        for key, _, size in self.blocks:
+            out.extend(f"{key}[{i}]" for i in range(size))
+        return out
+
+
+def build_layout(system: System, conf_models: dict[str, str] | None = None) -> StateLayout:
+    blocks = []
+    pos = 0
+    for body in system.bodies:
+        names = ("r_BN_N", "v_BN_N", "q_NB", "omega_BN_B") if body.dof == 6 else ("r_BN_N", "v_BN_N")
+        for n in names:
+            size = 4 if n == "q_NB" else 3
+            blocks.append((f"{body.name}.{n}", pos, size))
+            pos += size
+    for conf in system.confluences:
+        model = (conf_models or {}).get(conf.name, conf.model)
+        if model == "point_mass":
+            for n in ("r_CN_N", "v_CN_N"):
+                blocks.append((f"{conf.name}.{n}", pos, 3))
+                pos += 3
+    return StateLayout(tuple(blocks))
+
+
+def n_body_states(system: System) -> int:
+    return sum(13 if b.dof == 6 else 6 for b in system.bodies)
+
+
+def _endpoint(system: System, ref: str) -> tuple[int, int, tuple[float, float, float]]:
+    """(kind, index, r_B) of a line end 'body.attach' or 'confluence'."""
+    conf_names = [c.name for c in system.confluences]
+    if ref in conf_names:
+        return cp.POINT_CONFLUENCE, conf_names.index(ref), (0.0, 0.0, 0.0)
+    body_name, _, attach = ref.partition(".")
+    names = [b.name for b in system.bodies]
+    if body_name not in names:
+        raise ValueError(f"line end {ref!r}: no body or confluence named {body_name!r}")
+    body = system.bodies[names.index(body_name)]
+    if not attach:
+        return cp.POINT_BODY, names.index(body_name), (0.0, 0.0, 0.0)
+    return cp.POINT_BODY, names.index(body_name), tuple(float(v) for v in body.attach_point(attach))
+
+
+def _atmosphere_arrays(atm) -> dict:
+    f = np.array
+    if isinstance(atm, ConstantAtmosphere):
+        return dict(atm_kind=cp.ATM_CONSTANT, atm_rho0=float(atm.density), atm_scale_height=1.0,
+                    atm_ref_alt=0.0, atm_alt=f([0.0]), atm_log_rho=f([0.0]))
+    if isinstance(atm, ExponentialAtmosphere):
+        return dict(atm_kind=cp.ATM_EXPONENTIAL, atm_rho0=float(atm.density0),
+                    atm_scale_height=float(atm.scale_height), atm_ref_alt=float(atm.reference_altitude),
+                    atm_alt=f([0.0]), atm_log_rho=f([0.0]))
+    if isinstance(atm, TabulatedAtmosphere):
+        return dict(atm_kind=cp.ATM_TABLE, atm_rho0=0.0, atm_scale_height=1.0, atm_ref_alt=0.0,
+                    atm_alt=f(atm.altitude, dtype=float),
+                    atm_log_rho=np.log(f(atm.density, dtype=float)))
+    raise TypeError(f"unknown atmosphere {atm!r}")
+
+
+@dataclass(frozen=True)
+class PhaseModel:
+    """Model state that phases change: released lines, confluence models, fills."""
+
+    system: System
+    released: frozenset[str] = frozenset()
+    conf_models: tuple[tuple[str, str], ...] = ()
+    fills: tuple[tuple[str, float, float, float], ...] = ()  # (body, t0, duration, frac0)
+
+    def conf_model(self, name: str) -> str:
+        for key, model in self.conf_models:
+            if key == name:
+                return model
+        return next(c.model for c in self.system.confluences if c.name == name)
+
+    @property
+    def layout(self) -> StateLayout:
+        return build_layout(self.system, dict(self.conf_models))
+
+
+def build_params(pm: PhaseModel) -> cp.RHSParams:
+    """Flat parameters of ``pm`` for the compiled core."""
+    system = pm.system
+    layout = pm.layout
+    planet = system.planet
+    bodies = system.bodies
+    nb = len(bodies)
+    inertia = np.array([np.array(b.inertia, dtype=float).reshape(3, 3) for b in bodies])
+    inertia_inv = np.array(
+        [np.linalg.inv(m) if b.dof == 6 else np.eye(3) for m, b in zip(inertia, bodies)]
+    )
+    fill_t0 = np.zeros(nb)
+    fill_time = np.zeros(nb)
+    fill_frac0 = np.ones(nb)
+    names = [b.name for b in bodies]
+    for body, t0, duration, frac0 in pm.fills:
+        i = names.index(body)
+        fill_t0[i], fill_time[i], fill_frac0[i] = t0, duration, frac0
+
+    pt_kind, pt_index, pt_r_B, pt_keys = [], [], [], {}
+
+    def point(ref: str) -> int:
+        if ref not in pt_keys:
+            kind, idx, r_B = _endpoint(system, ref)
+            pt_keys[ref] = len(pt_kind)
+            pt_kind.append(kind)
+            pt_index.append(idx)
+            pt_r_B.append(r_B)
+        return pt_keys[ref]
+
+    lines: tuple[Line, ...] = system.lines
+    line_a = [point(ln.end_a) for ln in lines]
+    line_b = [point(ln.end_b) for ln in lines]
+    for conf in system.confluences:
+        point(conf.name)  # every confluence has a point, even with no line
+    conf_model, conf_offset, conf_ep_index = [], [], []
+    n_ep = 0
+    for conf in system.confluences:
+        model = pm.conf_model(conf.name)
+        if model == "equilibrium":
+            conf_model.append(cp.CONF_EQUILIBRIUM)
+            conf_offset.append(-1)
+            conf_ep_index.append(n_ep)
+            n_ep += 1
+        else:
+            conf_model.append(cp.CONF_POINT_MASS)
+            conf_offset.append(layout.slice(f"{conf.name}.r_CN_N").start)
+            conf_ep_index.append(-1)
+    offsets = [layout.slice(f"{b.name}.r_BN_N").start for b in bodies]
+    wind = system.wind
+    i64 = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
+    f64 = lambda v: np.array(v, dtype=np.float64)  # noqa: E731
+    solver = system.solver
+    return cp.RHSParams(
+        mu=float(planet.mu), r_eq=float(planet.r_equator), r_pol=float(planet.r_polar),
+        omega_planet=float(planet.omega), j2=float(planet.j2), j3=float(planet.j3), j4=float(planet.j4),
+        atm_scale=float(system.atmosphere.density_scale),
+        **_atmosphere_arrays(system.atmosphere),
+        wind_alt=f64(wind.altitude),
+        wind_enu=np.ascontiguousarray(np.column_stack([wind.east, wind.north, wind.up]).astype(float)),
+        wind_scale=float(wind.scale),
+        gust_t0=float(wind.gust.start_time) if wind.gust else 0.0,
+        gust_duration=float(wind.gust.duration) if wind.gust else 0.0,
+        gust_enu=f64(wind.gust.amplitude_enu) if wind.gust else np.zeros(3),
+        body_dof=i64([b.dof for b in bodies]), body_offset=i64(offsets),
+        body_mass=f64([b.mass for b in bodies]), body_inertia=inertia,
+        body_inertia_inv=np.ascontiguousarray(inertia_inv),
+        body_cds=f64([b.cd * b.sref for b in bodies]),
+        body_cp_B=f64([b.cp for b in bodies]).reshape(nb, 3),
+        body_fill_t0=fill_t0, body_fill_time=fill_time, body_fill_frac0=fill_frac0,
+        pt_kind=i64(pt_kind), pt_index=i64(pt_index), pt_r_B=f64(pt_r_B).reshape(-1, 3),
+        line_a=i64(line_a), line_b=i64(line_b),
+        line_l0=f64([ln.l0 for ln in lines]), line_k=f64([ln.k for ln in lines]),
+        line_c=f64([ln.c for ln in lines]),
+        line_active=i64([0 if ln.name in pm.released else 1 for ln in lines]),
+        conf_model=i64(conf_model), conf_mass=f64([c.mass for c in system.confluences]),
+        conf_offset=i64(conf_offset), conf_ep_index=i64(conf_ep_index), n_ep=n_ep,
+        ep_f_tol=float(solver.f_tol), ep_x_tol=float(solver.x_tol), ep_max_iter=int(solver.max_iter),
+        ep_eta=float(solver.slack_stiffness_ratio), damping_onset=float(solver.damping_onset),
+        n_state=layout.size,
+    )
+
+
+def enu_to_N(lat: float, lon: float, t: float, omega: float) -> np.ndarray:
+    """DCM (3, 3) from local east-north-up to N at time t (columns E, N, U in N)."""
+    dcm = dcm_PL(lat, lon)
+    return np.column_stack([rotate_P_to_N(dcm[:, i].copy(), omega, t) for i in range(3)])
+
+
+def nominal_dcm_LB() -> np.ndarray:
+    """Body axes in local ENU for the nominal attitude: +x up, +y east, +z north."""
+    return np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+
+def initial_state_vector(run: RunSpec, pm: PhaseModel) -> np.ndarray:
+    """Inertial state vector (layout of ``pm``) from ``run.initial``."""
+    system = pm.system
+    planet = system.planet
+    layout = pm.layout
+    t0 = run.initial.time
+    w = np.array([0.0, 0.0, planet.omega])
+    y = np.zeros(layout.size)
+    inits = {bi.name: bi for bi in run.initial.bodies}
+    placed: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # r_N, v_N, C_NL
+
+    def place(name: str, depth: int = 0):
+        if name in placed:
+            return placed[name]
+        if depth > len(inits) + 1:
+            raise ValueError(f"initial state: circular relative_to chain at {name!r}")
+        bi = inits[name]
+        if bi.relative_to:
+            r_ref, v_ref, _ = place(bi.relative_to, depth + 1)
+            r_P_ref = rotate_N_to_P_py(r_ref, planet.omega, t0)
+            lat, lon, _ = geodetic_from_P(r_P_ref, planet.r_equator, planet.r_polar)
+            C_NL = enu_to_N(lat, lon, t0, planet.omega)
+            r_N = r_ref + C_NL @ np.array(bi.offset_enu, dtype=float)
+            v_N = np.cross(w, r_N) + C_NL @ np.array(bi.velocity_enu, dtype=float)
+        else:
+            r_P = P_from_geodetic(bi.latitude, bi.longitude, bi.altitude, planet.r_equator, planet.r_polar)
+            r_N = rotate_P_to_N(r_P, planet.omega, t0)
+            C_NL = enu_to_N(bi.latitude, bi.longitude, t0, planet.omega)
+            v_N = np.cross(w, r_N) + C_NL @ np.array(bi.velocity_enu, dtype=float)
+        placed[name] = (r_N, v_N, C_NL)
+        return placed[name]
+
+    for body in system.bodies:
+        r_N, v_N, C_NL = place(body.name)
+        bi = inits[body.name]
+        y[layout.slice(f"{body.name}.r_BN_N")] = r_N
+        y[layout.slice(f"{body.name}.v_BN_N")] = v_N
+        if body.dof == 6:
+            dcm_NB = C_NL @ nominal_dcm_LB() @ euler321_dcm(*bi.euler)
+            y[layout.slice(f"{body.name}.q_NB")] = quat_from_dcm(np.ascontiguousarray(dcm_NB))
+            y[layout.slice(f"{body.name}.omega_BN_B")] = np.array(bi.omega_B, dtype=float)
+    cinits = {ci.name: ci for ci in run.initial.confluences}
+    for conf in system.confluences:
+        if pm.conf_model(conf.name) != "point_mass":
+            continue
+        if conf.name not in cinits:
+            raise ValueError(f"point-mass confluence {conf.name!r} needs an initial state")
+        ci = cinits[conf.name]
+        r_ref, v_ref, C_NL = place(ci.relative_to)
+        r_N = r_ref + C_NL @ np.array(ci.offset_enu, dtype=float)
+        v_N = v_ref + np.cross(w, r_N - r_ref) + C_NL @ np.array(ci.velocity_enu, dtype=float)
+        y[layout.slice(f"{conf.name}.r_CN_N")] = r_N
+        y[layout.slice(f"{conf.name}.v_CN_N")] = v_N
+    return y
+
+
+def rotate_N_to_P_py(v_N, omega, t):
+    from posttraj.core.planet import rotate_N_to_P
+
+    return rotate_N_to_P(np.asarray(v_N, dtype=float), omega, t)
+
+
+def with_value(system: System, path: str, value) -> System:
+    """System with ``<name>.<field>`` replaced (bodies, lines, confluences, atmosphere)."""
+    name, _, key = path.partition(".")
+    if name == "atmosphere":
+        return dataclasses.replace(system, atmosphere=dataclasses.replace(system.atmosphere, **{key: value}))
+    for group in ("bodies", "lines", "confluences"):
+        items = getattr(system, group)
+        for i, item in enumerate(items):
+            if item.name == name:
+                new = dataclasses.replace(item, **{key: value})
+                return dataclasses.replace(system, **{group: items[:i] + (new,) + items[i + 1 :]})
+    raise KeyError(f"no body, line or confluence named {name!r} (in {path!r})")
