@@ -2,6 +2,7 @@
 
     python -m viewer.screenshot OUTDIR --out outputs/shot.png [--time T | --taut LINE]
                                 [--run ID|worst] [--overview]
+                                [--distance M --target BODY|CONFLUENCE]
 
 ``--taut LINE`` picks the first output time at which LINE is taut; ``--overview`` turns
 "follow" off and frames every body path (and, for a Monte Carlo folder, the whole cloud).
@@ -32,9 +33,13 @@ def _overview_camera(app) -> tuple[np.ndarray, np.ndarray]:
 
 
 def take_screenshot(outdir, png, *, time: float | None = None, taut: str | None = None,
-                    run=None, overview: bool = False, width: int = 1280,
-                    height: int = 800) -> Path:
-    """Start the viewer on a free loopback port, show ``time`` [s] and save ``png``."""
+                    run=None, overview: bool = False, distance: float | None = None,
+                    target: str | None = None, width: int = 1280, height: int = 800) -> Path:
+    """Start the viewer on a free loopback port, show ``time`` [s] and save ``png``.
+
+    ``distance`` [m] moves the (following) camera closer to ``target``: a body or
+    confluence name, default the system centroid.
+    """
     from viewer.source import WORST
     from viewer.viser_app import serve
 
@@ -58,6 +63,22 @@ def take_screenshot(outdir, png, *, time: float | None = None, taut: str | None 
                     client.camera.look_at = tuple(target)
                     client.camera.position = tuple(pos)
                 page.wait_for_timeout(1500)
+            elif distance is not None:
+                i = app.drawing.index
+                centre = app.scene.centroid(i)
+                if target in app.scene.confluences:
+                    aim = app.scene.confluences[target][i] - centre
+                elif target:
+                    aim = app.scene.body(target).position[i] - centre
+                else:
+                    aim = np.zeros(3)
+                from viewer.viser_app import CAMERA_OFFSET
+
+                pos = aim + CAMERA_OFFSET / np.linalg.norm(CAMERA_OFFSET) * distance
+                for client in app.server.get_clients().values():
+                    client.camera.look_at = tuple(float(v) for v in aim)
+                    client.camera.position = tuple(float(v) for v in pos)
+                page.wait_for_timeout(1500)
             browser.dismiss_notifications(page)
             page.wait_for_timeout(500)
             Path(png).parent.mkdir(parents=True, exist_ok=True)
@@ -75,11 +96,14 @@ def main(argv=None) -> None:
     ap.add_argument("--taut", default=None, help="line name: show its first taut time")
     ap.add_argument("--run", default=None, help="Monte Carlo run id or 'worst'")
     ap.add_argument("--overview", action="store_true", help="frame all paths / the MC cloud")
+    ap.add_argument("--distance", type=float, default=None, help="camera distance [m]")
+    ap.add_argument("--target", default=None, help="body or confluence the camera aims at")
     ap.add_argument("--width", type=int, default=1280)
     ap.add_argument("--height", type=int, default=800)
     a = ap.parse_args(argv)
     path = take_screenshot(a.outdir, a.out, time=a.time, taut=a.taut, run=a.run,
-                           overview=a.overview, width=a.width, height=a.height)
+                           overview=a.overview, distance=a.distance,
+                           target=a.target, width=a.width, height=a.height)
     print(path)
 
 

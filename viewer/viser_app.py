@@ -159,6 +159,10 @@ class SceneDrawing:
             self._handles[f"conf:{name}"].position = tuple(float(v) for v in pos[i])
 
 
+def _force_text(force: float) -> str:
+    return f"{force:.3g} N" if abs(force) < 1000.0 else f"{force / 1000:.2f} kN"
+
+
 def _tension_plot_data(scene: sc.Scene, i: int, max_points: int = 1500):
     """uPlot data: time, one series per line [kN], and a spike marking row ``i``."""
     stride = max(1, int(np.ceil(len(scene.time) / max_points)))
@@ -189,6 +193,7 @@ class ViewerApp:
         self._thread: threading.Thread | None = None
         self._last_plot = 0.0
         self.gui: dict[str, object] = {}
+        self.quiet = False
 
     # ---------------------------------------------------------------- properties
     @property
@@ -387,7 +392,7 @@ class ViewerApp:
                 self.gui["plot"].data = _tension_plot_data(s, i)
                 self._last_plot = now
             ten = ", ".join(
-                f"{ln.name} {ln.tension[i] / 1000:.2f} kN" if ln.taut[i] and ln.tension[i] > 0
+                f"{ln.name} {_force_text(ln.tension[i])}" if ln.taut[i] and ln.tension[i] > 0
                 else f"{ln.name} slack" for ln in s.lines)
             self.gui["readout"].content = (
                 f"t = {s.time[i]:.3f} s · phase {s.phase[i]}  \n{ten}")
@@ -423,7 +428,8 @@ class ViewerApp:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
-        self.server.stop()
+        with _quiet(self.quiet):
+            self.server.stop()
 
 
 def _icon(name: str):
@@ -442,13 +448,24 @@ def serve(outdir, host: str = "127.0.0.1", port: int = 8080, run: str | int | No
     import viser
 
     folder = open_folder(outdir)
-    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    with _quiet(not verbose):
+        server = viser.ViserServer(host=host, port=port, verbose=verbose)
     try:
         app = ViewerApp(server, folder, requested_port=port).build(run)
     except BaseException:
-        server.stop()
+        with _quiet(True):
+            server.stop()
         raise
+    app.quiet = not verbose
     return app.start()
+
+
+def _quiet(on: bool):
+    """Silence viser's banner and "Server stopped" line (it prints them unconditionally)."""
+    import contextlib
+    import io
+
+    return contextlib.redirect_stdout(io.StringIO()) if on else contextlib.nullcontext()
 
 
 def export_viser(outdir, path, run: str | int | None = None, fps: float = 20.0,
@@ -468,7 +485,8 @@ def export_viser(outdir, path, run: str | int | None = None, fps: float = 20.0,
     run_id = folder.resolve_run(run)
     df, meta = load_run(folder, run_id)
     s = sc.build_scene(df, meta)
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    with _quiet(True):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         server.scene.set_up_direction("+z")
         server.scene.add_light_hemisphere("/light/sky", sky_color=(255, 255, 255),
@@ -489,7 +507,8 @@ def export_viser(outdir, path, run: str | int | None = None, fps: float = 20.0,
             drawing.update(s.index_at(t))
         data = serializer.serialize()
     finally:
-        server.stop()
+        with _quiet(True):
+            server.stop()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(data)
     index = path.parent / "index.html"
