@@ -172,3 +172,42 @@ def export_rrd(outdir, path, run: str | int | None = None) -> Path:
     rec.flush(timeout_sec=30.0)
     rec.disconnect()
     return path
+
+
+def stream_trajectory(traj, rec=None, *, url: str | None = None, spawn: bool = True):
+    """Send one run to a rerun viewer; the hook ``posttraj run DECK --rerun`` calls.
+
+    Parameters
+    ----------
+    traj : posttraj Trajectory or (DataFrame, meta)
+        A Trajectory (``.columns`` dict of arrays, ``.meta`` dict as written to the parquet
+        file metadata) or the pair :func:`posttraj.io.parquet.read_trajectory` returns.
+        Partial runs are fine.
+    rec : rerun.RecordingStream, optional
+        Log here (its sink already set). Otherwise a new stream connects to ``url`` or
+        ``$POSTTRAJ_RERUN_URL`` (e.g. ``rerun+http://127.0.0.1:9876/proxy``) if given, else
+        spawns a native viewer (``spawn=True``; the viewer binary listens on port 9876).
+
+    Returns
+    -------
+    rerun.RecordingStream
+        The stream used (flushed).
+    """
+    import os
+
+    import pandas as pd
+
+    if isinstance(traj, tuple):
+        df, meta = traj
+    else:
+        df, meta = pd.DataFrame(traj.columns), dict(traj.meta)
+    if rec is None:
+        rec = recording(recording_id=str(meta.get("title", "run")))
+        url = url or os.environ.get("POSTTRAJ_RERUN_URL")
+        if url:
+            rec.connect_grpc(url, default_blueprint=blueprint())
+        elif spawn:
+            rec.spawn(default_blueprint=blueprint())
+    log_trajectory(rec, df, meta)
+    rec.flush(timeout_sec=30.0)
+    return rec

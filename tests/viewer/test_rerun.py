@@ -99,3 +99,20 @@ def test_cli_export_without_rerun_says_how_to_install(tmp_path, run_dir, monkeyp
 def test_cli_export_needs_a_target(run_dir):
     res = CliRunner().invoke(main, ["export", str(run_dir)])
     assert res.exit_code == 2 and "--rrd" in res.output
+
+
+def test_stream_trajectory_accepts_an_engine_trajectory(tmp_path, run_dir):
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from posttraj.io.parquet import read_trajectory
+    from viewer.rerun_app import stream_trajectory
+
+    df, meta = read_trajectory(run_dir / "trajectory.parquet")
+    traj = SimpleNamespace(columns={c: df[c].to_numpy() for c in df.columns}, meta=meta)
+    rec = recording(tmp_path / "hook.rrd", recording_id="hook")
+    assert stream_trajectory(traj, rec) is rec
+    rec.disconnect()
+    _, times = _read(tmp_path / "hook.rrd")
+    assert len(times["/world/parachute"]) == len(pd.read_parquet(run_dir / "trajectory.parquet"))
