@@ -303,19 +303,52 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
         if not ok:
             return x, it, _norm(F_real), EP_SINGULAR
         step = _norm(dx_flat)
-        # backtracking line search on |F|
+        # Line search.  F = -grad(Phi) for the convex line energy Phi, so along
+        # the Newton direction d the slope h(alpha) = d . F(x + alpha d) falls
+        # monotonically; accept alpha where |h| <= 0.1 h(0) (a strong Wolfe point).
+        # Bracketing keeps it robust where the curvature jumps by orders of
+        # magnitude (slack <-> taut, damping onset), unlike halving on |F|.
+        h0 = 0.0
+        for i in range(n):
+            h0 += dx_flat[i] * F[i]
         alpha = 1.0
+        lo, h_lo, hi, h_hi = 0.0, h0, -1.0, 0.0
+        retained = 0
         n_taut_t = 0
-        f_try = f_norm
-        for _ in range(30):
+        for _ls in range(64):
             for j in range(P.n_ep):
                 for a in range(3):
                     x_try[j, a] = x[j, a] + alpha * dx_flat[3 * j + a]
             n_taut_t = ep_forces_into(x_try, pts, P, len_prev, inv_dt, True, F_t, J_t, F_real_t)
-            f_try = _norm(F_t)
-            if f_try < (1.0 - 1e-4 * alpha) * f_norm or alpha < 1e-3:
+            h = 0.0
+            for i in range(n):
+                h += dx_flat[i] * F_t[i]
+            if not np.isfinite(h):
+                h = -np.inf
+            if abs(h) <= 0.1 * h0 or not (h0 > 0.0):
                 break
-            alpha *= 0.5
+            if h > 0.0:  # still descending: minimum lies beyond alpha
+                lo, h_lo = alpha, h
+                if retained == 1:
+                    h_hi *= 0.5
+                retained = 1
+            else:
+                hi, h_hi = alpha, h
+                if retained == -1:
+                    h_lo *= 0.5
+                retained = -1
+            if hi < 0.0:
+                alpha = 2.0 * alpha  # expand until bracketed
+                if alpha > 1e6:
+                    break
+            else:
+                a_new = lo + h_lo * (hi - lo) / (h_lo - h_hi) if np.isfinite(h_hi) else 0.5 * (lo + hi)
+                if not (lo < a_new < hi):
+                    a_new = 0.5 * (lo + hi)
+                if hi - lo <= 1e-15 * hi:
+                    break
+                alpha = a_new
+        f_try = _norm(F_t)
         if not np.isfinite(f_try):
             return x, it + 1, f_try, EP_NONFINITE
         x[:, :] = x_try

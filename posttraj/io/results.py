@@ -1,0 +1,148 @@
+"""Run products: trajectory and event parquet files, summary.json, manifest.
+
+Only this package and ``cli.py`` write files.  Every file is written to a
+temporary name and renamed, so an interrupted run never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from posttraj import __version__
+from posttraj.io.parquet import write_table
+
+
+def atomic_write_text(path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def file_meta(traj, deck_sha256: str | None = None, seed=None, extra: dict | None = None) -> dict:
+    """The JSON stored under the parquet file metadata key ``posttraj``."""
+    meta = dict(traj.meta)
+    meta.update(
+        version=__version__,
+        deck_sha256=deck_sha256,
+        seed=seed,
+        status=traj.status.name,
+        reason=traj.reason,
+        partial=not traj.status.ok,
+    )
+    if extra:
+        meta.update(extra)
+    return meta
+
+
+def write_trajectory(path, traj, deck_sha256=None, seed=None, extra=None) -> None:
+    """``trajectory.parquet``: the time history with units/frames per column."""
+    write_table(path, traj.columns, traj.units, file_meta(traj, deck_sha256, seed, extra))
+
+
+def events_columns(traj) -> tuple[dict, dict]:
+    ev = traj.events
+    cols = {
+        "time": np.array([e.time for e in ev], dtype=float),
+        "event": np.array([e.event for e in ev], dtype=object).astype(str),
+        "phase": np.array([e.phase for e in ev], dtype=object).astype(str),
+        "target": np.array([e.target for e in ev], dtype=object).astype(str),
+        "value": np.array([e.value for e in ev], dtype=float),
+    }
+    units = {"time": {"unit": "s"}, "value": {"unit": "SI of the criterion"}}
+    return cols, units
+
+
+def write_events(path, traj, deck_sha256=None, seed=None) -> None:
+    """``events.parquet``: time, event, phase, target, value."""
+    cols, units = events_columns(traj)
+    write_table(path, cols, units, file_meta(traj, deck_sha256, seed))
+
+
+def swing_angle_deg(traj, body: str) -> np.ndarray:
+    """Angle [deg] between a 6DOF body's +x axis and the local vertical, per row."""
+    cols = traj.columns
+    if f"{body}.q_NB[0]" not in cols:
+        return np.full(len(traj.time), np.nan)
+    q = np.column_stack([cols[f"{body}.q_NB[{i}]"] for i in range(4)])
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    x_axis = np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+    lat = np.radians(cols[f"{body}.latitude"])
+    lon = np.radians(cols[f"{body}.longitude"])
+    omega = float(traj.meta.get("planet", {}).get("omega", 0.0))
+    theta = lon + omega * traj.time  # P -> N rotation of the local up
+    up = np.column_stack([np.cos(lat) * np.cos(theta), np.cos(lat) * np.sin(theta), np.sin(lat)])
+    cosang = np.clip(np.sum(x_axis * up, axis=1), -1.0, 1.0)
+    return np.degrees(np.arccos(cosang))
+
+
+def summarize(traj) -> dict:
+    """Summary metrics of one run (JSON-able; SI, angles in degrees as named)."""
+    cols = traj.columns
+    t = traj.time
+    out: dict = {"status": traj.status.name, "reason": traj.reason, "t_final": float(t[-1]) if len(t) else None}
+    lines = {}
+    for ln in traj.meta.get("lines", []):
+        name = ln["name"]
+        T = cols[f"{name}.tension"]
+        if len(T):
+            i = int(np.argmax(T))
+            lines[name] = {"peak_tension": float(T[i]), "peak_tension_time": float(t[i]),
+                           "final_tension": float(T[-1])}
+    out["lines"] = lines
+    bodies = {}
+    for b in traj.meta.get("bodies", []):
+        name = b["name"]
+        if not len(t):
+            continue
+        rec = {
+            "final_altitude": float(cols[f"{name}.altitude"][-1]),
+            "final_speed": float(cols[f"{name}.speed"][-1]),
+            "final_latitude_deg": float(cols[f"{name}.latitude"][-1]),
+            "final_longitude_deg": float(cols[f"{name}.longitude"][-1]),
+        }
+        if b.get("dof") == 6:
+            rec["max_swing_deg"] = float(np.nanmax(swing_angle_deg(traj, name)))
+        bodies[name] = rec
+    out["bodies"] = bodies
+    out["events"] = [{"time": e.time, "event": e.event, "phase": e.phase, "target": e.target} for e in traj.events]
+    first = {}
+    for e in traj.events:
+        first.setdefault(e.event, e.time)
+    out["first_event_times"] = first
+    st = dict(traj.stats)
+    if st.get("steps"):
+        st["ep_iterations_mean"] = st["ep_iterations"] / st["steps"]
+    out["solver"] = st
+    return out
+
+
+def write_summary(path, summary: dict) -> None:
+    atomic_write_text(path, json.dumps(summary, indent=2, default=float) + "\n")
+
+
+def write_run(outdir, traj, *, deck_text: str | None = None, deck_name: str = "deck.deck",
+              deck_sha256: str | None = None, seed=None, plots: bool = True) -> dict:
+    """Write every product of one run into ``outdir``; returns the summary dict."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_trajectory(outdir / "trajectory.parquet", traj, deck_sha256, seed)
+    write_events(outdir / "events.parquet", traj, deck_sha256, seed)
+    summary = summarize(traj)
+    summary.update(version=__version__, deck_sha256=deck_sha256, seed=seed, partial=not traj.status.ok)
+    write_summary(outdir / "summary.json", summary)
+    if deck_text is not None:
+        atomic_write_text(outdir / deck_name, deck_text)
+    if plots and len(traj.time):
+        from posttraj.io.plots import plot_run
+
+        summary["plots"] = plot_run(traj, outdir)
+    return summary
