@@ -1,0 +1,214 @@
+"""Files of a Monte Carlo campaign (the parent process is their only writer).
+
+Layout of ``OUTDIR`` (see docs/FORMATS.md and ``posttraj.montecarlo.campaign``)::
+
+    manifest.json                       campaign identity and state
+    base.deck                           the undispersed run, written by runspec_to_deck
+    deck.deck                           the user's deck text, as read
+    nominal/trajectory.parquet          the undispersed run (report overlay)
+    samples/part-<first_id>.parquet     rows of one finished task (while running)
+    samples.parquet                     all rows, sorted by run_id (at the end)
+    timings.parquet                     run_id, wall_time_s, worker (not deterministic)
+    runs/run_id=<i>/trajectory.parquet  one run's time history
+    percentiles.csv, plots/*.png        the report
+
+Every file is written to a temporary name in its folder and ``os.replace``d, so a
+killed campaign leaves whole files (and at most a stray ``.*.tmp``, removed on resume).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from posttraj.io.parquet import META_KEY
+from posttraj.io.results import atomic_write_text
+
+TIMING_COLUMNS = ("wall_time_s", "worker")
+
+
+def write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _table(columns: dict, units: dict | None, meta: dict | None):
+    """Arrow table with units in the field metadata (as ``io.parquet.write_table``)."""
+    import pyarrow as pa
+
+    units = units or {}
+    fields, arrays = [], []
+    for name, values in columns.items():
+        arr = values if isinstance(values, (pa.Array, pa.ChunkedArray)) else pa.array(values)
+        md = {k.encode(): str(v).encode() for k, v in units.get(name, {}).items()}
+        fields.append(pa.field(name, arr.type, metadata=md or None))
+        arrays.append(arr)
+    schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta or {}, sort_keys=True).encode()})
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _encode(table) -> bytes:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd", use_dictionary=False,
+                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None)
+    return sink.getvalue().to_pybytes()
+
+
+def encode_table(columns: dict, units: dict | None = None, meta: dict | None = None) -> bytes:
+    """Parquet file bytes (zstd, byte-stream-split floats) of ``columns``; used in workers,
+    so that compression runs in parallel and the parent only writes bytes."""
+    return _encode(_table(columns, units, meta))
+
+
+def trajectory_path(outdir, run_id: int) -> Path:
+    return Path(outdir) / "runs" / f"run_id={int(run_id)}" / "trajectory.parquet"
+
+
+def write_trajectory_bytes(outdir, run_id: int, data: bytes) -> Path:
+    path = trajectory_path(outdir, run_id)
+    write_bytes(path, data)
+    return path
+
+
+def rows_to_columns(rows: list[dict]) -> dict:
+    """Column lists (union of keys, None where a row lacks one), in first-seen order."""
+    names: dict[str, None] = {}
+    for r in rows:
+        for k in r:
+            names.setdefault(k, None)
+    return {k: [r.get(k) for r in rows] for k in names}
+
+
+def write_part(outdir, first_id: int, rows: list[dict]) -> Path:
+    """``samples/part-<first_id>.parquet``: the rows of one finished task."""
+    path = Path(outdir) / "samples" / f"part-{int(first_id)}.parquet"
+    write_bytes(path, encode_table(rows_to_columns(rows)))
+    return path
+
+
+def _read_tables(outdir):
+    import pyarrow.parquet as pq
+
+    outdir = Path(outdir)
+    files = sorted((outdir / "samples").glob("part-*.parquet"))
+    tables = [pq.read_table(f) for f in files]
+    if (outdir / "samples.parquet").exists():
+        main = pq.read_table(outdir / "samples.parquet")
+        if (outdir / "timings.parquet").exists():
+            timing = pq.read_table(outdir / "timings.parquet")
+            if timing.num_rows == main.num_rows:
+                for name in timing.column_names:
+                    if name not in main.column_names:
+                        main = main.append_column(name, timing[name])
+        tables.insert(0, main)
+    return tables, files
+
+
+def done_ids(outdir) -> set[int]:
+    """Run ids that already have a row (in ``samples.parquet`` or a part file)."""
+    import pyarrow.parquet as pq
+
+    outdir = Path(outdir)
+    ids: set[int] = set()
+    files = sorted((outdir / "samples").glob("part-*.parquet"))
+    if (outdir / "samples.parquet").exists():
+        files.append(outdir / "samples.parquet")
+    for f in files:
+        ids.update(int(x) for x in pq.read_table(f, columns=["run_id"])["run_id"].to_pylist())
+    return ids
+
+
+def remove_stray_temps(outdir) -> int:
+    """Delete ``.*.tmp`` files a killed campaign left behind; returns how many."""
+    outdir = Path(outdir)
+    count = 0
+    for pattern in (".*.tmp", "samples/.*.tmp", "runs/run_id=*/.*.tmp", "nominal/.*.tmp", "plots/.*.tmp*"):
+        for p in outdir.glob(pattern):
+            p.unlink(missing_ok=True)
+            count += 1
+    return count
+
+
+def consolidate(outdir, leading: list[str], units: dict, meta: dict) -> int:
+    """Merge every row into ``samples.parquet`` (sorted by run_id, one row per id) and
+    ``timings.parquet``; then delete the part files.  Returns the number of rows.
+
+    Column order: ``leading`` first, then the others sorted by name, so the file's bytes
+    depend only on the rows, not on the order in which tasks finished.
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    outdir = Path(outdir)
+    tables, files = _read_tables(outdir)
+    if not tables:
+        return 0
+    table = pa.concat_tables(tables, promote_options="permissive")
+    ids = table["run_id"].to_numpy()
+    order = np.argsort(ids, kind="stable")
+    _, first = np.unique(ids[order], return_index=True)
+    table = table.take(pa.array(order[first]))
+    names = table.column_names
+    lead = [c for c in leading if c in names]
+    timing = [c for c in TIMING_COLUMNS if c in names]
+    rest = sorted(c for c in names if c not in lead and c not in timing)
+    samples = {c: table[c].combine_chunks() for c in lead + rest}
+    for c, arr in samples.items():  # a column that is null in every row stays float
+        if pa.types.is_null(arr.type):
+            samples[c] = pc.cast(arr, pa.float64())
+    write_bytes(outdir / "samples.parquet", _encode(_table(samples, units, meta)))
+    tcols = {"run_id": table["run_id"].combine_chunks()}
+    for c in timing:
+        tcols[c] = table[c].combine_chunks()
+    write_bytes(outdir / "timings.parquet",
+                _encode(_table(tcols, {"wall_time_s": {"unit": "s"}}, {"note": "per-run wall time; not deterministic"})))
+    for f in files:
+        f.unlink(missing_ok=True)
+    try:
+        (outdir / "samples").rmdir()
+    except OSError:
+        pass
+    return table.num_rows
+
+
+def write_manifest(outdir, manifest: dict) -> None:
+    atomic_write_text(Path(outdir) / "manifest.json", json.dumps(manifest, indent=2, sort_keys=False) + "\n")
+
+
+def read_manifest(outdir) -> dict | None:
+    path = Path(outdir) / "manifest.json"
+    if not path.exists():
+        return None
+    return json.loads(path.read_text())
+
+
+def write_text(path, text: str) -> None:
+    atomic_write_text(path, text)
+
+
+def save_figure(fig, path) -> Path:
+    """Save a matplotlib figure as PNG atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, path)
+    return path
