@@ -210,3 +210,125 @@ def _print_run_table(s: dict) -> None:
     firsts = ", ".join(f"{k} {v:.4f} s" for k, v in s["first_event_times"].items() if k != "run_end")
     if firsts:
         click.echo(f"     first events: {firsts}")
+
+
+# ----------------------------------------------------------------------------- mc, replay
+# `mc` and `replay` (issue 4, Monte Carlo). posttraj.montecarlo is imported inside them.
+@main.command()
+@click.argument("deck", type=click.Path())
+@click.option("-n", "n", type=int, default=None, help="Number of runs (default: the deck's $montecarlo n).")
+@click.option("--seed", type=int, default=None, help="Root seed (default: the deck's $montecarlo seed).")
+@click.option("--workers", type=int, default=None, help="Local worker processes (default: the cores).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Send the runs to a dask.distributed scheduler, e.g. tcp://host:8786.")
+@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+              help="Output folder (default: outputs/<deck name>-mc).")
+@click.option("--resume/--no-resume", default=True, show_default=True,
+              help="Finish a campaign already in OUTDIR (runs with a row are skipped); "
+                   "--no-resume refuses a folder that holds one.")
+@click.option("--no-trajectories", is_flag=True, help="Write samples.parquet only, no runs/*/trajectory.parquet.")
+@click.option("--set", "overrides", multiple=True, metavar="PATH=VALUE",
+              help="Override a deck value (SI) before dispersing, e.g. --set run.t_max=5; repeatable.")
+@click.option("--batch-size", type=int, default=None, help="Runs per task (default: about 10 tasks per worker).")
+@click.option("--no-report", is_flag=True, help="Skip the percentile table and the plots.")
+def mc(deck, n, seed, workers, scheduler, outdir, resume, no_trajectories, overrides, batch_size, no_report) -> None:
+    """Run a Monte Carlo campaign of DECK's dispersions (reproducible, resumable)."""
+    import sys
+
+    from posttraj.deck.errors import DeckError
+    from posttraj.montecarlo.campaign import CampaignError, run_campaign
+    from posttraj.montecarlo.progress import Progress, print_percentiles
+
+    if workers is not None and scheduler:
+        raise click.UsageError("give --workers or --scheduler, not both")
+    executor = client = None
+    try:
+        if scheduler:
+            from dask.distributed import Client
+
+            client = Client(scheduler)
+            executor = client.get_executor(pure=False)
+            workers = max(1, sum(client.nthreads().values()))
+        with Progress("mc") as bar:
+            result = run_campaign(deck, n, seed, outdir, executor=executor, workers=workers,
+                                  batch_size=batch_size, write_trajectories=not no_trajectories,
+                                  resume=resume, progress=bar, overrides=overrides)
+    except DeckError as exc:
+        click.echo(exc.format(), err=True)
+        sys.exit(1)
+    except CampaignError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    finally:
+        if client is not None:
+            client.close()
+    counts = ", ".join(f"{v} {k}" for k, v in sorted(result.counts.items()))
+    click.echo(f"{result.outdir}: {result.n} runs ({counts}); ran {result.ran}, skipped {result.skipped}"
+               + (f", retried {len(result.retried)} after a worker died" if result.retried else "")
+               + f"; {result.wall_s:.1f} s (warm-up {result.warmup_s:.1f} s)")
+    if not no_report:
+        from posttraj.montecarlo.report import write_report
+
+        rep = write_report(result.outdir)
+        print_percentiles(rep["percentiles"], title=f"{result.n} runs: percentiles over all rows")
+        for p in rep["plots"]:
+            click.echo(f"wrote {p}")
+
+
+@main.command()
+@click.argument("outdir", type=click.Path(exists=True, file_okay=False))
+@click.argument("run_id", type=int)
+@click.option("--write-deck", "deck_file", type=click.Path(dir_okay=False), default=None,
+              help="Write the run as a deck, its dispersed values filled in.")
+@click.option("-o", "--outdir", "out", type=click.Path(file_okay=False), default=None,
+              help="Write the rerun's products (trajectory, events, summary, plots) here.")
+def replay(outdir, run_id, deck_file, out) -> None:
+    """Rerun RUN_ID of the campaign in OUTDIR alone and check it equals the campaign's run."""
+    import sys
+    from pathlib import Path
+
+    from posttraj.deck.errors import DeckError
+    from posttraj.montecarlo import campaign as mcc
+
+    try:
+        row, traj, run = mcc.replay(outdir, run_id)
+    except DeckError as exc:
+        click.echo(exc.format(), err=True)
+        sys.exit(1)
+    except (mcc.CampaignError, FileNotFoundError) as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    click.echo(f"run {run_id}: {row['status']}" + (f" ({row['reason']})" if row.get("reason") else ""))
+    problems = []
+    stored = mcc.campaign_row(outdir, run_id) if (Path(outdir) / "samples.parquet").exists() else None
+    if stored is None:
+        click.echo("the campaign has no row for this run yet: nothing to compare")
+    else:
+        problems += mcc.row_differences(row, stored)
+        tpath = Path(outdir) / "runs" / f"run_id={run_id}" / "trajectory.parquet"
+        if traj is not None and tpath.exists():
+            problems += [f"trajectory column {c}" for c in mcc.trajectory_differences(traj, tpath)]
+        if problems:
+            click.echo("DIFFERS from the campaign:", err=True)
+            for p in problems[:20]:
+                click.echo(f"  {p}", err=True)
+        else:
+            click.echo("identical to the campaign's row" + (" and trajectory" if tpath.exists() else "")
+                       + " (bit for bit)")
+    if deck_file and run is not None:
+        from posttraj.deck.writer import runspec_to_deck
+        from posttraj.io.results import atomic_write_text
+
+        plan = mcc.load_plan(outdir)
+        header = (f"run {run_id} of the Monte Carlo campaign {outdir} (seed {plan.seed}, n {plan.n});\n"
+                  "dispersed values filled in:\n"
+                  + "\n".join(f"  {k[6:]} = {v!r}" for k, v in row.items() if k.startswith("input.")))
+        atomic_write_text(deck_file, runspec_to_deck(run, header=header))
+        click.echo(f"wrote {deck_file}")
+    if out and traj is not None:
+        from posttraj.io.results import write_run
+
+        write_run(out, traj, deck_sha256=mcc.load_plan(outdir).deck_sha256, seed=mcc.load_plan(outdir).seed)
+        click.echo(f"wrote {out}")
+    if problems:
+        sys.exit(1)

@@ -140,7 +140,7 @@ def remove_stray_temps(outdir) -> int:
     """Delete ``.*.tmp`` files a killed campaign left behind; returns how many."""
     outdir = Path(outdir)
     count = 0
-    for pattern in (".*.tmp", "samples/.*.tmp", "runs/run_id=*/.*.tmp", "nominal/.*.tmp", "plots/.*.tmp*"):
+    for pattern in (".*.tmp", "samples/.*.tmp", "runs/run_id=*/.*.tmp", "nominal/.*.tmp", "plots/.*.tmp.png"):
         for p in outdir.glob(pattern):
             p.unlink(missing_ok=True)
             count += 1

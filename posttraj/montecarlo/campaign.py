@@ -412,8 +412,6 @@ def run_campaign(
 
     counts: Counter = Counter()
     if done:
-        import pyarrow.parquet as pq  # noqa: F401
-
         counts.update(_status_counts(outdir))
     if progress:
         progress(len(done), n, dict(counts))
@@ -579,3 +577,54 @@ def replay(outdir, run_id: int) -> tuple[dict, object, RunSpec]:
         raise CampaignError(f"run id {run_id} is outside the campaign's 0..{plan.n - 1}")
     res = run_one(plan, run_id, keep=True)
     return res["row"], res["traj"], res["run"]
+
+
+def campaign_row(outdir, run_id: int) -> dict | None:
+    """The row of ``run_id`` in ``samples.parquet`` (None if absent)."""
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(Path(outdir) / "samples.parquet")
+    t = t.filter(pc.equal(t["run_id"], int(run_id)))
+    return t.to_pylist()[0] if t.num_rows else None
+
+
+def row_differences(row: dict, stored: dict) -> list[str]:
+    """Columns where a replayed row differs from the stored one (None = absent; exact bits)."""
+    import struct
+
+    diffs = []
+    for k in sorted(set(row) | set(stored)):
+        a, b = row.get(k), stored.get(k)
+        if isinstance(a, int) and isinstance(b, float) or isinstance(a, float) and isinstance(b, int):
+            a, b = float(a), float(b)
+        if isinstance(a, float) and isinstance(b, float):
+            if struct.pack("<d", a) != struct.pack("<d", b) and not (a != a and b != b):
+                diffs.append(f"{k}: {a!r} now, {b!r} in the campaign")
+        elif a != b:
+            diffs.append(f"{k}: {a!r} now, {b!r} in the campaign")
+    return diffs
+
+
+def trajectory_differences(traj, path) -> list[str]:
+    """Columns of ``traj`` that differ (bitwise) from the trajectory file at ``path``."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path)
+    diffs = []
+    if set(t.column_names) != set(traj.columns):
+        diffs.append(f"columns differ: {sorted(set(t.column_names) ^ set(traj.columns))}")
+    for name in traj.columns:
+        if name not in t.column_names:
+            continue
+        a = np.asarray(traj.columns[name])
+        b = t[name].to_numpy(zero_copy_only=False)
+        if a.dtype.kind in "fc":
+            same = a.shape == b.shape and np.array_equal(a.view(np.uint64), np.asarray(b, dtype=a.dtype).view(np.uint64))
+        else:
+            same = a.shape == b.shape and np.array_equal(a.astype(str) if a.dtype.kind == "U" else a,
+                                                         b.astype(str) if a.dtype.kind == "U" else b)
+        if not same:
+            diffs.append(name)
+    return diffs
