@@ -362,7 +362,7 @@ def run_campaign(
     workers = int(workers or os.cpu_count() or 1)
     disp = tuple(spec.dispersions)
     sampling = "lhs" if any(d.lhs for d in disp) else "random"
-    base_text = runspec_to_deck(spec.run, disp, MonteCarloSpec(n=n, seed=seed, sampling=mc.sampling),
+    base_text = runspec_to_deck(spec.run, disp, None,  # n and seed live in manifest.json
                                 header=f"base run of a posttraj Monte Carlo campaign (deck {spec.source}, "
                                        f"sha256 {spec.sha256})")
     import hashlib

@@ -1,0 +1,102 @@
+"""Sampling: purity, per-run streams, LHS strata, distribution shapes, apply/read-back."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from posttraj.deck.spec import DispersionSpec
+from posttraj.montecarlo.dispersions import (
+    applied_values, apply, run_rng, sample_inputs, value_from_uniform,
+)
+
+
+def _d(**kw):
+    base = dict(target="parachute.cd", distribution="normal", nominal=0.46)
+    base.update(kw)
+    return DispersionSpec(**base)
+
+
+def test_same_seed_same_draws_and_run_independent_of_others(short_deck):
+    disp = short_deck.dispersions
+    all_runs = sample_inputs(disp, 50, 2026)
+    assert all_runs == sample_inputs(disp, 50, 2026)
+    some = sample_inputs(disp, 50, 2026, ids=[37, 3, 12])
+    assert some == [all_runs[37], all_runs[3], all_runs[12]]
+    # run i's draws do not depend on N (random sampling): a campaign can be extended
+    assert sample_inputs(disp, 80, 2026, ids=[37])[0] == all_runs[37]
+    assert sample_inputs(disp, 50, 2027)[0] != all_runs[0]
+
+
+def test_stream_is_seedsequence_spawn_key():
+    a = run_rng(7, 3).random(4)
+    b = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(3,))).random(4)
+    assert np.array_equal(a, b)
+
+
+def test_lhs_one_point_per_stratum_and_depends_on_n():
+    disp = [_d(mean=0.46, sigma=0.02, lhs=True), _d(target="parachute.sref", distribution="uniform", nominal=178.47,
+                              low=170.0, high=190.0, lhs=True)]
+    n = 40
+    rows = sample_inputs(disp, n, 11)
+    u = np.array([[(r["parachute.sref"] - 170.0) / 20.0] for r in rows])[:, 0]
+    assert sorted(np.floor(u * n).astype(int)) == list(range(n))
+    from scipy.special import ndtr
+
+    z = np.array([(r["parachute.cd"] - 0.46) / 0.02 for r in rows])
+    assert sorted(np.floor(ndtr(z) * n).astype(int)) == list(range(n))
+    assert sample_inputs(disp, n, 11, ids=[5]) == [rows[5]]
+    assert sample_inputs(disp, n + 1, 11, ids=[5]) != [rows[5]]  # documented: rows depend on N
+    with pytest.raises(ValueError):
+        sample_inputs(disp, n, 11, ids=[n])
+
+
+def test_distribution_shapes():
+    n = 4000
+    cases = {
+        "normal": _d(mean=2.0, sigma=0.5),
+        "uniform": _d(distribution="uniform", low=-1.0, high=3.0),
+        "lognormal": _d(distribution="lognormal", median=2.0, sigma_log=0.3),
+        "truncated_normal": _d(distribution="truncated_normal", mean=0.0, sigma=1.0, low=-0.5, high=2.0),
+        "choice": _d(distribution="choice", choices=(1.0, 2.0, 5.0), weights=(1.0, 2.0, 7.0)),
+    }
+    v = {k: np.array([r["parachute.cd"] for r in sample_inputs([d], n, 99)]) for k, d in cases.items()}
+    se = 4 / math.sqrt(n)  # about 4 standard errors of a unit-variance mean
+    assert abs(v["normal"].mean() - 2.0) < 0.5 * se and abs(v["normal"].std() - 0.5) < 0.5 * se
+    assert v["uniform"].min() >= -1.0 and v["uniform"].max() <= 3.0
+    assert abs(v["uniform"].mean() - 1.0) < 1.2 * se
+    assert abs(np.median(np.log(v["lognormal"])) - math.log(2.0)) < 0.3 * se * 1.3
+    assert abs(np.log(v["lognormal"]).std() - 0.3) < 0.3 * se
+    t = v["truncated_normal"]
+    assert t.min() >= -0.5 and t.max() <= 2.0
+    from scipy.stats import truncnorm
+
+    assert abs(t.mean() - truncnorm.mean(-0.5, 2.0)) < se
+    freq = {c: np.mean(v["choice"] == c) for c in (1.0, 2.0, 5.0)}
+    assert set(np.unique(v["choice"])) == {1.0, 2.0, 5.0}
+    assert abs(freq[5.0] - 0.7) < 0.03 and abs(freq[1.0] - 0.1) < 0.02
+
+
+def test_inverse_cdf_edges_are_finite():
+    for d in (_d(mean=1.0, sigma=1.0), _d(distribution="lognormal", median=1.0, sigma_log=1.0),
+              _d(distribution="truncated_normal", mean=0.0, sigma=1.0, low=3.0 - 1e-9, high=3.0)):
+        for u in (2.0**-54, 0.5, 1 - 2.0**-53):
+            assert math.isfinite(value_from_uniform(replace(d, mean=d.mean if d.distribution != "truncated_normal" else 3.0 - 5e-10), u))
+    assert value_from_uniform(_d(distribution="choice", choices=("a", "b")), 0.99) == "b"
+
+
+def test_apply_reads_back_from_the_built_run(short_deck):
+    disp = short_deck.dispersions
+    draws = sample_inputs(disp, 10, 1)[4]
+    run = apply(short_deck.run, draws)
+    got = applied_values(run, [d.target for d in disp])
+    assert got["parachute.cd"] == draws["parachute.cd"]
+    assert [b.cd for b in run.system.bodies if b.name == "parachute"] == [draws["parachute.cd"]]
+    # polar velocity: speed and heading together, read back from velocity_enu
+    (v,) = [b.velocity_enu for b in run.initial.bodies if b.name == "lander"]
+    assert math.isclose(math.hypot(v[0], v[1]), draws["initial.lander.horizontal_speed"], rel_tol=1e-14)
+    assert math.isclose(math.atan2(v[0], v[1]) % (2 * math.pi), draws["initial.lander.heading"], abs_tol=1e-12)
+    assert [b.cd for b in short_deck.run.system.bodies if b.name == "parachute"] == [0.46]  # base untouched
