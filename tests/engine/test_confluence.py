@@ -1,0 +1,302 @@
+"""Equilibrium-point solver (``core.confluence``): unit and Hypothesis property tests.
+
+References
+----------
+* Raiszadeh, AAS 03-163 (2003), "Algorithm": the equilibrium point p solves
+  sum_i f_i(p) = 0 with f_i = K_i (L_i - L0_i) u_i for taut lines, by Newton's method.
+* Newton's method converges quadratically near a regular root (Dennis & Schnabel,
+  *Numerical Methods for Unconstrained Optimization and Nonlinear Equations*, Thm 5.2.1):
+  |F_{k+1}| <= C |F_k|^2.
+* The all-slack rule documented in ``posttraj/core/confluence.py``: p minimises
+  sum eta K_i (L_i - L0_i)^2 over the slack set; checked against scipy.optimize.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import brentq, minimize, root
+
+from posttraj.cases import paper_run
+from posttraj.core.confluence import (
+    EP_ALL_SLACK,
+    EP_CONVERGED,
+    EP_MAX_ITER,
+    EP_STATUS_NAMES,
+    ep_forces,
+    solve_equilibrium_points,
+)
+from posttraj.core.planet import gravity_xyz
+from posttraj.core.rhs import rhs
+from posttraj.executive.run import _initial_memory
+from posttraj.model.spec import Body, Confluence, ConstantAtmosphere, Line, System
+from posttraj.model.system import PhaseModel, build_params, initial_state_vector
+
+from .helpers import VACUUM_SMALL
+
+F_TOL = 1e-6  # N, SolverOptions default
+
+
+def ep_problem(attach, l0, k, c=0.0):
+    """One equilibrium point 'conf' joined to fixed points ``attach`` (n, 3) by n lines."""
+    attach = np.asarray(attach, dtype=float)
+    bodies = tuple(Body(f"b{i}", 1.0, dof=3, attach=(("p", (0.0, 0.0, 0.0)),)) for i in range(len(attach)))
+    lines = tuple(Line(f"l{i}", "conf", f"b{i}.p", float(l0[i]), float(k[i]), c) for i in range(len(attach)))
+    system = System(VACUUM_SMALL, ConstantAtmosphere(0.0), bodies, lines, (Confluence("conf"),))
+    P = build_params(PhaseModel(system))
+    pts = np.zeros((len(P.pt_kind), 3))
+    for i in range(len(P.pt_kind)):
+        if P.pt_kind[i] == 0:
+            pts[i] = attach[P.pt_index[i]]
+    return P, pts
+
+
+def solve(P, pts, guess, **replace):
+    P = P._replace(**replace) if replace else P
+    return solve_equilibrium_points(pts, np.atleast_2d(np.asarray(guess, dtype=float)), P, np.zeros(len(P.line_a)), 0.0)
+
+
+def real_force(x, attach, l0, k):
+    """Independent sum of K (L - L0)^+ u over the lines, u from the point to the attach point."""
+    d = np.asarray(attach) - x
+    L = np.linalg.norm(d, axis=1)
+    T = np.maximum(0.0, np.asarray(k) * (L - np.asarray(l0)))
+    return (T[:, None] * d / L[:, None]).sum(axis=0)
+
+
+unit = st.tuples(*[st.floats(-1, 1)] * 3).map(np.array).filter(lambda v: np.linalg.norm(v) > 0.2)
+
+
+@st.composite
+def taut_geometry(draw):
+    """Lines all taut at a known equilibrium p* = 0: directions, tensions balanced exactly."""
+    n = draw(st.integers(3, 6))
+    dirs = [draw(unit) for _ in range(n - 1)]
+    dirs = [d / np.linalg.norm(d) for d in dirs]
+    tens = [draw(st.floats(10.0, 5000.0)) for _ in range(n - 1)]
+    last = -sum(t * d for t, d in zip(tens, dirs))
+    assume(np.linalg.norm(last) > 10.0)
+    dirs.append(last / np.linalg.norm(last))
+    tens.append(float(np.linalg.norm(last)))
+    dist = np.array([draw(st.floats(0.3, 10.0)) for _ in range(n)])
+    k = np.array([draw(st.floats(1e3, 1e5)) for _ in range(n)])
+    l0 = dist - np.array(tens) / k
+    assume(np.all(l0 > 0.05 * dist))
+    attach = np.array(dirs) * dist[:, None]
+    guess = np.array([draw(st.floats(-0.2, 0.2)) for _ in range(3)]) * min(dist)
+    return attach, l0, k, guess
+
+
+@settings(max_examples=150, deadline=None)
+@given(geo=taut_geometry())
+def test_residual_below_tolerance_on_random_taut_geometries(geo):
+    attach, l0, k, guess = geo
+    P, pts = ep_problem(attach, l0, k)
+    x, it, res, status = solve(P, pts, guess)
+    assert status == EP_CONVERGED, EP_STATUS_NAMES[status]
+    assert res <= F_TOL
+    assert np.linalg.norm(real_force(x[0], attach, l0, k)) <= F_TOL * (1 + 1e-6)
+    # the root is unique (all taut, convex energy): it is the constructed p* = 0
+    stiffness = float(np.sum(k))
+    assert np.linalg.norm(x[0]) <= 10 * F_TOL / min(k) + 1e-12 * stiffness / min(k)
+    assert it <= 25
+
+
+def test_symmetric_geometry_puts_the_point_on_the_axis():
+    """Paper geometry: single riser to a point on the axis, three risers at 120 deg.
+    The point is on the axis, at the height where K1 x1 = 3 K2 x2 cos(beta) (solved by brentq)."""
+    top = np.array([0.0, 0.0, 1.511415 + 1.832 + 0.05])  # single riser 5 cm longer than taut length
+    ring = [np.array([0.5 * math.cos(th), 0.5 * math.sin(th), 1.0]) for th in np.radians([0.0, 120.0, 240.0])]
+    attach = np.array([top, *ring])
+    l0, k = np.array([1.832, 0.71524, 0.71524, 0.71524]), np.array([6e4, 4.7e4, 4.7e4, 4.7e4])
+    P, pts = ep_problem(attach, l0, k)
+    x, it, res, status = solve(P, pts, [0.03, -0.02, 1.4])
+    assert status == EP_CONVERGED and res <= F_TOL
+    assert abs(x[0, 0]) < 1e-12 and abs(x[0, 1]) < 1e-12
+
+    def axial(z):
+        x1 = top[2] - z - l0[0]
+        L2 = math.hypot(0.5, z - 1.0)
+        return 6e4 * x1 - 3 * 4.7e4 * max(L2 - l0[1], 0.0) * (z - 1.0) / L2
+
+    z_ref = brentq(axial, 1.52, top[2] - l0[0], xtol=1e-15)
+    assert x[0, 2] == pytest.approx(z_ref, abs=1e-10)
+
+
+def test_quadratic_convergence_near_the_root():
+    """Residual after k Newton iterations (ep_max_iter = k): r_{k+1} <= C r_k^2."""
+    rng = np.random.default_rng(7)
+    attach = rng.normal(size=(5, 3)) * 2.0
+    l0 = 0.6 * np.linalg.norm(attach, axis=1)
+    k = np.full(5, 5e4)
+    P, pts = ep_problem(attach, l0, k)
+    x_star, _, _, status = solve(P, pts, [0.0, 0.0, 0.0])
+    assert status == EP_CONVERGED
+    assert np.all(np.linalg.norm(attach - x_star[0], axis=1) > l0)  # all taut: a regular root
+    guess = x_star[0] + np.array([0.02, -0.015, 0.01])
+    res = [solve(P, pts, guess, ep_max_iter=m, ep_f_tol=1e-300, ep_x_tol=0.0)[2] for m in range(8)]
+    seq = [r for r in res if r > 1e-8]  # above the float noise floor (K * 1e-16 m * n)
+    assert len(seq) >= 3, res
+    ratios = [seq[i + 1] / seq[i] ** 2 for i in range(len(seq) - 1)]
+    c_bound = 10.0 / (k.min() * np.linalg.norm(attach - x_star[0], axis=1).min())  # C ~ |F''| / |J|^2
+    assert max(ratios[1:]) <= c_bound, (res, ratios, c_bound)
+    orders = [math.log(seq[i + 1] / seq[i]) / math.log(seq[i] / seq[i - 1]) for i in range(1, len(seq) - 1)]
+    assert orders[-1] > 1.8, (res, orders)
+
+
+# a perturbed regular tetrahedron (radius ~1 m): with L0 = 1.2 |a| the rule's minimiser is
+# interior (every line ~0.2 m slack), where sum K (L - L0)^2 is strictly convex
+SLACK_ATTACH = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]]) / math.sqrt(3) + np.array(
+    [[0.05, -0.02, 0.0], [0.0, 0.04, -0.03], [-0.02, 0.0, 0.05], [0.03, 0.01, -0.04]])
+
+
+def _rule_minimiser(attach, l0, k, x0):
+    """Independent reference for the all-slack rule (interior case: no constraint active)."""
+    def energy(p):
+        L = np.linalg.norm(attach - p, axis=1)
+        return float(np.sum(k * (L - l0) ** 2))
+
+    def gradient(p):  # d/dp sum K (L - L0)^2 = -2 sum K (L - L0) u, u from p to the attach point
+        d = attach - p
+        L = np.linalg.norm(d, axis=1)
+        return -2.0 * np.sum((k * (L - l0) / L)[:, None] * d, axis=0)
+
+    x = minimize(energy, x0, jac=gradient, method="BFGS", options={"gtol": 1e-10}).x
+    sol = root(gradient, x, tol=1e-13)  # polish the stationary point
+    assert sol.success
+    return sol.x
+
+
+def test_all_slack_is_all_slack_status_and_the_documented_rule():
+    """Every line slack at the solution: ALL_SLACK, no exception, the same point from
+    three warm starts, equal to the minimiser of sum K (L - L0)^2 (scipy BFGS)."""
+    l0 = 1.2 * np.linalg.norm(SLACK_ATTACH, axis=1)
+    k = np.array([6e4, 4.7e4, 4.7e4, 2e4])
+    P, pts = ep_problem(SLACK_ATTACH, l0, k)
+    ref = _rule_minimiser(SLACK_ATTACH, l0, k, np.zeros(3))
+    assert np.all(np.linalg.norm(SLACK_ATTACH - ref, axis=1) < l0 - 0.05)  # interior: the rule is unambiguous
+    points = []
+    for guess in ([0.0, 0.0, 0.0], [0.1, -0.08, 0.05], [-0.1, 0.1, -0.12]):
+        x, it, res, status = solve(P, pts, guess)
+        assert status == EP_ALL_SLACK, EP_STATUS_NAMES[status]
+        assert res == 0.0  # no real tension
+        points.append(x[0])
+    for p in points:
+        assert np.linalg.norm(p - ref) < 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "All-slack rule not honoured when its minimiser lies on the slack set's boundary (one line "
+    "at L0): once any line is stretched by ~1e-11 m, n_taut > 0 switches the stopping test from "
+    "f_tol*eta to f_tol (1e-6 N), which is larger than the regularisation forces eta K (L0-L) "
+    "(~1e-6..1e-5 N) that define the point, so the result depends on the warm start (points "
+    "~1e-2 m apart); from another start Newton crawls along the taut line's sphere (curvature jump "
+    "K / (eta K) = 1e9 at the kink, the line search cuts every step) and ends in MAX_ITER after "
+    "50 iterations with |F| = 4.5e-3 N, which would stop a run with EP_FAILED."))
+def test_all_slack_boundary_minimiser_is_well_defined():
+    rng = np.random.default_rng(1)
+    attach = rng.normal(size=(4, 3))
+    l0 = 1.05 * np.linalg.norm(attach, axis=1)  # every line slack at the origin
+    k = np.array([6e4, 4.7e4, 4.7e4, 4.7e4])
+    P, pts = ep_problem(attach, l0, k)
+    results = [solve(P, pts, g) for g in ([0.0, 0.0, 0.0], [0.05, -0.05, 0.02], [-0.1, 0.1, 0.1])]
+    statuses = [EP_STATUS_NAMES[r[3]] for r in results]
+    assert all(r[3] in (EP_CONVERGED, EP_ALL_SLACK) for r in results), statuses
+    for r in results[1:]:
+        assert np.linalg.norm(r[0][0] - results[0][0][0]) < 1e-6, statuses
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "With some lines taut and one slack, the slack line's solve-only regularisation eta K (L0 - L) "
+    "(here 1e-9 * 6e4 N/m * 0.5 m = 3e-5 N) is balanced by real tension, so the reported residual "
+    "|sum of real line forces| (the net force the bodies see) is ~3e-5 N > f_tol = 1e-6 N while the "
+    "status is CONVERGED: the convergence test uses |F| including the regularisation, not F_real."))
+def test_converged_residual_is_below_tolerance_with_a_slack_line():
+    attach = np.array([[2.0, 0.0, 0.0], [-2.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    l0 = np.array([1.5, 1.5, 1.5])  # lines 0 and 1 taut by 0.5 m, line 2 slack by 0.5 m
+    k = np.array([6e4, 6e4, 6e4])
+    P, pts = ep_problem(attach, l0, k)
+    x, it, res, status = solve(P, pts, [0.0, 0.1, 0.0])
+    assert status == EP_CONVERGED
+    assert res <= F_TOL, res
+
+
+def test_failures_return_a_status_not_an_exception():
+    attach = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, -1.0], [-1.0, 0.5, -1.0], [0.0, -1.0, -1.0]])
+    l0, k = np.full(4, 1.0), np.full(4, 5e4)
+    P, pts = ep_problem(attach, l0, k)
+    bad = pts.copy()
+    bad[int(np.nonzero(P.pt_kind == 0)[0][0])] = np.nan  # a body attach point (EP rows are ignored)
+    x, it, res, status = solve(P, bad, [0.0, 0.0, 0.0])
+    assert status not in (EP_CONVERGED, EP_ALL_SLACK)
+    x, it, res, status = solve(P, pts, [np.inf, 0.0, 0.0])
+    assert status not in (EP_CONVERGED, EP_ALL_SLACK)
+    x, it, res, status = solve(P, pts, [30.0, -20.0, 50.0], ep_max_iter=1)  # far guess, one iteration
+    assert status == EP_MAX_ITER and it == 1 and np.all(np.isfinite(x)) and res > F_TOL
+    x, it, res, status = solve(P, pts, [0.0, 0.0, 0.0], ep_max_iter=0)
+    assert status == EP_MAX_ITER and it == 0
+    # every line released: nothing pulls on the point; a status and a finite point
+    system = System(VACUUM_SMALL, ConstantAtmosphere(0.0), tuple(Body(f"b{i}", 1.0, dof=3, attach=(("p", (0.0, 0.0, 0.0)),))
+                    for i in range(4)), tuple(Line(f"l{i}", "conf", f"b{i}.p", 1.0, 5e4) for i in range(4)), (Confluence("conf"),))
+    P_rel = build_params(PhaseModel(system, released=frozenset(f"l{i}" for i in range(4))))
+    x, it, res, status = solve(P_rel, pts, [0.1, 0.2, 0.3])
+    assert status == EP_ALL_SLACK and np.allclose(x, [[0.1, 0.2, 0.3]])
+    # collinear lines (a degenerate, rank-1 line geometry) still give a status
+    col = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, -2.0]])
+    P2, pts2 = ep_problem(col, np.array([1.0, 1.0]), np.array([5e4, 5e4]))
+    x, it, res, status = solve(P2, pts2, [0.0, 0.0, 0.3])
+    assert status in (EP_CONVERGED, EP_ALL_SLACK) and abs(x[0, 2]) < 1e-9 and res <= F_TOL
+
+
+def test_forces_on_bodies_obey_newtons_third_law():
+    """In the full RHS, the line forces the bodies receive through an equilibrium point sum
+    to -(net force on the point) = -residual, i.e. ~0: total momentum changes by gravity and
+    drag only.  Paper case 3 geometry with all lines stretched and rotating bodies."""
+    run = paper_run(3)
+    pm = PhaseModel(run.system)
+    P = build_params(pm)
+    y = initial_state_vector(run, pm)
+    lay = pm.layout
+    y[lay.slice("parachute.r_BN_N")] += np.array([0.03, -0.02, 0.0])  # stretch and tilt the single riser
+    y[lay.slice("lander.omega_BN_B")] = [0.1, -0.2, 0.3]
+    y[lay.slice("parachute.omega_BN_B")] = [0.0, 0.05, -0.1]
+    par_r = y[lay.slice("parachute.r_BN_N")]
+    y[lay.slice("parachute.r_BN_N")] = par_r + 0.05 * par_r / np.linalg.norm(par_r)
+    mem_t, mem_len, mem_p, _ = _initial_memory(P, 0.0, y, 0.01)
+    y_dot, tensions, *_, ep_res, status = rhs(0.0, y, P, mem_t, mem_len, mem_p)
+    assert status == EP_CONVERGED and np.all(tensions > 100.0), tensions
+    no_drag = dataclasses.replace(run.system, bodies=tuple(dataclasses.replace(b, cd=0.0) for b in run.system.bodies))
+    P_nodrag = build_params(PhaseModel(no_drag))
+    y_dot, tensions, *_, ep_res, status = rhs(0.0, y, P_nodrag, mem_t, mem_len, mem_p)
+    total = np.zeros(3)
+    for name, mass in (("parachute", 16.0), ("lander", 761.0)):
+        r = y[lay.slice(f"{name}.r_BN_N")]
+        g = np.array(gravity_xyz(r[0], r[1], r[2], P.mu, P.r_eq, P.j2, P.j3, P.j4))
+        total += mass * (y_dot[lay.slice(f"{name}.v_BN_N")] - g)
+    assert np.linalg.norm(total) <= F_TOL + 1e-12 * tensions.max(), (total, ep_res)
+    assert ep_res <= F_TOL
+
+
+def test_ep_forces_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(3)
+    attach = rng.normal(size=(4, 3)) * 2.0
+    l0 = 0.5 * np.linalg.norm(attach, axis=1)
+    k = np.array([6e4, 4.7e4, 3e4, 1e4])
+    P, pts = ep_problem(attach, l0, k)
+    x = np.array([[0.1, -0.2, 0.05]])
+    F, J, F_real, n_taut = ep_forces(x, pts, P, np.zeros(4), 0.0, True)
+    assert n_taut == 4
+    assert np.allclose(F_real, real_force(x[0], attach, l0, k), rtol=1e-12, atol=1e-9)
+    h = 1e-6
+    J_fd = np.empty((3, 3))
+    for j in range(3):
+        dx = np.zeros((1, 3))
+        dx[0, j] = h
+        J_fd[:, j] = (ep_forces(x + dx, pts, P, np.zeros(4), 0.0, False)[0]
+                      - ep_forces(x - dx, pts, P, np.zeros(4), 0.0, False)[0]) / (2 * h)
+    assert np.allclose(J, J_fd, rtol=1e-6, atol=1e-6 * np.abs(J).max())
