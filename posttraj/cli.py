@@ -270,7 +270,7 @@ def mc(deck, n, seed, workers, scheduler, outdir, resume, no_trajectories, overr
         from posttraj.montecarlo.report import write_report
 
         rep = write_report(result.outdir)
-        print_percentiles(rep["percentiles"], title=f"{result.n} runs: percentiles over all rows")
+        print_percentiles(rep["percentiles"], title=f"percentiles over {rep['n_rows']} {rep['over']} of {result.n}")
         for p in rep["plots"]:
             click.echo(f"wrote {p}")
 

@@ -112,7 +112,7 @@ def tension_envelope(outdir, lines: list[str], max_points: int = 3000):
 
 
 def write_report(outdir, lines: list[str] | None = None) -> dict:
-    """Write ``percentiles.csv``, ``plots/tension_envelope.png`` and
+    """Percentiles over the 'ok' runs (all runs if none or all are ok). Write ``percentiles.csv``, ``plots/tension_envelope.png`` and
     ``plots/peak_tension_hist.png``; returns ``{"percentiles": rows, "plots": [...]}``."""
     import matplotlib
 
@@ -122,7 +122,9 @@ def write_report(outdir, lines: list[str] | None = None) -> dict:
     from posttraj.io.campaign import read_manifest, save_figure, write_text
 
     outdir = Path(outdir)
-    rows = percentile_rows(outdir)
+    statuses = _samples(outdir)["status"].to_pylist()
+    ok_only = "ok" in statuses and len(set(statuses)) > 1
+    rows = percentile_rows(outdir, ok_only=ok_only)
     write_text(outdir / "percentiles.csv", percentiles_csv(rows))
     table = _samples(outdir)
     if lines is None:
@@ -170,4 +172,5 @@ def write_report(outdir, lines: list[str] | None = None) -> dict:
         fig.tight_layout()
         plots.append(str(save_figure(fig, outdir / "plots" / "peak_tension_hist.png")))
         plt.close(fig)
-    return {"percentiles": rows, "plots": plots}
+    return {"percentiles": rows, "plots": plots, "over": "ok runs" if ok_only else "all runs",
+            "n_rows": sum(1 for s in statuses if s == "ok") if ok_only else len(statuses)}
