@@ -96,27 +96,25 @@ def _is_stalled(step_norm, x_tol):
 
 
 @jit
-def _solve_dense(H, rhs_vec):
-    """Solve H x = rhs by Gaussian elimination with partial pivoting.
+def _solve_dense_inplace(a, b, x):
+    """Solve a x = b by Gaussian elimination with partial pivoting, destroying a and b.
 
-    Returns (x, ok); ok is False if a pivot is below 1e-14 of the largest entry.
+    Returns False (x undefined) if a pivot is below 1e-14 of the largest entry.
     """
-    n = rhs_vec.shape[0]
-    a = H.copy()
-    b = rhs_vec.copy()
+    n = b.shape[0]
     scale = 0.0
     for i in range(n):
         for j in range(n):
             scale = max(scale, abs(a[i, j]))
     if not (scale > 0.0) or not np.isfinite(scale):
-        return b, False
+        return False
     for col in range(n):
         piv = col
         for r in range(col + 1, n):
             if abs(a[r, col]) > abs(a[piv, col]):
                 piv = r
         if abs(a[piv, col]) <= 1e-14 * scale:
-            return b, False
+            return False
         if piv != col:
             for j in range(n):
                 a[col, j], a[piv, j] = a[piv, j], a[col, j]
@@ -127,13 +125,27 @@ def _solve_dense(H, rhs_vec):
                 for j in range(col, n):
                     a[r, j] -= f * a[col, j]
                 b[r] -= f * b[col]
-    x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = b[i]
         for j in range(i + 1, n):
             s -= a[i, j] * x[j]
         x[i] = s / a[i, i]
-    return x, True
+    return True
+
+
+@jit
+def _add_block(J, bi, bj, sign, k00, k01, k02, k11, k12, k22):
+    """J[3bi:3bi+3, 3bj:3bj+3] += sign * k for a symmetric 3x3 k."""
+    r, c = 3 * bi, 3 * bj
+    J[r, c] += sign * k00
+    J[r, c + 1] += sign * k01
+    J[r, c + 2] += sign * k02
+    J[r + 1, c] += sign * k01
+    J[r + 1, c + 1] += sign * k11
+    J[r + 1, c + 2] += sign * k12
+    J[r + 2, c] += sign * k02
+    J[r + 2, c + 1] += sign * k12
+    J[r + 2, c + 2] += sign * k22
 
 
 @jit
@@ -143,18 +155,26 @@ def ep_forces(x_ep, pts, P, len_prev, inv_dt, want_jac):
     F = np.empty(n)
     F_real = np.empty(n)
     J = np.empty((n, n))
-    n_taut = ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real)
+    n_taut = ep_forces_into(
+        x_ep, pts, P.line_topo, P.line_f, P.ep_eta, P.damping_onset,
+        len_prev, inv_dt, want_jac, F, J, F_real,
+    )
     return F, J, F_real, n_taut
 
 
 @jit
-def ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real):
+def ep_forces_into(x_ep, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, want_jac, F, J, F_real):
     """Net line force on every equilibrium point, and its Jacobian.
 
     Parameters
     ----------
     x_ep : ndarray, shape (n_ep, 3)
         Trial equilibrium-point positions, local frame [m].
+    line_topo, line_f : ndarray, shape (n_lines, 5) int and (n_lines, 3)
+        Per line: endpoint ids, equilibrium slots (-1: known point), active flag;
+        L0 [m], K [N/m], C [N s/m] (see ``core.params``).
+    eta, onset : float
+        Slack compliance ratio; damping onset stretch [m].
     pts : ndarray, shape (n_points, 3)
         Known endpoint positions, local frame [m] (rows of equilibrium points ignored).
     len_prev : ndarray, shape (n_lines,)
@@ -172,17 +192,13 @@ def ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real):
     F_real[:] = 0.0
     J[:, :] = 0.0
     n_taut = 0
-    for li in range(P.line_a.shape[0]):
-        if P.line_active[li] == 0:
+    for li in range(line_topo.shape[0]):
+        if line_topo[li, 4] == 0:
             continue
-        ia = P.line_a[li]
-        ib = P.line_b[li]
-        ja = -1
-        jb = -1
-        if P.pt_kind[ia] == POINT_CONFLUENCE:
-            ja = P.conf_ep_index[P.pt_index[ia]]
-        if P.pt_kind[ib] == POINT_CONFLUENCE:
-            jb = P.conf_ep_index[P.pt_index[ib]]
+        ia = line_topo[li, 0]
+        ib = line_topo[li, 1]
+        ja = line_topo[li, 2]
+        jb = line_topo[li, 3]
         if ja < 0 and jb < 0:
             continue
         if ja >= 0:
@@ -200,10 +216,10 @@ def ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real):
         if L < 1e-12:
             L = 1e-12
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
-        l0 = P.line_l0[li]
-        k = P.line_k[li]
+        l0 = line_f[li, 0]
+        k = line_f[li, 1]
         L_dot = (L - len_prev[li]) * inv_dt
-        T, dT_dL, dT_dLdot = tension_law(L, L_dot, l0, k, P.line_c[li], P.damping_onset)
+        T, dT_dL, dT_dLdot = tension_law(L, L_dot, l0, k, line_f[li, 2], onset)
         if T > 0.0:
             n_taut += 1
             slope = dT_dL + dT_dLdot * inv_dt  # Eq. dT/dL with L_dot = (L - L_prev)/dt
@@ -211,8 +227,8 @@ def ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real):
             T_real = T
         else:
             # slack: soft bilateral spring (solve only), Gauss-Newton Jacobian
-            T = P.ep_eta * k * (L - l0) if L <= l0 else 0.0
-            slope = P.ep_eta * k
+            T = eta * k * (L - l0) if L <= l0 else 0.0
+            slope = eta * k
             geo = 0.0
             T_real = 0.0
         fx, fy, fz = T * u0, T * u1, T * u2
@@ -231,19 +247,19 @@ def ep_forces_into(x_ep, pts, P, len_prev, inv_dt, want_jac, F, J, F_real):
             F_real[3 * jb + 1] -= T_real * u1
             F_real[3 * jb + 2] -= T_real * u2
         if want_jac:
-            u = (u0, u1, u2)
-            for r in range(3):
-                for s in range(3):
-                    kl = slope * u[r] * u[s] + geo * ((1.0 if r == s else 0.0) - u[r] * u[s])
-                    # d(T u)/d(pb) = +kl, d(T u)/d(pa) = -kl; force on a is +T u, on b -T u
-                    if ja >= 0:
-                        J[3 * ja + r, 3 * ja + s] -= kl
-                        if jb >= 0:
-                            J[3 * ja + r, 3 * jb + s] += kl
-                    if jb >= 0:
-                        J[3 * jb + r, 3 * jb + s] -= kl
-                        if ja >= 0:
-                            J[3 * jb + r, 3 * ja + s] += kl
+            # k_l = slope u u^T + (T/L)(I - u u^T); force on a is +T u, on b -T u,
+            # d(T u)/d(pb) = +k_l, d(T u)/d(pa) = -k_l
+            c = slope - geo
+            k00, k11, k22 = c * u0 * u0 + geo, c * u1 * u1 + geo, c * u2 * u2 + geo
+            k01, k02, k12 = c * u0 * u1, c * u0 * u2, c * u1 * u2
+            if ja >= 0:
+                _add_block(J, ja, ja, -1.0, k00, k01, k02, k11, k12, k22)
+                if jb >= 0:
+                    _add_block(J, ja, jb, 1.0, k00, k01, k02, k11, k12, k22)
+            if jb >= 0:
+                _add_block(J, jb, jb, -1.0, k00, k01, k02, k11, k12, k22)
+                if ja >= 0:
+                    _add_block(J, jb, ja, 1.0, k00, k01, k02, k11, k12, k22)
     return n_taut
 
 
@@ -254,6 +270,15 @@ def _norm(v):
 
 @jit
 def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
+    """Newton solve for all equilibrium points at once (see :func:`solve_ep`)."""
+    return solve_ep(
+        pts, guess, P.line_topo, P.line_f, P.n_ep, P.ep_eta, P.damping_onset,
+        P.ep_f_tol, P.ep_x_tol, P.ep_max_iter, len_prev, inv_dt,
+    )
+
+
+@jit
+def solve_ep(pts, guess, line_topo, line_f, n_ep, eta, onset, f_tol, x_tol, max_iter, len_prev, inv_dt):
     """Newton solve for all equilibrium points at once.
 
     Parameters
@@ -269,26 +294,31 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
     x : ndarray (n_ep, 3) solution [m]; iterations : int; residual : float
         |sum of real line forces| [N]; status : int (EP_* code).  Never raises.
     """
-    n = 3 * P.n_ep
-    x = guess.copy()
-    F = np.empty(n)
-    F_real = np.empty(n)
-    J = np.empty((n, n))
-    F_t = np.empty(n)
-    F_real_t = np.empty(n)
-    J_t = np.empty((n, n))
-    H = np.empty((n, n))
-    x_try = np.empty_like(x)
-    n_taut = ep_forces_into(x, pts, P, len_prev, inv_dt, True, F, J, F_real)
+    n = 3 * n_ep
+    # one allocation for all scratch arrays (views below)
+    work = np.empty(8 * n + 3 * n * n)
+    x = work[0:n].reshape((n_ep, 3))
+    x_try = work[n : 2 * n].reshape((n_ep, 3))
+    F = work[2 * n : 3 * n]
+    F_real = work[3 * n : 4 * n]
+    F_t = work[4 * n : 5 * n]
+    F_real_t = work[5 * n : 6 * n]
+    b = work[6 * n : 7 * n]
+    dx_flat = work[7 * n : 8 * n]
+    J = work[8 * n : 8 * n + n * n].reshape((n, n))
+    J_t = work[8 * n + n * n : 8 * n + 2 * n * n].reshape((n, n))
+    H = work[8 * n + 2 * n * n : 8 * n + 3 * n * n].reshape((n, n))
+    x[:, :] = guess
+    n_taut = ep_forces_into(x, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, True, F, J, F_real)
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
-        return x, 0, f_norm, EP_NONFINITE
-    for it in range(P.ep_max_iter + 1):
-        tol = P.ep_f_tol if n_taut > 0 else P.ep_f_tol * P.ep_eta
+        return x.copy(), 0, f_norm, EP_NONFINITE
+    for it in range(max_iter + 1):
+        tol = f_tol if n_taut > 0 else f_tol * eta
         if _is_converged(f_norm, tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
-            return x, it, _norm(F_real), status
-        if it == P.ep_max_iter:
+            return x.copy(), it, _norm(F_real), status
+        if it == max_iter:
             break
         # Newton step on H dx = F with H = -J (positive semi-definite), tiny
         # Levenberg term so that fewer than three line directions stay solvable
@@ -299,9 +329,9 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
             dmax = max(dmax, H[i, i])
         for i in range(n):
             H[i, i] += 1e-12 * dmax
-        dx_flat, ok = _solve_dense(H, F)
-        if not ok:
-            return x, it, _norm(F_real), EP_SINGULAR
+        b[:] = F
+        if not _solve_dense_inplace(H, b, dx_flat):
+            return x.copy(), it, _norm(F_real), EP_SINGULAR
         step = _norm(dx_flat)
         # Line search.  F = -grad(Phi) for the convex line energy Phi, so along
         # the Newton direction d the slope h(alpha) = d . F(x + alpha d) falls
@@ -316,10 +346,10 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
         retained = 0
         n_taut_t = 0
         for _ls in range(64):
-            for j in range(P.n_ep):
+            for j in range(n_ep):
                 for a in range(3):
                     x_try[j, a] = x[j, a] + alpha * dx_flat[3 * j + a]
-            n_taut_t = ep_forces_into(x_try, pts, P, len_prev, inv_dt, True, F_t, J_t, F_real_t)
+            n_taut_t = ep_forces_into(x_try, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, True, F_t, J_t, F_real_t)
             h = 0.0
             for i in range(n):
                 h += dx_flat[i] * F_t[i]
@@ -350,14 +380,14 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
                 alpha = a_new
         f_try = _norm(F_t)
         if not np.isfinite(f_try):
-            return x, it + 1, f_try, EP_NONFINITE
+            return x.copy(), it + 1, f_try, EP_NONFINITE
         x[:, :] = x_try
         F[:] = F_t
         J[:, :] = J_t
         F_real[:] = F_real_t
         n_taut = n_taut_t
         f_norm = f_try
-        if _is_stalled(alpha * step, P.ep_x_tol):
+        if _is_stalled(alpha * step, x_tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
-            return x, it + 1, _norm(F_real), status
-    return x, P.ep_max_iter, _norm(F_real), EP_MAX_ITER
+            return x.copy(), it + 1, _norm(F_real), status
+    return x.copy(), max_iter, _norm(F_real), EP_MAX_ITER

@@ -20,7 +20,7 @@ def density(alt, P):
     elif P.atm_kind == ATM_EXPONENTIAL:
         rho = P.atm_rho0 * np.exp(-(alt - P.atm_ref_alt) / P.atm_scale_height)
     else:
-        rho = np.exp(np.interp(alt, P.atm_alt, P.atm_log_rho))
+        rho = np.exp(np.interp(alt, P.atm_table[:, 0], P.atm_table[:, 1]))
     return rho * P.atm_scale
 
 
@@ -29,11 +29,12 @@ def wind_enu(alt, t, P):
     """Wind (3,) [m/s] in local east, north, up: table vs altitude plus a 1-cosine gust."""
     out = np.empty(3)
     for i in range(3):
-        out[i] = np.interp(alt, P.wind_alt, P.wind_enu[:, i]) * P.wind_scale
+        out[i] = np.interp(alt, P.wind_table[:, 0], P.wind_table[:, 1 + i]) * P.wind_scale
     if P.gust_duration > 0.0:
         tau = t - P.gust_t0
         if 0.0 <= tau <= P.gust_duration:
             shape = 0.5 * (1.0 - np.cos(2.0 * np.pi * tau / P.gust_duration))
-            for i in range(3):
-                out[i] += shape * P.gust_enu[i]
+            out[0] += shape * P.gust_e
+            out[1] += shape * P.gust_n
+            out[2] += shape * P.gust_u
     return out

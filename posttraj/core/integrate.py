@@ -61,7 +61,13 @@ EV_ALTITUDE = 2
 EV_SPEED = 3
 EV_DYNAMIC_PRESSURE = 4
 EV_TENSION = 5
-EV_LINE_LENGTH = 6  # g = L - L0: taut (rising), slack (falling)
+EV_LINE_LENGTH = 6  # g = L - L0 - TAUT_STRETCH: taut (rising), slack (falling)
+
+# A line counts as taut once stretched by more than this [m].  Without it a line
+# resting exactly at its free length (the three risers of the paper's case at the
+# apex) would flip state on 1e-16 m rounding noise; the kink of the tension law
+# then lies within 1 nm (~1e-8 s at the case-2 snatch speed) of the event.
+TAUT_STRETCH = 1e-9
 
 # ---- phase loop return codes --------------------------------------------------
 LOOP_STOP_TIME = 1
@@ -76,9 +82,9 @@ LOOP_STEP_TOO_SMALL = 7
 @jit
 def normalize_quaternions(y, P):
     """Project the 6DOF attitude blocks of y back onto |q| = 1 (in place)."""
-    for i in range(P.body_mass.shape[0]):
-        if P.body_dof[i] == 6:
-            o = P.body_offset[i] + 6
+    for i in range(P.body_i.shape[0]):
+        if P.body_i[i, 0] == 6:
+            o = P.body_i[i, 1] + 6
             n = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2 + y[o + 3] ** 2)
             for a in range(4):
                 y[o + a] /= n
@@ -131,8 +137,8 @@ def event_value(kind, target, value, t, t_phase0, y, P, tensions, lengths):
     if kind == EV_TENSION:
         return tensions[target] - value
     if kind == EV_LINE_LENGTH:
-        return lengths[target] - P.line_l0[target]
-    o = P.body_offset[target]
+        return lengths[target] - P.line_f[target, 0] - TAUT_STRETCH
+    o = P.body_i[target, 1]
     if kind == EV_ALTITUDE:
         return geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - value
     v_air, alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], t, P)
@@ -144,11 +150,21 @@ def event_value(kind, target, value, t, t_phase0, y, P, tensions, lengths):
 
 @jit
 def _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, tensions, lengths):
+    """g of every event (n_events,).  The cheap kinds are evaluated here directly,
+    so that the parameter tuple is passed on only for speed / dynamic pressure."""
     g = np.empty(ev_kind.shape[0])
     for i in range(ev_kind.shape[0]):
-        g[i] = event_value(
-            ev_kind[i], ev_target[i], ev_value[i], t, t_phase0, y, P, tensions, lengths
-        )
+        kind = ev_kind[i]
+        target = ev_target[i]
+        if kind == EV_LINE_LENGTH:
+            g[i] = lengths[target] - P.line_f[target, 0] - TAUT_STRETCH
+        elif kind == EV_TENSION:
+            g[i] = tensions[target] - ev_value[i]
+        elif kind == EV_ALTITUDE:
+            o = P.body_i[target, 1]
+            g[i] = geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - ev_value[i]
+        else:
+            g[i] = event_value(kind, target, ev_value[i], t, t_phase0, y, P, tensions, lengths)
     return g
 
 
@@ -239,8 +255,8 @@ def run_phase(
     else:
         A, B, C, E = DP54_A, DP54_B, DP54_C, DP54_E
     n_body_state = 0
-    for i in range(P.body_mass.shape[0]):
-        n_body_state += 13 if P.body_dof[i] == 6 else 6
+    for i in range(P.body_i.shape[0]):
+        n_body_state += 13 if P.body_i[i, 0] == 6 else 6
     t = t0
     y = y0.copy()
     mem_t = mem_t0
@@ -319,54 +335,63 @@ def run_phase(
         g_new = _all_events(ev_kind, ev_target, ev_value, t_new, t_phase0, y_new, P, Tn, Ln)
 
         # ---- event location: earliest crossing inside (t, t_new] ----------
-        first = -1
-        h_first = hh
+        # One joint Illinois search on the step length for the earliest of all
+        # crossing events: each trial is a real step from t, so the run lands on it.
+        any_cross = False
         for i in range(n_events):
-            if not _crossed(side[i], g_new[i], ev_dir[i]):
-                continue
-            if ev_kind[i] == EV_TIME:  # time events are hit by step clipping
-                h_i = hh
-            else:
-                lo, g_lo, hi, g_hi = 0.0, g[i], hh, g_new[i]
-                retained = 0
-                for _ in range(80):
-                    if hi - lo <= 1e-10:
-                        break
-                    hm = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-                    if not (lo < hm < hi):
-                        hm = 0.5 * (lo + hi)
-                    y_m, _e, st_m = rk_step(t, y, hm, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
-                    normalize_quaternions(y_m, P)
-                    o = rhs(t + hm, y_m, P, mem2_t, mem2_len, mem2_p)
-                    stats[1] += B.shape[0]
-                    g_m = event_value(ev_kind[i], ev_target[i], ev_value[i], t + hm, t_phase0, y_m, P, o[1], o[2])
-                    if (g_m > 0.0) == (g_hi > 0.0):
-                        hi, g_hi = hm, g_m
-                        if retained == -1:
-                            g_lo *= 0.5
-                        retained = -1
-                    else:
-                        lo, g_lo = hm, g_m
-                        if retained == 1:
-                            g_hi *= 0.5
-                        retained = 1
-                h_i = hi
-            if first < 0 or h_i < h_first:
-                first = i
-                h_first = h_i
-        if first >= 0 and h_first < hh:
-            hh = h_first
-            t_new = t + hh
-            out_hit = abs(t_new - t_out) <= 1e-9 * h
-            stop_hit = False
-            y_new, err, st = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
-            normalize_quaternions(y_new, P)
-            k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
-            stats[1] += B.shape[0]
-            if stn != EP_CONVERGED:
-                fail[0], fail[1], fail[2] = t_new, stn, resn
-                return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
-            g_new = _all_events(ev_kind, ev_target, ev_value, t_new, t_phase0, y_new, P, Tn, Ln)
+            if ev_kind[i] != EV_TIME and _crossed(side[i], g_new[i], ev_dir[i]):
+                any_cross = True
+        if any_cross:
+            lo, hi = 0.0, hh
+            w_lo = g.copy()  # Illinois-weighted g at the bracket ends
+            w_hi = g_new.copy()
+            last = 0
+            for _ in range(80):
+                if hi - lo <= 1e-9:
+                    break
+                hm = hi
+                for i in range(n_events):
+                    if ev_kind[i] != EV_TIME and _crossed(side[i], g_new[i], ev_dir[i]) and (
+                        (w_lo[i] > 0.0) != (w_hi[i] > 0.0)
+                    ):
+                        est = lo + w_lo[i] * (hi - lo) / (w_lo[i] - w_hi[i])
+                        hm = min(hm, est)
+                if not (lo < hm < hi):
+                    hm = 0.5 * (lo + hi)
+                y_m, _e, st_m = rk_step(t, y, hm, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+                normalize_quaternions(y_m, P)
+                o = rhs(t + hm, y_m, P, mem2_t, mem2_len, mem2_p)
+                stats[1] += B.shape[0]
+                g_m = _all_events(ev_kind, ev_target, ev_value, t + hm, t_phase0, y_m, P, o[1], o[2])
+                crossed_m = False
+                for i in range(n_events):
+                    if ev_kind[i] != EV_TIME and _crossed(side[i], g_m[i], ev_dir[i]):
+                        crossed_m = True
+                if crossed_m:
+                    hi = hm
+                    w_hi[:] = g_m
+                    if last == 1:
+                        w_lo *= 0.5
+                    last = 1
+                else:
+                    lo = hm
+                    w_lo[:] = g_m
+                    if last == -1:
+                        w_hi *= 0.5
+                    last = -1
+            if hi < hh:
+                hh = hi
+                t_new = t + hh
+                out_hit = abs(t_new - t_out) <= 1e-9 * h
+                stop_hit = False
+                y_new, err, st = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+                normalize_quaternions(y_new, P)
+                k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
+                stats[1] += B.shape[0]
+                if stn != EP_CONVERGED:
+                    fail[0], fail[1], fail[2] = t_new, stn, resn
+                    return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
+                g_new = _all_events(ev_kind, ev_target, ev_value, t_new, t_phase0, y_new, P, Tn, Ln)
 
         # ---- accept -------------------------------------------------------
         terminal = False

@@ -1,15 +1,21 @@
 """Flat, numba-friendly parameters of one phase of a run (built by ``model.system``).
 
-Every array is float64 or int64.  Index conventions:
+Scalars are plain fields.  Arrays are grouped by kind into a few 2-D blocks,
+because numba pays a reference-count update per array every time the tuple is
+passed to a function (~11 ns each: 40 arrays made each RHS call ~0.4 us
+slower); the column indices are the constants below, and read-only Python
+properties give each column a name (``P.line_l0``, ``P.body_mass`` ...).
+
+Index conventions:
 
 * bodies ``0..n_bodies-1``; a 6DOF body's state block is
   ``r_BN_N (3), v_BN_N (3), q_NB (4), omega_BN_B (3)`` (13 values), a 3DOF body's
-  ``r_BN_N (3), v_BN_N (3)``, starting at ``body_offset[i]``;
-* line endpoints are *points* ``0..n_points-1``: ``pt_kind`` 0 = body attach point
-  (``pt_index`` body, ``pt_r_B`` offset in B [m]), 1 = confluence (``pt_index``);
-* confluences: ``conf_model`` 0 = equilibrium point (massless, solved),
-  1 = point mass (state ``r_CN_N (3), v_CN_N (3)`` at ``conf_offset``);
-  ``conf_ep_index`` is the confluence's slot among the equilibrium points or -1.
+  ``r_BN_N (3), v_BN_N (3)``, starting at ``body_i[i, BI_OFFSET]``;
+* line endpoints are *points*: ``pt_i[p, PI_KIND]`` 0 = body attach point
+  (``PI_INDEX`` the body, ``pt_r_B[p]`` its offset in B [m]), 1 = confluence;
+* confluences: ``conf_i[c, CI_MODEL]`` 0 = equilibrium point (massless, solved),
+  1 = point mass (state ``r_CN_N (3), v_CN_N (3)`` at ``CI_OFFSET``);
+  ``CI_EP`` is the confluence's slot among the equilibrium points or -1.
 """
 
 from __future__ import annotations
@@ -27,6 +33,20 @@ ATM_CONSTANT = 0
 ATM_EXPONENTIAL = 1
 ATM_TABLE = 2
 
+# body_i columns
+BI_DOF, BI_OFFSET = 0, 1
+# body_f columns: mass [kg], CD*S [m^2], cp (3) [m, B], fill start [s], fill time [s], fill fraction
+BF_MASS, BF_CDS, BF_CP, BF_FILL_T0, BF_FILL_TIME, BF_FILL_FRAC0 = 0, 1, 2, 5, 6, 7
+BF_WIDTH = 8
+# pt_i columns
+PI_KIND, PI_INDEX = 0, 1
+# line_topo columns: point a, point b, EP slot of a, EP slot of b (-1 if known), active
+LT_A, LT_B, LT_EPA, LT_EPB, LT_ACTIVE = 0, 1, 2, 3, 4
+# line_f columns
+LF_L0, LF_K, LF_C = 0, 1, 2
+# conf_i columns
+CI_MODEL, CI_OFFSET, CI_EP = 0, 1, 2
+
 
 class RHSParams(NamedTuple):
     # planet
@@ -43,42 +63,29 @@ class RHSParams(NamedTuple):
     atm_scale_height: float  # m
     atm_ref_alt: float  # m
     atm_scale: float  # density multiplier
-    atm_alt: np.ndarray  # (n_atm,) m, increasing
-    atm_log_rho: np.ndarray  # (n_atm,) log(kg/m^3)
+    atm_table: np.ndarray  # (n_atm, 2): altitude [m] increasing, log(density [kg/m^3])
     # wind (relative to the rotating planet, local east-north-up)
-    wind_alt: np.ndarray  # (n_wind,) m
-    wind_enu: np.ndarray  # (n_wind, 3) m/s
+    wind_table: np.ndarray  # (n_wind, 4): altitude [m], east, north, up [m/s]
     wind_scale: float
+    wind_on: int  # 1 if the wind table or the gust is not identically zero
     gust_t0: float  # s
     gust_duration: float  # s (0: no gust)
-    gust_enu: np.ndarray  # (3,) m/s peak
+    gust_e: float  # m/s peak, local east
+    gust_n: float
+    gust_u: float
     # bodies
-    body_dof: np.ndarray  # (nb,) int 3 or 6
-    body_offset: np.ndarray  # (nb,) int
-    body_mass: np.ndarray  # (nb,) kg
-    body_inertia: np.ndarray  # (nb, 3, 3) kg m^2, B
-    body_inertia_inv: np.ndarray  # (nb, 3, 3)
-    body_cds: np.ndarray  # (nb,) CD*Sref m^2 (full)
-    body_cp_B: np.ndarray  # (nb, 3) m
-    body_fill_t0: np.ndarray  # (nb,) s
-    body_fill_time: np.ndarray  # (nb,) s, 0 = no fill
-    body_fill_frac0: np.ndarray  # (nb,)
+    body_i: np.ndarray  # (nb, 2) int: dof, state offset
+    body_f: np.ndarray  # (nb, BF_WIDTH), see BF_*
+    body_inertia: np.ndarray  # (nb, 2, 3, 3): inertia about the CG in B [kg m^2], its inverse
     # points
-    pt_kind: np.ndarray  # (np,) int
-    pt_index: np.ndarray  # (np,) int
+    pt_i: np.ndarray  # (np, 2) int: kind, index
     pt_r_B: np.ndarray  # (np, 3) m
     # lines
-    line_a: np.ndarray  # (nl,) point index
-    line_b: np.ndarray  # (nl,) point index
-    line_l0: np.ndarray  # (nl,) m
-    line_k: np.ndarray  # (nl,) N/m
-    line_c: np.ndarray  # (nl,) N s/m
-    line_active: np.ndarray  # (nl,) int 0/1
+    line_topo: np.ndarray  # (nl, 5) int, see LT_*
+    line_f: np.ndarray  # (nl, 3): l0 [m], k [N/m], c [N s/m]
     # confluences
-    conf_model: np.ndarray  # (nc,) int
-    conf_mass: np.ndarray  # (nc,) kg
-    conf_offset: np.ndarray  # (nc,) int, -1 for equilibrium points
-    conf_ep_index: np.ndarray  # (nc,) int, -1 for point masses
+    conf_i: np.ndarray  # (nc, 3) int, see CI_*
+    conf_mass: np.ndarray  # (nc,) kg (point masses)
     n_ep: int
     # equilibrium-point solver
     ep_f_tol: float  # N
@@ -88,6 +95,20 @@ class RHSParams(NamedTuple):
     damping_onset: float  # m, stretch over which damping ramps in
     n_state: int
 
-
-def empty_f(n, *shape):
-    return np.zeros((n, *shape), dtype=np.float64)
+    # ---- named columns, for Python-side readers (not used by the kernels) ----
+    body_dof = property(lambda self: self.body_i[:, BI_DOF])
+    body_offset = property(lambda self: self.body_i[:, BI_OFFSET])
+    body_mass = property(lambda self: self.body_f[:, BF_MASS])
+    body_cds = property(lambda self: self.body_f[:, BF_CDS])
+    body_cp_B = property(lambda self: self.body_f[:, BF_CP : BF_CP + 3])
+    pt_kind = property(lambda self: self.pt_i[:, PI_KIND])
+    pt_index = property(lambda self: self.pt_i[:, PI_INDEX])
+    line_a = property(lambda self: self.line_topo[:, LT_A])
+    line_b = property(lambda self: self.line_topo[:, LT_B])
+    line_active = property(lambda self: self.line_topo[:, LT_ACTIVE])
+    line_l0 = property(lambda self: self.line_f[:, LF_L0])
+    line_k = property(lambda self: self.line_f[:, LF_K])
+    line_c = property(lambda self: self.line_f[:, LF_C])
+    conf_model = property(lambda self: self.conf_i[:, CI_MODEL])
+    conf_offset = property(lambda self: self.conf_i[:, CI_OFFSET])
+    conf_ep_index = property(lambda self: self.conf_i[:, CI_EP])

@@ -23,26 +23,46 @@ from posttraj.core._jit import jit
 from posttraj.core.confluence import (
     EP_ALL_SLACK,
     EP_CONVERGED,
-    solve_equilibrium_points,
+    solve_ep,
     tension_law,
 )
 from posttraj.core.environment import density, wind_enu
 from posttraj.core.params import (
     ATM_CONSTANT,
+    BF_CDS,
+    BF_CP,
+    BF_FILL_FRAC0,
+    BF_FILL_T0,
+    BF_FILL_TIME,
+    BF_MASS,
+    BI_DOF,
+    BI_OFFSET,
+    CI_MODEL,
+    CI_OFFSET,
     CONF_EQUILIBRIUM,
+    LF_C,
+    LF_K,
+    LF_L0,
+    LT_A,
+    LT_ACTIVE,
+    LT_B,
+    LT_EPA,
+    LT_EPB,
+    PI_INDEX,
+    PI_KIND,
     POINT_BODY,
 )
 from posttraj.core.planet import dcm_PL, geodetic_N, gravity_xyz, rotate_P_to_N
 
 
 @jit
-def body_dcms(y, P):
-    """DCMs (n_bodies, 3, 3) B -> N; identity for 3DOF bodies."""
-    nb = P.body_mass.shape[0]
+def body_dcms(y, body_i):
+    """DCMs (n_bodies, 3, 3) B -> N from the state; identity for 3DOF bodies."""
+    nb = body_i.shape[0]
     out = np.zeros((nb, 3, 3))
     for i in range(nb):
-        if P.body_dof[i] == 6:
-            o = P.body_offset[i] + 6
+        if body_i[i, BI_DOF] == 6:
+            o = body_i[i, BI_OFFSET] + 6
             n = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2 + y[o + 3] ** 2)
             w, x, yy, z = y[o] / n, y[o + 1] / n, y[o + 2] / n, y[o + 3] / n
             out[i, 0, 0] = 1.0 - 2.0 * (yy * yy + z * z)
@@ -84,16 +104,6 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
-@jit
-def has_wind(P):
-    """True if the wind table or gust is not identically zero."""
-    if P.gust_duration > 0.0:
-        return True
-    for i in range(P.wind_enu.shape[0]):
-        for a in range(3):
-            if P.wind_enu[i, a] != 0.0:
-                return True
-    return False
 
 
 @jit
@@ -104,7 +114,7 @@ def air_velocity_N(r_N, v_N, t, P):
     v_air[0] += w * r_N[1]  # - omega x r, omega = (0, 0, w)
     v_air[1] -= w * r_N[0]
     lat, lon, alt = geodetic_N(r_N, t, P.omega_planet, P.r_eq, P.r_pol)
-    if has_wind(P):
+    if P.wind_on:
         w_enu = wind_enu(alt, t, P)
         w_N = rotate_P_to_N(dcm_PL(lat, lon) @ w_enu, P.omega_planet, t)
         v_air -= w_N
@@ -112,21 +122,21 @@ def air_velocity_N(r_N, v_N, t, P):
 
 
 @jit
-def point_positions(y, P, dcms, origin):
+def point_positions(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin):
     """Endpoint positions (n_points, 3) relative to ``origin`` [m] and velocities [m/s], N.
 
     Rows of equilibrium points are left zero (they are solved).
     """
-    npt = P.pt_kind.shape[0]
+    npt = pt_i.shape[0]
     pos = np.zeros((npt, 3))
     vel = np.zeros((npt, 3))
     for i in range(npt):
-        j = P.pt_index[i]
-        if P.pt_kind[i] == POINT_BODY:
-            o = P.body_offset[j]
-            if P.body_dof[j] == 6:
+        j = pt_i[i, PI_INDEX]
+        if pt_i[i, PI_KIND] == POINT_BODY:
+            o = body_i[j, BI_OFFSET]
+            if body_i[j, BI_DOF] == 6:
                 D = dcms[j]
-                arm = _mv(D, P.pt_r_B[i, 0], P.pt_r_B[i, 1], P.pt_r_B[i, 2])
+                arm = _mv(D, pt_r_B[i, 0], pt_r_B[i, 1], pt_r_B[i, 2])
                 w = _mv(D, y[o + 10], y[o + 11], y[o + 12])
                 rot = _cross(w[0], w[1], w[2], arm[0], arm[1], arm[2])
             else:
@@ -135,8 +145,8 @@ def point_positions(y, P, dcms, origin):
             for a in range(3):
                 pos[i, a] = (y[o + a] - origin[a]) + arm[a]
                 vel[i, a] = y[o + 3 + a] + rot[a]
-        elif P.conf_model[j] != CONF_EQUILIBRIUM:
-            o = P.conf_offset[j]
+        elif conf_i[j, CI_MODEL] != CONF_EQUILIBRIUM:
+            o = conf_i[j, CI_OFFSET]
             for a in range(3):
                 pos[i, a] = y[o + a] - origin[a]
                 vel[i, a] = y[o + 3 + a]
@@ -162,13 +172,15 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
     conf_r_N : (n_conf, 3) [m];  conf_rel : (n_conf, 3) the same relative to body 0 [m]
     ep_iter : int;  ep_residual : float [N];  status : int
     """
-    nb = P.body_mass.shape[0]
-    nl = P.line_a.shape[0]
-    nc = P.conf_model.shape[0]
+    nb = P.body_i.shape[0]
+    nl = P.line_topo.shape[0]
+    nc = P.conf_i.shape[0]
+    npt = P.pt_i.shape[0]
     y_dot = np.zeros(P.n_state)
-    dcms = body_dcms(y, P)
-    origin = y[P.body_offset[0] : P.body_offset[0] + 3].copy()
-    pos, vel = point_positions(y, P, dcms, origin)
+    dcms = body_dcms(y, P.body_i)
+    o0 = P.body_i[0, BI_OFFSET]
+    origin = y[o0 : o0 + 3].copy()
+    pos, vel = point_positions(y, P.pt_i, P.pt_r_B, P.body_i, P.conf_i, dcms, origin)
 
     # --- equilibrium points -------------------------------------------------
     ep_iter = 0
@@ -181,19 +193,22 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
     if P.n_ep > 0:
         guess = np.zeros((P.n_ep, 3))
         for c in range(nc):
-            j = P.conf_ep_index[c]
+            j = P.conf_i[c, 2]
             if j >= 0:
                 for a in range(3):
                     guess[j, a] = mem_p_N[c, a] + lead * mem_p_N[c, 3 + a]
-        x_ep, ep_iter, ep_res, status = solve_equilibrium_points(pos, guess, P, mem_len, inv_dt)
+        x_ep, ep_iter, ep_res, status = solve_ep(
+            pos, guess, P.line_topo, P.line_f, P.n_ep, P.ep_eta, P.damping_onset,
+            P.ep_f_tol, P.ep_x_tol, P.ep_max_iter, mem_len, inv_dt,
+        )
         for c in range(nc):
-            j = P.conf_ep_index[c]
+            j = P.conf_i[c, 2]
             if j >= 0:
                 conf_local[c] = x_ep[j]
-    for i in range(P.pt_kind.shape[0]):
-        if P.pt_kind[i] != POINT_BODY:
-            c = P.pt_index[i]
-            if P.conf_model[c] == CONF_EQUILIBRIUM:
+    for i in range(npt):
+        if P.pt_i[i, PI_KIND] != POINT_BODY:
+            c = P.pt_i[i, PI_INDEX]
+            if P.conf_i[c, CI_MODEL] == CONF_EQUILIBRIUM:
                 pos[i] = conf_local[c]
             else:
                 conf_local[c] = pos[i]
@@ -203,25 +218,21 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
             conf_r_N[c, a] = origin[a] + conf_local[c, a]
 
     # --- line tensions ------------------------------------------------------
-    npt = P.pt_kind.shape[0]
     tensions = np.zeros(nl)
     lengths = np.zeros(nl)
     force_on_pt = np.zeros((npt, 3))
     for li in range(nl):
-        ia = P.line_a[li]
-        ib = P.line_b[li]
+        ia = P.line_topo[li, LT_A]
+        ib = P.line_topo[li, LT_B]
         d0 = pos[ib, 0] - pos[ia, 0]
         d1 = pos[ib, 1] - pos[ia, 1]
         d2 = pos[ib, 2] - pos[ia, 2]
         L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         lengths[li] = L
-        if P.line_active[li] == 0 or L <= 0.0:
+        if P.line_topo[li, LT_ACTIVE] == 0 or L <= 0.0:
             continue
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
-        ep_line = (P.pt_kind[ia] != POINT_BODY and P.conf_model[P.pt_index[ia]] == CONF_EQUILIBRIUM) or (
-            P.pt_kind[ib] != POINT_BODY and P.conf_model[P.pt_index[ib]] == CONF_EQUILIBRIUM
-        )
-        if ep_line:
+        if P.line_topo[li, LT_EPA] >= 0 or P.line_topo[li, LT_EPB] >= 0:
             L_dot = (L - mem_len[li]) * inv_dt  # paper: backward difference
         else:
             L_dot = (
@@ -229,7 +240,9 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
                 + u1 * (vel[ib, 1] - vel[ia, 1])
                 + u2 * (vel[ib, 2] - vel[ia, 2])
             )
-        T, _, _ = tension_law(L, L_dot, P.line_l0[li], P.line_k[li], P.line_c[li], P.damping_onset)
+        T, _, _ = tension_law(
+            L, L_dot, P.line_f[li, LF_L0], P.line_f[li, LF_K], P.line_f[li, LF_C], P.damping_onset
+        )
         tensions[li] = T
         force_on_pt[ia, 0] += T * u0
         force_on_pt[ia, 1] += T * u1
@@ -239,19 +252,20 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
         force_on_pt[ib, 2] -= T * u2
 
     # --- bodies --------------------------------------------------------------
-    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and not has_wind(P)
+    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and P.wind_on == 0
     for i in range(nb):
-        o = P.body_offset[i]
-        m = P.body_mass[i]
+        o = P.body_i[i, BI_OFFSET]
+        m = P.body_f[i, BF_MASS]
         gx, gy, gz = gravity_xyz(y[o], y[o + 1], y[o + 2], P.mu, P.r_eq, P.j2, P.j3, P.j4)
         fx, fy, fz = m * gx, m * gy, m * gz
         dx = dy = dz = 0.0
-        cds = P.body_cds[i]
+        cds = P.body_f[i, BF_CDS]
         if cds > 0.0:
-            if P.body_fill_time[i] > 0.0:
-                frac = (t - P.body_fill_t0[i]) / P.body_fill_time[i]
-                frac = min(1.0, max(0.0, frac))
-                cds *= P.body_fill_frac0[i] + (1.0 - P.body_fill_frac0[i]) * frac
+            fill_time = P.body_f[i, BF_FILL_TIME]
+            if fill_time > 0.0:
+                frac = min(1.0, max(0.0, (t - P.body_f[i, BF_FILL_T0]) / fill_time))
+                frac0 = P.body_f[i, BF_FILL_FRAC0]
+                cds *= frac0 + (1.0 - frac0) * frac
             if still_air:
                 va0, va1, va2 = y[o + 3], y[o + 4], y[o + 5]
                 rho = P.atm_rho0 * P.atm_scale
@@ -267,13 +281,13 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
         fz += dz
         for a in range(3):
             y_dot[o + a] = y[o + 3 + a]
-        if P.body_dof[i] == 6:
+        if P.body_i[i, BI_DOF] == 6:
             D = dcms[i]
-            cp = P.body_cp_B[i]
             dB = _mtv(D, dx, dy, dz)
-            mx, my, mz = _cross(cp[0], cp[1], cp[2], dB[0], dB[1], dB[2])
+            cp0, cp1, cp2 = P.body_f[i, BF_CP], P.body_f[i, BF_CP + 1], P.body_f[i, BF_CP + 2]
+            mx, my, mz = _cross(cp0, cp1, cp2, dB[0], dB[1], dB[2])
             for pi in range(npt):
-                if P.pt_kind[pi] == POINT_BODY and P.pt_index[pi] == i:
+                if P.pt_i[pi, PI_KIND] == POINT_BODY and P.pt_i[pi, PI_INDEX] == i:
                     f0, f1, f2 = force_on_pt[pi, 0], force_on_pt[pi, 1], force_on_pt[pi, 2]
                     fx += f0
                     fy += f1
@@ -285,9 +299,9 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
                     my += c[1]
                     mz += c[2]
             w0, w1, w2 = y[o + 10], y[o + 11], y[o + 12]
-            Iw = _mv(P.body_inertia[i], w0, w1, w2)
+            Iw = _mv(P.body_inertia[i, 0], w0, w1, w2)
             gyro = _cross(w0, w1, w2, Iw[0], Iw[1], Iw[2])
-            wd = _mv(P.body_inertia_inv[i], mx - gyro[0], my - gyro[1], mz - gyro[2])
+            wd = _mv(P.body_inertia[i, 1], mx - gyro[0], my - gyro[1], mz - gyro[2])
             qw, qx, qy, qz = y[o + 6], y[o + 7], y[o + 8], y[o + 9]
             y_dot[o + 6] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
             y_dot[o + 7] = 0.5 * (qw * w0 + qy * w2 - qz * w1)
@@ -298,7 +312,7 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
             y_dot[o + 12] = wd[2]
         else:
             for pi in range(npt):
-                if P.pt_kind[pi] == POINT_BODY and P.pt_index[pi] == i:
+                if P.pt_i[pi, PI_KIND] == POINT_BODY and P.pt_i[pi, PI_INDEX] == i:
                     fx += force_on_pt[pi, 0]
                     fy += force_on_pt[pi, 1]
                     fz += force_on_pt[pi, 2]
@@ -308,10 +322,10 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
 
     # --- point-mass confluences ---------------------------------------------
     for pi in range(npt):
-        if P.pt_kind[pi] != POINT_BODY:
-            c = P.pt_index[pi]
-            if P.conf_model[c] != CONF_EQUILIBRIUM:
-                o = P.conf_offset[c]
+        if P.pt_i[pi, PI_KIND] != POINT_BODY:
+            c = P.pt_i[pi, PI_INDEX]
+            if P.conf_i[c, CI_MODEL] != CONF_EQUILIBRIUM:
+                o = P.conf_i[c, CI_OFFSET]
                 m = P.conf_mass[c]
                 gx, gy, gz = gravity_xyz(y[o], y[o + 1], y[o + 2], P.mu, P.r_eq, P.j2, P.j3, P.j4)
                 y_dot[o] = y[o + 3]

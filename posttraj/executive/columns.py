@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core.integrate import body_air_rows
+from posttraj.core.integrate import TAUT_STRETCH, body_air_rows
 from posttraj.core.planet import geodetic_rows
 from posttraj.model.system import build_layout, n_body_states
 
@@ -56,8 +56,8 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         units[f"{ln.name}.tension"] = _u("N", "", "line tension")
         cols[f"{ln.name}.length"] = np.ascontiguousarray(rows[:, c0 + nl + i])
         units[f"{ln.name}.length"] = _u("m", "", "end-to-end length")
-        cols[f"{ln.name}.taut"] = rows[:, c0 + nl + i] > ln.l0
-        units[f"{ln.name}.taut"] = _u("", "", "L > L0")
+        cols[f"{ln.name}.taut"] = rows[:, c0 + nl + i] > ln.l0 + TAUT_STRETCH
+        units[f"{ln.name}.taut"] = _u("", "", "L > L0 + 1 nm")
     c1 = c0 + 2 * nl
     for i, conf in enumerate(system.confluences):
         for a in range(3):

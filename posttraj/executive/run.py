@@ -126,12 +126,13 @@ def _switch_layout(y, old: PhaseModel, new: PhaseModel, t, mem_t, pc, prel, mem_
 
 def _initial_memory(P, t0, y0, h):
     """Memory at t0: lengths and points of the solve with no damping (L_dot = 0)."""
-    nl = P.line_a.shape[0]
-    nc = P.conf_model.shape[0]
+    nl = P.line_topo.shape[0]
+    nc = P.conf_i.shape[0]
     from posttraj.core.rhs import body_dcms, point_positions
 
-    origin = y0[P.body_offset[0] : P.body_offset[0] + 3].copy()
-    pos, _ = point_positions(y0, P, body_dcms(y0, P), origin)
+    o0 = P.body_offset[0]
+    origin = y0[o0 : o0 + 3].copy()
+    pos, _ = point_positions(y0, P.pt_i, P.pt_r_B, P.body_i, P.conf_i, body_dcms(y0, P.body_i), origin)
     known = [pos[i] for i in range(len(P.pt_kind)) if not (P.pt_kind[i] == 1 and P.conf_model[P.pt_index[i]] == 0)]
     guess = np.mean(known, axis=0) if known else np.zeros(3)
     mem_p = np.zeros((nc, 6))
@@ -190,7 +191,7 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
         log.info("phase %s starts at t = %.6f s", phase.name, t)
         cap = int(min(2_000_000, max(64, (t_stop - t) / output_dt + 16)))
         while True:
-            rows = np.empty((cap, 1 + n_body_states(pm.system) + 2 * len(P.line_a) + 3 * len(P.conf_model) + 2))
+            rows = np.empty((cap, 1 + n_body_states(pm.system) + 2 * len(P.line_f) + 3 * len(P.conf_i) + 2))
             ev_t = np.empty(256 + len(kind))
             ev_i = np.empty(256 + len(kind), dtype=np.int64)
             res = ci.run_phase(

@@ -175,39 +175,56 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
             conf_offset.append(layout.slice(f"{conf.name}.r_CN_N").start)
             conf_ep_index.append(-1)
     offsets = [layout.slice(f"{b.name}.r_BN_N").start for b in bodies]
+
+    def ep_slot(point_id: int) -> int:
+        if pt_kind[point_id] != cp.POINT_CONFLUENCE:
+            return -1
+        return conf_ep_index[pt_index[point_id]]
+
+    line_topo = np.array(
+        [[a, b, ep_slot(a), ep_slot(b), 0 if ln.name in pm.released else 1]
+         for a, b, ln in zip(line_a, line_b, lines)], dtype=np.int64).reshape(-1, 5)
+    line_f = np.array([[ln.l0, ln.k, ln.c] for ln in lines], dtype=np.float64).reshape(-1, 3)
     wind = system.wind
     i64 = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
     f64 = lambda v: np.array(v, dtype=np.float64)  # noqa: E731
     solver = system.solver
+    body_f = np.zeros((nb, cp.BF_WIDTH))
+    for i, b in enumerate(bodies):
+        body_f[i, cp.BF_MASS] = b.mass
+        body_f[i, cp.BF_CDS] = b.cd * b.sref
+        body_f[i, cp.BF_CP : cp.BF_CP + 3] = b.cp
+        body_f[i, cp.BF_FILL_T0] = fill_t0[i]
+        body_f[i, cp.BF_FILL_TIME] = fill_time[i]
+        body_f[i, cp.BF_FILL_FRAC0] = fill_frac0[i]
+    atm = _atmosphere_arrays(system.atmosphere)
+    atm_table = np.ascontiguousarray(np.column_stack([atm.pop("atm_alt"), atm.pop("atm_log_rho")]))
+    wind_table = np.ascontiguousarray(
+        np.column_stack([wind.altitude, wind.east, wind.north, wind.up]).astype(float))
+    gust = wind.gust
     return cp.RHSParams(
         mu=float(planet.mu), r_eq=float(planet.r_equator), r_pol=float(planet.r_polar),
         omega_planet=float(planet.omega), j2=float(planet.j2), j3=float(planet.j3), j4=float(planet.j4),
-        atm_scale=float(system.atmosphere.density_scale),
-        **_atmosphere_arrays(system.atmosphere),
-        wind_alt=f64(wind.altitude),
-        wind_enu=np.ascontiguousarray(np.column_stack([wind.east, wind.north, wind.up]).astype(float)),
-        wind_scale=float(wind.scale),
-        gust_t0=float(wind.gust.start_time) if wind.gust else 0.0,
-        gust_duration=float(wind.gust.duration) if wind.gust else 0.0,
-        gust_enu=f64(wind.gust.amplitude_enu) if wind.gust else np.zeros(3),
-        body_dof=i64([b.dof for b in bodies]), body_offset=i64(offsets),
-        body_mass=f64([b.mass for b in bodies]), body_inertia=inertia,
-        body_inertia_inv=np.ascontiguousarray(inertia_inv),
-        body_cds=f64([b.cd * b.sref for b in bodies]),
-        body_cp_B=f64([b.cp for b in bodies]).reshape(nb, 3),
-        body_fill_t0=fill_t0, body_fill_time=fill_time, body_fill_frac0=fill_frac0,
-        pt_kind=i64(pt_kind), pt_index=i64(pt_index), pt_r_B=f64(pt_r_B).reshape(-1, 3),
-        line_a=i64(line_a), line_b=i64(line_b),
-        line_l0=f64([ln.l0 for ln in lines]), line_k=f64([ln.k for ln in lines]),
-        line_c=f64([ln.c for ln in lines]),
-        line_active=i64([0 if ln.name in pm.released else 1 for ln in lines]),
-        conf_model=i64(conf_model), conf_mass=f64([c.mass for c in system.confluences]),
-        conf_offset=i64(conf_offset), conf_ep_index=i64(conf_ep_index), n_ep=n_ep,
+        atm_scale=float(system.atmosphere.density_scale), atm_table=atm_table, **atm,
+        wind_table=wind_table, wind_scale=float(wind.scale),
+        wind_on=int(bool(gust and gust.duration > 0) or bool(np.any(wind_table[:, 1:] != 0.0))),
+        gust_t0=float(gust.start_time) if gust else 0.0,
+        gust_duration=float(gust.duration) if gust else 0.0,
+        gust_e=float(gust.amplitude_enu[0]) if gust else 0.0,
+        gust_n=float(gust.amplitude_enu[1]) if gust else 0.0,
+        gust_u=float(gust.amplitude_enu[2]) if gust else 0.0,
+        body_i=i64([[b.dof, off] for b, off in zip(bodies, offsets)]).reshape(nb, 2),
+        body_f=body_f,
+        body_inertia=np.ascontiguousarray(np.stack([inertia, inertia_inv], axis=1)),
+        pt_i=i64([[k, i] for k, i in zip(pt_kind, pt_index)]).reshape(-1, 2),
+        pt_r_B=f64(pt_r_B).reshape(-1, 3),
+        line_topo=line_topo, line_f=line_f,
+        conf_i=i64([[m, o, e] for m, o, e in zip(conf_model, conf_offset, conf_ep_index)]).reshape(-1, 3),
+        conf_mass=f64([c.mass for c in system.confluences]), n_ep=n_ep,
         ep_f_tol=float(solver.f_tol), ep_x_tol=float(solver.x_tol), ep_max_iter=int(solver.max_iter),
         ep_eta=float(solver.slack_stiffness_ratio), damping_onset=float(solver.damping_onset),
         n_state=layout.size,
     )
-
 
 def enu_to_N(lat: float, lon: float, t: float, omega: float) -> np.ndarray:
     """DCM (3, 3) from local east-north-up to N at time t (columns E, N, U in N)."""
