@@ -26,17 +26,21 @@ by Newton's method with the analytic Jacobian
 ``dF/dp = -sum_i [T_i' u u^T + (T_i / L_i)(I - u u^T)]`` and a backtracking
 line search on |F|.  Several equilibrium points joined by lines are solved
 together (3 n_ep unknowns).  Lines whose other end is a known point use, for
-L_dot, the paper's backward difference against the last accepted step.
+L_dot, the paper's backward difference against the last accepted step,
+L_dot = (L - max(L_prev, L0)) / (t - t_prev): a line that was slack then starts
+from its free length, because while all lines are slack the point's position
+(and so L_prev) is a selection rule, not motion (using it made the damping of a
+line that just came taut arbitrary, and stiff enough to stall Newton).
 
-All lines slack.  Then every point of the intersection of the balls
-|p - a_i| <= L0_i is an equilibrium and p is not unique.  Rule: in the solve
-only, a slack line acts as a very soft bilateral spring of stiffness
-eta K_i (eta = 1e-9): p is the unique minimiser of sum eta K_i (L_i - L0_i)^2
-over that set, i.e. where the slack lines are "equally short" in a stiffness-
-weighted sense.  It moves continuously with the attach points and shrinks onto
-the taut solution as the lines come taut.  These forces (~1e-6 N) are never
-applied to the bodies and never reported as tension; the status is
-``ALL_SLACK``.
+All lines slack.  Every point of the intersection of the balls
+|p - a_i| <= L0_i is then an equilibrium (F = 0) and p is not unique.  Rule: the
+point stays where it was, relative to the first body: the warm start (the last
+accepted solution, relative to body 0, extrapolated at its last rate of change)
+is kept as long as it lies in that set (F = 0 there, zero iterations), and
+otherwise Newton moves it only until the first point where F = 0.  It is a
+massless point carried along with body 0 and pushed by lines that come taut:
+well-defined (a pure function of the state and the memory), continuous in time,
+and it leaves no spurious force on the bodies.  Status ``ALL_SLACK``.
 
 Coordinates.  Everything is solved in coordinates local to an origin near the
 attach points (the caller subtracts it): at a planet radius of 3.4e6 m float64
@@ -150,20 +154,16 @@ def _add_block(J, bi, bj, sign, k00, k01, k02, k11, k12, k22):
 
 @jit
 def ep_forces(x_ep, pts, P, len_prev, inv_dt, want_jac):
-    """Allocating wrapper of :func:`ep_forces_into`: returns (F, J, F_real, n_taut)."""
+    """Allocating wrapper of :func:`ep_forces_into`: returns (F, J, n_taut)."""
     n = 3 * P.n_ep
     F = np.empty(n)
-    F_real = np.empty(n)
     J = np.empty((n, n))
-    n_taut = ep_forces_into(
-        x_ep, pts, P.line_topo, P.line_f, P.ep_eta, P.damping_onset,
-        len_prev, inv_dt, want_jac, F, J, F_real,
-    )
-    return F, J, F_real, n_taut
+    n_taut = ep_forces_into(x_ep, pts, P.line_topo, P.line_f, P.damping_onset, len_prev, inv_dt, want_jac, F, J)
+    return F, J, n_taut
 
 
 @jit
-def ep_forces_into(x_ep, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, want_jac, F, J, F_real):
+def ep_forces_into(x_ep, pts, line_topo, line_f, onset, len_prev, inv_dt, want_jac, F, J):
     """Net line force on every equilibrium point, and its Jacobian.
 
     Parameters
@@ -173,8 +173,8 @@ def ep_forces_into(x_ep, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, w
     line_topo, line_f : ndarray, shape (n_lines, 5) int and (n_lines, 3)
         Per line: endpoint ids, equilibrium slots (-1: known point), active flag;
         L0 [m], K [N/m], C [N s/m] (see ``core.params``).
-    eta, onset : float
-        Slack compliance ratio; damping onset stretch [m].
+    onset : float
+        Damping onset stretch [m].
     pts : ndarray, shape (n_points, 3)
         Known endpoint positions, local frame [m] (rows of equilibrium points ignored).
     len_prev : ndarray, shape (n_lines,)
@@ -184,12 +184,10 @@ def ep_forces_into(x_ep, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, w
 
     Returns
     -------
-    n_taut : int, lines with real tension; and, written into the buffers,
-    F : (3 n_ep,) total force incl. the slack regularisation [N],
-    J : (3 n_ep, 3 n_ep) dF/dx [N/m], F_real : (3 n_ep,) force of real tensions [N].
+    n_taut : int, lines with tension; and, written into the buffers,
+    F : (3 n_ep,) net line force on each point [N], J : (3 n_ep, 3 n_ep) dF/dx [N/m].
     """
     F[:] = 0.0
-    F_real[:] = 0.0
     J[:, :] = 0.0
     n_taut = 0
     for li in range(line_topo.shape[0]):
@@ -218,34 +216,22 @@ def ep_forces_into(x_ep, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, w
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
         l0 = line_f[li, 0]
         k = line_f[li, 1]
-        L_dot = (L - len_prev[li]) * inv_dt
+        L_dot = (L - max(len_prev[li], l0)) * inv_dt  # backward difference, from L0 if it was slack
         T, dT_dL, dT_dLdot = tension_law(L, L_dot, l0, k, line_f[li, 2], onset)
-        if T > 0.0:
-            n_taut += 1
-            slope = dT_dL + dT_dLdot * inv_dt  # Eq. dT/dL with L_dot = (L - L_prev)/dt
-            geo = T / L
-            T_real = T
-        else:
-            # slack: soft bilateral spring (solve only), Gauss-Newton Jacobian
-            T = eta * k * (L - l0) if L <= l0 else 0.0
-            slope = eta * k
-            geo = 0.0
-            T_real = 0.0
+        if T <= 0.0:
+            continue  # slack: no force, no stiffness
+        n_taut += 1
+        slope = dT_dL + dT_dLdot * inv_dt  # dT/dL with L_dot = (L - L_prev)/dt
+        geo = T / L
         fx, fy, fz = T * u0, T * u1, T * u2
         if ja >= 0:
             F[3 * ja] += fx
             F[3 * ja + 1] += fy
             F[3 * ja + 2] += fz
-            F_real[3 * ja] += T_real * u0
-            F_real[3 * ja + 1] += T_real * u1
-            F_real[3 * ja + 2] += T_real * u2
         if jb >= 0:
             F[3 * jb] -= fx
             F[3 * jb + 1] -= fy
             F[3 * jb + 2] -= fz
-            F_real[3 * jb] -= T_real * u0
-            F_real[3 * jb + 1] -= T_real * u1
-            F_real[3 * jb + 2] -= T_real * u2
         if want_jac:
             # k_l = slope u u^T + (T/L)(I - u u^T); force on a is +T u, on b -T u,
             # d(T u)/d(pb) = +k_l, d(T u)/d(pa) = -k_l
@@ -272,13 +258,13 @@ def _norm(v):
 def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
     """Newton solve for all equilibrium points at once (see :func:`solve_ep`)."""
     return solve_ep(
-        pts, guess, P.line_topo, P.line_f, P.n_ep, P.ep_eta, P.damping_onset,
+        pts, guess, P.line_topo, P.line_f, P.n_ep, P.damping_onset,
         P.ep_f_tol, P.ep_x_tol, P.ep_max_iter, len_prev, inv_dt,
     )
 
 
 @jit
-def solve_ep(pts, guess, line_topo, line_f, n_ep, eta, onset, f_tol, x_tol, max_iter, len_prev, inv_dt):
+def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter, len_prev, inv_dt):
     """Newton solve for all equilibrium points at once.
 
     Parameters
@@ -296,28 +282,25 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, eta, onset, f_tol, x_tol, max_
     """
     n = 3 * n_ep
     # one allocation for all scratch arrays (views below)
-    work = np.empty(8 * n + 3 * n * n)
+    work = np.empty(6 * n + 3 * n * n)
     x = work[0:n].reshape((n_ep, 3))
     x_try = work[n : 2 * n].reshape((n_ep, 3))
     F = work[2 * n : 3 * n]
-    F_real = work[3 * n : 4 * n]
-    F_t = work[4 * n : 5 * n]
-    F_real_t = work[5 * n : 6 * n]
-    b = work[6 * n : 7 * n]
-    dx_flat = work[7 * n : 8 * n]
-    J = work[8 * n : 8 * n + n * n].reshape((n, n))
-    J_t = work[8 * n + n * n : 8 * n + 2 * n * n].reshape((n, n))
-    H = work[8 * n + 2 * n * n : 8 * n + 3 * n * n].reshape((n, n))
+    F_t = work[3 * n : 4 * n]
+    b = work[4 * n : 5 * n]
+    dx_flat = work[5 * n : 6 * n]
+    J = work[6 * n : 6 * n + n * n].reshape((n, n))
+    J_t = work[6 * n + n * n : 6 * n + 2 * n * n].reshape((n, n))
+    H = work[6 * n + 2 * n * n : 6 * n + 3 * n * n].reshape((n, n))
     x[:, :] = guess
-    n_taut = ep_forces_into(x, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, True, F, J, F_real)
+    n_taut = ep_forces_into(x, pts, line_topo, line_f, onset, len_prev, inv_dt, True, F, J)
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
         return x.copy(), 0, f_norm, EP_NONFINITE
     for it in range(max_iter + 1):
-        tol = f_tol if n_taut > 0 else f_tol * eta
-        if _is_converged(f_norm, tol):
+        if _is_converged(f_norm, f_tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
-            return x.copy(), it, _norm(F_real), status
+            return x.copy(), it, f_norm, status
         if it == max_iter:
             break
         # Newton step on H dx = F with H = -J (positive semi-definite), tiny
@@ -331,7 +314,7 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, eta, onset, f_tol, x_tol, max_
             H[i, i] += 1e-12 * dmax
         b[:] = F
         if not _solve_dense_inplace(H, b, dx_flat):
-            return x.copy(), it, _norm(F_real), EP_SINGULAR
+            return x.copy(), it, f_norm, EP_SINGULAR
         step = _norm(dx_flat)
         # Line search.  F = -grad(Phi) for the convex line energy Phi, so along
         # the Newton direction d the slope h(alpha) = d . F(x + alpha d) falls
@@ -349,7 +332,7 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, eta, onset, f_tol, x_tol, max_
             for j in range(n_ep):
                 for a in range(3):
                     x_try[j, a] = x[j, a] + alpha * dx_flat[3 * j + a]
-            n_taut_t = ep_forces_into(x_try, pts, line_topo, line_f, eta, onset, len_prev, inv_dt, True, F_t, J_t, F_real_t)
+            n_taut_t = ep_forces_into(x_try, pts, line_topo, line_f, onset, len_prev, inv_dt, True, F_t, J_t)
             h = 0.0
             for i in range(n):
                 h += dx_flat[i] * F_t[i]
@@ -384,10 +367,9 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, eta, onset, f_tol, x_tol, max_
         x[:, :] = x_try
         F[:] = F_t
         J[:, :] = J_t
-        F_real[:] = F_real_t
         n_taut = n_taut_t
         f_norm = f_try
         if _is_stalled(alpha * step, x_tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
-            return x.copy(), it + 1, _norm(F_real), status
-    return x.copy(), max_iter, _norm(F_real), EP_MAX_ITER
+            return x.copy(), it + 1, f_norm, status
+    return x.copy(), max_iter, f_norm, EP_MAX_ITER

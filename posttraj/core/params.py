@@ -91,7 +91,6 @@ class RHSParams(NamedTuple):
     ep_f_tol: float  # N
     ep_x_tol: float  # m
     ep_max_iter: int
-    ep_eta: float  # slack compliance ratio (see confluence.py)
     damping_onset: float  # m, stretch over which damping ramps in
     n_state: int
 

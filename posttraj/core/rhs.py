@@ -198,7 +198,7 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
                 for a in range(3):
                     guess[j, a] = mem_p_N[c, a] + lead * mem_p_N[c, 3 + a]
         x_ep, ep_iter, ep_res, status = solve_ep(
-            pos, guess, P.line_topo, P.line_f, P.n_ep, P.ep_eta, P.damping_onset,
+            pos, guess, P.line_topo, P.line_f, P.n_ep, P.damping_onset,
             P.ep_f_tol, P.ep_x_tol, P.ep_max_iter, mem_len, inv_dt,
         )
         for c in range(nc):
@@ -233,7 +233,8 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
             continue
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
         if P.line_topo[li, LT_EPA] >= 0 or P.line_topo[li, LT_EPB] >= 0:
-            L_dot = (L - mem_len[li]) * inv_dt  # paper: backward difference
+            # paper: backward difference (from L0 if the line was slack, see confluence.py)
+            L_dot = (L - max(mem_len[li], P.line_f[li, LF_L0])) * inv_dt
         else:
             L_dot = (
                 u0 * (vel[ib, 0] - vel[ia, 0])

@@ -84,7 +84,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
         elif not c.mass >= 0:
             add(f"{c.name}.mass", f"mass of confluence '{c.name}' must be >= 0, not {c.mass!r} kg")
     solver = system.solver
-    for name in ("f_tol", "x_tol", "slack_stiffness_ratio", "rtol", "atol"):
+    for name in ("f_tol", "x_tol", "damping_onset", "rtol", "atol"):
         if not getattr(solver, name) > 0:
             add(f"solver.{name}", f"solver {name} must be > 0, not {getattr(solver, name)!r}")
     if not solver.max_iter >= 1:

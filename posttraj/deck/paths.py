@@ -52,7 +52,7 @@ FIELD_DIMENSION: dict[str, str | None] = {
     "reference_altitude": "length", "altitude": "length", "temperature": "temperature",
     "pressure": "pressure", "speed_of_sound": "speed", "density_scale": None,
     "east": "speed", "north": "speed", "up": "speed", "scale": None, "amplitude_enu": "speed",
-    "f_tol": "force", "x_tol": "length", "max_iter": None, "slack_stiffness_ratio": None,
+    "f_tol": "force", "x_tol": "length", "max_iter": None, "damping_onset": "length",
     "rtol": None, "atol": None,
     "mass": "mass", "cd": None, "sref": "area", "cp": "length", "inertia": "inertia",
     "ixx": "inertia", "iyy": "inertia", "izz": "inertia", "ixy": "inertia", "ixz": "inertia",

@@ -269,7 +269,6 @@ class SolverOptions:
     f_tol: float = 1e-6  # N, |sum of line forces|
     x_tol: float = 1e-13  # m, Newton step in local coordinates
     max_iter: int = 50
-    slack_stiffness_ratio: float = 1e-9  # see core.confluence: all-slack rule
     damping_onset: float = 1e-5  # m of stretch over which line damping ramps in
     rtol: float = 1e-9  # dp54 only
     atol: float = 1e-9  # dp54 only

@@ -222,7 +222,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         conf_i=i64([[m, o, e] for m, o, e in zip(conf_model, conf_offset, conf_ep_index)]).reshape(-1, 3),
         conf_mass=f64([c.mass for c in system.confluences]), n_ep=n_ep,
         ep_f_tol=float(solver.f_tol), ep_x_tol=float(solver.x_tol), ep_max_iter=int(solver.max_iter),
-        ep_eta=float(solver.slack_stiffness_ratio), damping_onset=float(solver.damping_onset),
+        damping_onset=float(solver.damping_onset),
         n_state=layout.size,
     )
 
