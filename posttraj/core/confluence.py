@@ -332,7 +332,8 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter,
             for j in range(n_ep):
                 for a in range(3):
                     x_try[j, a] = x[j, a] + alpha * dx_flat[3 * j + a]
-            n_taut_t = ep_forces_into(x_try, pts, line_topo, line_f, onset, len_prev, inv_dt, True, F_t, J_t)
+            # trial points need F only; the Jacobian is assembled once one is accepted
+            n_taut_t = ep_forces_into(x_try, pts, line_topo, line_f, onset, len_prev, inv_dt, False, F_t, J_t)
             h = 0.0
             for i in range(n):
                 h += dx_flat[i] * F_t[i]
@@ -366,10 +367,11 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter,
             return x.copy(), it + 1, f_try, EP_NONFINITE
         x[:, :] = x_try
         F[:] = F_t
-        J[:, :] = J_t
         n_taut = n_taut_t
         f_norm = f_try
         if _is_stalled(alpha * step, x_tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
             return x.copy(), it + 1, f_norm, status
+        if not _is_converged(f_norm, f_tol):
+            ep_forces_into(x, pts, line_topo, line_f, onset, len_prev, inv_dt, True, F, J)
     return x.copy(), max_iter, f_norm, EP_MAX_ITER

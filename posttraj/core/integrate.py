@@ -23,6 +23,7 @@ import numpy as np
 from posttraj.core._jit import jit
 from posttraj.core.confluence import EP_CONVERGED
 from posttraj.core.environment import density
+from posttraj.core.params import ATM_CONSTANT
 from posttraj.core.planet import geodetic_N
 from posttraj.core.rhs import air_velocity_N, rhs
 
@@ -162,7 +163,14 @@ def _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, tensions, lengt
             g[i] = tensions[target] - ev_value[i]
         elif kind == EV_ALTITUDE:
             o = P.body_i[target, 1]
-            g[i] = geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - ev_value[i]
+            # |r| - r_eq is a lower bound of the geodetic altitude (the ellipsoid lies
+            # within r_eq of the centre); far above the event the bound is g (> 0:
+            # no crossing can be missed), near it the exact altitude is computed
+            bound = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2) - P.r_eq - ev_value[i]
+            if bound > 1000.0:
+                g[i] = bound
+            else:
+                g[i] = geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - ev_value[i]
         else:
             g[i] = event_value(kind, target, ev_value[i], t, t_phase0, y, P, tensions, lengths)
     return g
@@ -452,8 +460,18 @@ def body_air_rows(r_N, v_N, t, P):
     n = r_N.shape[0]
     speed = np.empty(n)
     qbar = np.empty(n)
+    still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
+    w = P.omega_planet
     for i in range(n):
-        v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
-        speed[i] = np.sqrt(np.sum(v_air * v_air))
-        qbar[i] = 0.5 * density(alt, P) * speed[i] ** 2
+        if still_air:  # no altitude needed
+            va0 = v_N[i, 0] + w * r_N[i, 1]
+            va1 = v_N[i, 1] - w * r_N[i, 0]
+            va2 = v_N[i, 2]
+            speed[i] = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+            rho = P.atm_rho0 * P.atm_scale
+        else:
+            v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
+            speed[i] = np.sqrt(np.sum(v_air * v_air))
+            rho = density(alt, P)
+        qbar[i] = 0.5 * rho * speed[i] ** 2
     return speed, qbar

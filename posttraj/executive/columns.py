@@ -21,8 +21,9 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
     nc = len(system.confluences)
     ncol = 1 + nb_state + 2 * nl + 3 * nc + 2
     rows = np.concatenate(chunks) if chunks else np.zeros((0, ncol))
+    rows_T = np.ascontiguousarray(rows.T)  # one copy; every column below is a contiguous row of it
     phase = np.concatenate([np.full(len(c), name, dtype=object) for c, name in zip(chunks, phase_of_chunk)]) if chunks else np.zeros(0, dtype=object)
-    t = np.ascontiguousarray(rows[:, 0])
+    t = rows_T[0]
     cols: dict[str, np.ndarray] = {"time": t, "phase": phase.astype(str)}
     units = {"time": _u("s", "", "simulation time"), "phase": _u("", "", "phase name")}
     layout = build_layout(system, {c.name: "equilibrium" for c in system.confluences})
@@ -32,7 +33,7 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         unit, frame = frames[block]
         for i in range(size):
             key = f"{name}[{i}]"
-            cols[key] = np.ascontiguousarray(rows[:, 1 + start + i])
+            cols[key] = rows_T[1 + start + i]
             units[key] = _u(unit, frame)
     for b in system.bodies:
         sl = layout.slice(f"{b.name}.r_BN_N")
@@ -52,9 +53,9 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         units[f"{b.name}.dynamic_pressure"] = _u("Pa", "", "1/2 rho V^2")
     c0 = 1 + nb_state
     for i, ln in enumerate(system.lines):
-        cols[f"{ln.name}.tension"] = np.ascontiguousarray(rows[:, c0 + i])
+        cols[f"{ln.name}.tension"] = rows_T[c0 + i]
         units[f"{ln.name}.tension"] = _u("N", "", "line tension")
-        cols[f"{ln.name}.length"] = np.ascontiguousarray(rows[:, c0 + nl + i])
+        cols[f"{ln.name}.length"] = rows_T[c0 + nl + i]
         units[f"{ln.name}.length"] = _u("m", "", "end-to-end length")
         cols[f"{ln.name}.taut"] = rows[:, c0 + nl + i] > ln.l0 + TAUT_STRETCH
         units[f"{ln.name}.taut"] = _u("", "", "L > L0 + 1 nm")
@@ -62,10 +63,10 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
     for i, conf in enumerate(system.confluences):
         for a in range(3):
             key = f"{conf.name}.r_CN_N[{a}]"
-            cols[key] = np.ascontiguousarray(rows[:, c1 + 3 * i + a])
+            cols[key] = rows_T[c1 + 3 * i + a]
             units[key] = _u("m", "N", "confluence point position")
         cols[f"{conf.name}.ep_iterations"] = rows[:, c1 + 3 * nc].astype(np.int32)
         units[f"{conf.name}.ep_iterations"] = _u("", "", "Newton iterations at this row")
-        cols[f"{conf.name}.ep_residual"] = np.ascontiguousarray(rows[:, c1 + 3 * nc + 1])
+        cols[f"{conf.name}.ep_residual"] = rows_T[c1 + 3 * nc + 1]
         units[f"{conf.name}.ep_residual"] = _u("N", "", "|sum of line forces|")
     return cols, units
