@@ -57,7 +57,6 @@ from __future__ import annotations
 import numpy as np
 
 from posttraj.core._jit import jit
-from posttraj.core.params import POINT_CONFLUENCE
 
 EP_CONVERGED = 0
 EP_ALL_SLACK = 1

@@ -1,113 +1,12 @@
-"""Physical plausibility of a RunSpec: returns (value path, message) pairs, never raises."""
+"""Physical plausibility of a whole RunSpec (phases, initial state) for the deck validator."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from posttraj.deck import paths
-from posttraj.model.spec import (
-    ConstantAtmosphere, ExponentialAtmosphere, RunSpec, System, TabulatedAtmosphere,
-)
-
-
-def _finite(x) -> bool:
-    return isinstance(x, float | int) and math.isfinite(x)
-
-
-def check_system(system: System) -> list[tuple[str, str]]:
-    """Problems in the planet, atmosphere, wind, bodies, lines and confluences."""
-    out: list[tuple[str, str]] = []
-    add = lambda path, msg: out.append((path, msg))  # noqa: E731
-    pl = system.planet
-    if not pl.mu > 0:
-        add("planet.mu", f"planet mu must be > 0, not {pl.mu!r}")
-    if not pl.r_equator > 0:
-        add("planet.r_equator", f"r_equator must be > 0, not {pl.r_equator!r}")
-    if not pl.r_polar > 0:
-        add("planet.r_polar", f"r_polar must be > 0, not {pl.r_polar!r}")
-    elif pl.r_polar > pl.r_equator:
-        add("planet.r_polar", f"r_polar ({pl.r_polar!r} m) must not exceed r_equator ({pl.r_equator!r} m)")
-    atm = system.atmosphere
-    if isinstance(atm, ConstantAtmosphere) and not atm.density >= 0:
-        add("atmosphere.density", f"density must be >= 0, not {atm.density!r} kg/m^3")
-    if isinstance(atm, ExponentialAtmosphere):
-        if not atm.density0 >= 0:
-            add("atmosphere.density0", f"density0 must be >= 0, not {atm.density0!r} kg/m^3")
-        if not atm.scale_height > 0:
-            add("atmosphere.scale_height", f"scale_height must be > 0, not {atm.scale_height!r} m")
-    if isinstance(atm, TabulatedAtmosphere):
-        bad = [d for d in atm.density if not d > 0]
-        if bad:
-            add("atmosphere.density", f"table density must be > 0 (it is interpolated in log), found {bad[0]!r}")
-        if any(b <= a for a, b in zip(atm.altitude, atm.altitude[1:])):
-            add("atmosphere.altitude", "table altitudes must be strictly increasing")
-        for col in ("density", "temperature", "pressure", "speed_of_sound"):
-            v = getattr(atm, col)
-            if v is not None and len(v) != len(atm.altitude):
-                add(f"atmosphere.{col}", f"table column '{col}' has {len(v)} values, altitude has {len(atm.altitude)}")
-    if not atm.density_scale >= 0:
-        add("atmosphere.density_scale", f"density_scale must be >= 0, not {atm.density_scale!r}")
-    wind = system.wind
-    if any(b <= a for a, b in zip(wind.altitude, wind.altitude[1:])):
-        add("wind.altitude", "wind altitudes must be strictly increasing")
-    for col in ("east", "north", "up"):
-        if len(getattr(wind, col)) != len(wind.altitude):
-            add(f"wind.{col}", f"wind column '{col}' has a different length from altitude")
-    if wind.gust is not None:
-        if not wind.gust.duration > 0:
-            add("gust.duration", f"gust duration must be > 0, not {wind.gust.duration!r} s")
-        if not wind.gust.start_time >= 0:
-            add("gust.start_time", f"gust start_time must be >= 0, not {wind.gust.start_time!r} s")
-    for b in system.bodies:
-        if not b.mass > 0:
-            add(f"{b.name}.mass", f"mass of '{b.name}' must be > 0, not {b.mass!r} kg")
-        if not b.cd >= 0:
-            add(f"{b.name}.cd", f"cd of '{b.name}' must be >= 0, not {b.cd!r}")
-        if not b.sref >= 0:
-            add(f"{b.name}.sref", f"sref of '{b.name}' must be >= 0, not {b.sref!r} m^2")
-        if b.dof == 6:
-            msg = inertia_problem(b.inertia)
-            if msg:
-                add(f"{b.name}.inertia", f"inertia of '{b.name}' {msg}")
-    for ln in system.lines:
-        if not ln.l0 > 0:
-            add(f"{ln.name}.l0", f"l0 of line '{ln.name}' must be > 0, not {ln.l0!r} m")
-        if not ln.k >= 0:
-            add(f"{ln.name}.k", f"k of line '{ln.name}' must be >= 0, not {ln.k!r} N/m")
-        if not ln.c >= 0:
-            add(f"{ln.name}.c", f"c of line '{ln.name}' must be >= 0, not {ln.c!r} N s/m")
-    for c in system.confluences:
-        if c.model == "point_mass" and not c.mass > 0:
-            add(f"{c.name}.mass", f"point-mass confluence '{c.name}' needs mass > 0, not {c.mass!r} kg")
-        elif not c.mass >= 0:
-            add(f"{c.name}.mass", f"mass of confluence '{c.name}' must be >= 0, not {c.mass!r} kg")
-    solver = system.solver
-    for name in ("f_tol", "x_tol", "damping_onset", "rtol", "atol"):
-        if not getattr(solver, name) > 0:
-            add(f"solver.{name}", f"solver {name} must be > 0, not {getattr(solver, name)!r}")
-    if not solver.max_iter >= 1:
-        add("solver.max_iter", f"solver max_iter must be >= 1, not {solver.max_iter!r}")
-    return out
-
-
-def inertia_problem(values) -> str | None:
-    """Why a 9-value inertia tensor is impossible (None if it is fine)."""
-    m = np.array(values, dtype=float).reshape(3, 3)
-    if not np.all(np.isfinite(m)):
-        return "has a non-finite value"
-    if not np.allclose(m, m.T, rtol=1e-12, atol=0.0):
-        return "is not symmetric"
-    moments = np.linalg.eigvalsh(m)
-    if moments[0] <= 0:
-        return f"is not positive definite (principal moments {', '.join(f'{x:.6g}' for x in moments)})"
-    a, b, c = moments
-    tol = 1e-9 * c
-    if a + b < c - tol:
-        return (f"violates the triangle inequality: principal moments {a:.6g} + {b:.6g} < {c:.6g}"
-                " (no rigid body has these)")
-    return None
+from posttraj.model.checks import _finite, check_system, inertia_problem  # noqa: F401
+from posttraj.model.spec import RunSpec
 
 
 def check_run(run: RunSpec) -> list[tuple[str, str]]:

@@ -20,6 +20,7 @@ from posttraj.core import integrate as ci
 from posttraj.core.confluence import EP_STATUS_NAMES
 from posttraj.core.rhs import rhs
 from posttraj.executive.result import EventRecord, RunStatus, Trajectory
+from posttraj.model.checks import require_valid
 from posttraj.model.spec import Phase, RunSpec
 from posttraj.model.system import (
     PhaseModel,
@@ -145,11 +146,13 @@ def _initial_memory(P, t0, y0, h):
 def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
     """Run ``run`` (a ``RunSpec``) through its phases and return its ``Trajectory``.
 
-    Never raises for a physical failure: the status and reason say what happened,
-    and the trajectory holds everything computed until then.
+    Raises ValueError for a physically impossible model (mass <= 0, L0 <= 0, ...).
+    Never raises for a failure during the run: the status and reason say what
+    happened, and the trajectory holds everything computed until then.
     """
     wall0 = _time.perf_counter()
     system = run.system
+    require_valid(system)
     t = float(run.initial.time)
     phases = run.phases
     pm = _apply_phase(PhaseModel(system), phases[0], t)
