@@ -332,3 +332,7 @@ def replay(outdir, run_id, deck_file, out) -> None:
         click.echo(f"wrote {out}")
     if problems:
         sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
