@@ -19,10 +19,11 @@ from posttraj.model.spec import (
 )
 from posttraj.model.system import PhaseModel, build_params
 
-# A planet with no gravity and a 1 m radius: bodies a few metres up have
-# coordinates of a few metres, so float64 resolves 1e-15 m (not 5e-10 m as at
-# a Mars radius), which the convergence-order tests need.
-VACUUM_SMALL = Planet(mu=0.0, r_equator=1.0, r_polar=1.0, omega=0.0, name="vacuum")
+# A planet with (practically) no gravity and a 1 m radius: bodies a few metres up
+# have coordinates of a few metres, so float64 resolves 1e-15 m (not 5e-10 m as at
+# a Mars radius), which the convergence-order tests need.  mu = 1e-20 m^3/s^2
+# (the model checks want mu > 0) gives ~1e-21 m/s^2: nothing at test tolerances.
+VACUUM_SMALL = Planet(mu=1e-20, r_equator=1.0, r_polar=1.0, omega=0.0, name="vacuum")
 MARS_PAPER = Planet(mu=4.2828286853e13, r_equator=3393940.0, r_polar=3376780.0, omega=0.0, name="mars")
 NO_AIR = ConstantAtmosphere(0.0)
 

@@ -135,7 +135,7 @@ def test_moving_with_the_wind_has_zero_air_speed_on_rotating_planet():
 def test_steady_wind_reaches_the_drag():
     """A drag body released at rest in a steady horizontal wind (no gravity) approaches the
     wind velocity along the closed-form quadratic-drag law, in the local ENU directions."""
-    big = Planet(mu=0.0, r_equator=1e10, r_polar=1e10)  # huge radius: 'east' stays put over 200 m
+    big = Planet(mu=1e-20, r_equator=1e10, r_polar=1e10)  # huge radius: 'east' stays put over 200 m
     wind = Wind(altitude=(0.0, 2000.0), east=(4.0, 12.0), north=(-8.0, 0.0), up=(0.0, 0.0))
     rho, cd, sref, mass = 1.2, 0.5, 1.0, 2.0
     body = Body("b", mass=mass, dof=3, cd=cd, sref=sref)

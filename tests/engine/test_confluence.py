@@ -7,8 +7,8 @@ References
 * Newton's method converges quadratically near a regular root (Dennis & Schnabel,
   *Numerical Methods for Unconstrained Optimization and Nonlinear Equations*, Thm 5.2.1):
   |F_{k+1}| <= C |F_k|^2.
-* The all-slack rule documented in ``posttraj/core/confluence.py``: p minimises
-  sum eta K_i (L_i - L0_i)^2 over the slack set; checked against scipy.optimize.
+* The all-slack rule documented in ``posttraj/core/confluence.py`` (since commit c3dcc2c): the
+  warm start is kept while it lies in the slack set, otherwise Newton moves it to the first F = 0.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scipy.optimize import brentq, minimize, root
+from scipy.optimize import brentq
 
 from posttraj.cases import paper_run
 from posttraj.core.confluence import (
@@ -149,81 +149,67 @@ def test_quadratic_convergence_near_the_root():
     assert orders[-1] > 1.8, (res, orders)
 
 
-# a perturbed regular tetrahedron (radius ~1 m): with L0 = 1.2 |a| the rule's minimiser is
-# interior (every line ~0.2 m slack), where sum K (L - L0)^2 is strictly convex
+# a perturbed regular tetrahedron (radius ~1 m) with L0 = 1.2 |a|: every line is slack near the centre
 SLACK_ATTACH = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]]) / math.sqrt(3) + np.array(
     [[0.05, -0.02, 0.0], [0.0, 0.04, -0.03], [-0.02, 0.0, 0.05], [0.03, 0.01, -0.04]])
 
 
-def _rule_minimiser(attach, l0, k, x0):
-    """Independent reference for the all-slack rule (interior case: no constraint active)."""
-    def energy(p):
-        L = np.linalg.norm(attach - p, axis=1)
-        return float(np.sum(k * (L - l0) ** 2))
-
-    def gradient(p):  # d/dp sum K (L - L0)^2 = -2 sum K (L - L0) u, u from p to the attach point
-        d = attach - p
-        L = np.linalg.norm(d, axis=1)
-        return -2.0 * np.sum((k * (L - l0) / L)[:, None] * d, axis=0)
-
-    x = minimize(energy, x0, jac=gradient, method="BFGS", options={"gtol": 1e-10}).x
-    sol = root(gradient, x, tol=1e-13)  # polish the stationary point
-    assert sol.success
-    return sol.x
-
-
-def test_all_slack_is_all_slack_status_and_the_documented_rule():
-    """Every line slack at the solution: ALL_SLACK, no exception, the same point from
-    three warm starts, equal to the minimiser of sum K (L - L0)^2 (scipy BFGS)."""
+def test_all_slack_keeps_the_warm_start():
+    """Documented rule (core/confluence.py, "All lines slack"): a warm start inside the slack
+    set is kept, with zero iterations, status ALL_SLACK and no force; never an exception."""
     l0 = 1.2 * np.linalg.norm(SLACK_ATTACH, axis=1)
     k = np.array([6e4, 4.7e4, 4.7e4, 2e4])
     P, pts = ep_problem(SLACK_ATTACH, l0, k)
-    ref = _rule_minimiser(SLACK_ATTACH, l0, k, np.zeros(3))
-    assert np.all(np.linalg.norm(SLACK_ATTACH - ref, axis=1) < l0 - 0.05)  # interior: the rule is unambiguous
-    points = []
     for guess in ([0.0, 0.0, 0.0], [0.1, -0.08, 0.05], [-0.1, 0.1, -0.12]):
+        assert np.all(np.linalg.norm(SLACK_ATTACH - guess, axis=1) < l0)
         x, it, res, status = solve(P, pts, guess)
         assert status == EP_ALL_SLACK, EP_STATUS_NAMES[status]
-        assert res == 0.0  # no real tension
-        points.append(x[0])
-    for p in points:
-        assert np.linalg.norm(p - ref) < 1e-9
+        assert it == 0 and res == 0.0
+        assert np.array_equal(x[0], np.asarray(guess, dtype=float))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "All-slack rule not honoured when its minimiser lies on the slack set's boundary (one line "
-    "at L0): once any line is stretched by ~1e-11 m, n_taut > 0 switches the stopping test from "
-    "f_tol*eta to f_tol (1e-6 N), which is larger than the regularisation forces eta K (L0-L) "
-    "(~1e-6..1e-5 N) that define the point, so the result depends on the warm start (points "
-    "~1e-2 m apart); from another start Newton crawls along the taut line's sphere (curvature jump "
-    "K / (eta K) = 1e9 at the kink, the line search cuts every step) and ends in MAX_ITER after "
-    "50 iterations with |F| = 4.5e-3 N, which would stop a run with EP_FAILED."))
-def test_all_slack_boundary_minimiser_is_well_defined():
+@settings(max_examples=100, deadline=None)
+@given(guess=st.tuples(*[st.floats(-1.5, 1.5)] * 3))
+def test_all_slack_from_outside_moves_to_the_slack_set(guess):
+    """A warm start where some lines are taut is pushed only until F = 0: the result is in (or
+    on the boundary of) the slack set, with |F| <= f_tol, whatever the start."""
+    l0 = 1.2 * np.linalg.norm(SLACK_ATTACH, axis=1)
+    k = np.array([6e4, 4.7e4, 4.7e4, 2e4])
+    P, pts = ep_problem(SLACK_ATTACH, l0, k)
+    x, it, res, status = solve(P, pts, guess)
+    assert status in (EP_ALL_SLACK, EP_CONVERGED), EP_STATUS_NAMES[status]
+    assert res <= F_TOL
+    assert np.linalg.norm(real_force(x[0], SLACK_ATTACH, l0, k)) <= F_TOL * (1 + 1e-6)
+    assert np.all(np.linalg.norm(SLACK_ATTACH - x[0], axis=1) - l0 <= F_TOL / k.min())
+    assert np.array_equal(solve(P, pts, guess)[0], x)  # a pure function of its inputs
+
+
+def test_all_slack_boundary_case_converges_from_any_start():
+    """Regression: every line slack at the origin; from (0.05, -0.05, 0.02) the solver used to
+    crawl along a line's sphere into MAX_ITER (soft-regularised rule, before commit c3dcc2c)."""
     rng = np.random.default_rng(1)
     attach = rng.normal(size=(4, 3))
-    l0 = 1.05 * np.linalg.norm(attach, axis=1)  # every line slack at the origin
+    l0 = 1.05 * np.linalg.norm(attach, axis=1)
     k = np.array([6e4, 4.7e4, 4.7e4, 4.7e4])
     P, pts = ep_problem(attach, l0, k)
-    results = [solve(P, pts, g) for g in ([0.0, 0.0, 0.0], [0.05, -0.05, 0.02], [-0.1, 0.1, 0.1])]
-    statuses = [EP_STATUS_NAMES[r[3]] for r in results]
-    assert all(r[3] in (EP_CONVERGED, EP_ALL_SLACK) for r in results), statuses
-    for r in results[1:]:
-        assert np.linalg.norm(r[0][0] - results[0][0][0]) < 1e-6, statuses
+    for guess in ([0.0, 0.0, 0.0], [0.05, -0.05, 0.02], [-0.1, 0.1, 0.1], [0.8, 0.4, -0.6]):
+        x, it, res, status = solve(P, pts, guess)
+        assert status in (EP_CONVERGED, EP_ALL_SLACK), (guess, EP_STATUS_NAMES[status])
+        assert res <= F_TOL and np.linalg.norm(real_force(x[0], attach, l0, k)) <= F_TOL * (1 + 1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "With some lines taut and one slack, the slack line's solve-only regularisation eta K (L0 - L) "
-    "(here 1e-9 * 6e4 N/m * 0.5 m = 3e-5 N) is balanced by real tension, so the reported residual "
-    "|sum of real line forces| (the net force the bodies see) is ~3e-5 N > f_tol = 1e-6 N while the "
-    "status is CONVERGED: the convergence test uses |F| including the regularisation, not F_real."))
 def test_converged_residual_is_below_tolerance_with_a_slack_line():
+    """Two lines taut, one slack by 0.5 m: the slack line must leave no force on the point
+    (regression: the old soft regularisation left 3e-5 N > f_tol, status CONVERGED)."""
     attach = np.array([[2.0, 0.0, 0.0], [-2.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    l0 = np.array([1.5, 1.5, 1.5])  # lines 0 and 1 taut by 0.5 m, line 2 slack by 0.5 m
+    l0 = np.array([1.5, 1.5, 1.5])
     k = np.array([6e4, 6e4, 6e4])
     P, pts = ep_problem(attach, l0, k)
     x, it, res, status = solve(P, pts, [0.0, 0.1, 0.0])
     assert status == EP_CONVERGED
     assert res <= F_TOL, res
+    assert np.linalg.norm(real_force(x[0], attach, l0, k)) <= F_TOL * (1 + 1e-6)
+    assert abs(x[0, 1]) < 1e-9  # on the line between the taut pair
 
 
 def test_failures_return_a_status_not_an_exception():
@@ -289,9 +275,9 @@ def test_ep_forces_jacobian_matches_finite_differences():
     k = np.array([6e4, 4.7e4, 3e4, 1e4])
     P, pts = ep_problem(attach, l0, k)
     x = np.array([[0.1, -0.2, 0.05]])
-    F, J, F_real, n_taut = ep_forces(x, pts, P, np.zeros(4), 0.0, True)
+    F, J, n_taut = ep_forces(x, pts, P, np.zeros(4), 0.0, True)
     assert n_taut == 4
-    assert np.allclose(F_real, real_force(x[0], attach, l0, k), rtol=1e-12, atol=1e-9)
+    assert np.allclose(F, real_force(x[0], attach, l0, k), rtol=1e-12, atol=1e-9)
     h = 1e-6
     J_fd = np.empty((3, 3))
     for j in range(3):

@@ -157,15 +157,11 @@ def test_energy_conserved_through_slack_and_taut_at_rk4_order():
     assert np.all(orders > 3.5), (drifts, orders)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Paper case 2 with cd = 0, c = 0 and the parachute given (0.3, 0.1, 1.0) m/s ENU ends with "
-    "EP_FAILED (MAX_ITER) at t = 0.6 s (dt 0.01) / 0.09 s (dt 0.005): after the first snatch the "
-    "single riser is slack and the three risers sit exactly at L0, i.e. the all-slack minimiser "
-    "is on the slack set's boundary, where Newton crawls along a riser's sphere (see "
-    "test_confluence.test_all_slack_boundary_minimiser_is_well_defined); the reason also prints "
-    "'residual 0 N' because the rk_step failure path stores fail[2] = 0.0 instead of the residual."))
 @pytest.mark.validation
 def test_energy_conserved_in_paper_case_without_drag_and_damping():
+    """Paper case 2, cd = 0, c = 0, the parachute thrown at (0.3, 0.1, 1.0) m/s ENU: the single
+    riser snatches and goes slack repeatedly; the equilibrium point is massless, so the total
+    energy is conserved.  (This run ended in EP_FAILED before commit c3dcc2c.)"""
     run = paper_run(2, damping=False, t_end=10.0, dt=0.01, output_dt=0.01)
     system = dataclasses.replace(run.system, bodies=tuple(dataclasses.replace(b, cd=0.0) for b in run.system.bodies))
     lander, chute = run.initial.bodies
@@ -173,6 +169,7 @@ def test_energy_conserved_in_paper_case_without_drag_and_damping():
                            confluences=run.initial.confluences)
     traj = simulate(dataclasses.replace(run, system=system, initial=initial))
     assert traj.status.ok, traj.reason
+    assert len(traj.events_named("single_riser.taut")) >= 2 and len(traj.events_named("single_riser.slack")) >= 2
     energy, elastic = total_energy(system, traj)
     assert np.max(np.abs(energy - energy[0])) < 0.01 * elastic.max()
 

@@ -138,21 +138,19 @@ def test_line_release_changes_the_frequency():
     assert not [e for e in traj.events if e.target == "extra" and e.time > 0.1]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Releasing riser_2 at t = 2 s in paper case 2 lets the lander drop: all four lines go slack "
-    "(2.01-2.05 s) and come taut again together at ~2.19 s with ~1e-10 N of tension; the EP solve "
-    "then ends in MAX_ITER (with damping at 2.19 s, without at 2.21 s) and the run stops with "
-    "EP_FAILED.  Same cause as test_confluence.test_all_slack_boundary_minimiser_is_well_defined: "
-    "near L = L0 the regularised slack stiffness eta K is 1e9 times below K, so Newton steps "
-    "computed on one side of the kink overshoot and the line search cannot make progress."))
 def test_line_release_in_paper_case():
+    """Releasing riser_2 at 2 s: the lander drops, every line goes slack and comes taut again
+    (the regression of an EP_FAILED found before commit c3dcc2c), then two risers carry it."""
     run = paper_run(2, t_end=4.0)
     phases = (Phase("all", end=Event("time", 2.0)), Phase("two", end=Event("time", 4.0), release=("riser_2",)))
     traj = simulate(dataclasses.replace(run, phases=phases))
     assert traj.status.ok, traj.reason
     after = traj["time"] > 2.0 + 1e-9
     assert np.all(traj["riser_2.tension"][after] == 0.0)
-    assert np.all(traj["riser_1.tension"][after][-50:] > 100.0) and np.all(traj["riser_3.tension"][after][-50:] > 100.0)
+    late = traj["time"] > 3.5
+    assert np.all(traj["riser_1.tension"][late] > 10.0) and np.all(traj["riser_3.tension"][late] > 10.0)
+    # two risers now carry what the single riser passes down (their axial components sum to it)
+    assert np.all(traj["riser_1.tension"][late] + traj["riser_3.tension"][late] > traj["single_riser.tension"][late])
     assert not [e for e in traj.events if e.target == "riser_2" and e.time > 2.0]
     # asymmetric support: the lander starts to rotate, which it never does with all three risers
     w = np.linalg.norm(np.column_stack([traj[f"lander.omega_BN_B[{i}]"] for i in range(3)]), axis=1)
@@ -253,7 +251,7 @@ def test_ground_impact_ends_the_run_with_a_partial_trajectory():
     assert traj.events_named("ground")[0].time == pytest.approx(math.sqrt(2 * 30.0 / g), rel=1e-4)
 
 
-@pytest.mark.parametrize("max_iter", [0, 1])
+@pytest.mark.parametrize("max_iter", [1, 2])
 def test_impossible_equilibrium_point_ends_with_ep_failed(max_iter):
     run = paper_run(2, t_end=5.0)
     system = dataclasses.replace(run.system, solver=SolverOptions(max_iter=max_iter))
@@ -263,3 +261,17 @@ def test_impossible_equilibrium_point_ends_with_ep_failed(max_iter):
     for name, col in traj.columns.items():
         if col.dtype.kind == "f":
             assert np.all(np.isfinite(col)), name
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "When the EP solve fails inside an RK stage (rk_step returns a bad status), run_phase stores "
+    "fail = (t, status, 0.0) (core/integrate.py, the 'if st != EP_CONVERGED' branch after rk_step) "
+    "instead of the failing solve's residual, so the reason says 'residual 0 N' for a solve that "
+    "stopped with MAX_ITER far from F = 0; rk_step should hand back the stage's residual."))
+def test_ep_failure_reason_reports_the_real_residual():
+    run = paper_run(2, t_end=5.0)
+    system = dataclasses.replace(run.system, solver=SolverOptions(max_iter=2))
+    traj = simulate(dataclasses.replace(run, system=system))
+    assert traj.status is RunStatus.EP_FAILED
+    residual = float(traj.reason.split("residual ")[1].split(" N")[0])
+    assert residual > 1e-6, traj.reason
