@@ -95,8 +95,9 @@ def normalize_quaternions(y, P):
 def rk_step(t, y, h, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol):
     """One explicit RK step from (t, y) with first stage k1 given.
 
-    Returns (y_new, error_norm, status); error_norm is the RMS of the scaled
-    embedded error (0 for tableaux without one).
+    Returns (y_new, error_norm, status, ep_residual); error_norm is the RMS of the
+    scaled embedded error (0 for tableaux without one); status and residual [N] are
+    those of a stage whose equilibrium-point solve failed (else CONVERGED, 0).
     """
     s = B.shape[0]
     n = y.shape[0]
@@ -110,7 +111,7 @@ def rk_step(t, y, h, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol):
         out = rhs(t + C[i] * h, yi, P, mem_t, mem_len, mem_p)
         K[i] = out[0]
         if out[7] != EP_CONVERGED:
-            return yi, 0.0, out[7]
+            return yi, 0.0, out[7], out[6]
     y_new = y.copy()
     for i in range(s):
         if B[i] != 0.0:
@@ -125,7 +126,7 @@ def rk_step(t, y, h, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol):
             sc = atol + rtol * max(abs(y[m]), abs(y_new[m]))
             acc += (h * e / sc) ** 2
         err = np.sqrt(acc / n)
-    return y_new, err, EP_CONVERGED
+    return y_new, err, EP_CONVERGED, 0.0
 
 
 @jit
@@ -310,10 +311,10 @@ def run_phase(
             stop_hit = True
             out_hit = abs(t_out - t_stop) <= 1e-9 * h
         hh = t_new - t
-        y_new, err, st = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+        y_new, err, st, st_res = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
         stats[1] += B.shape[0] - 1
         if st != EP_CONVERGED:
-            fail[0], fail[1], fail[2] = t, st, 0.0
+            fail[0], fail[1], fail[2] = t, st, st_res
             return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, stats, fail)
         if method == METHOD_DP54:
             if not np.isfinite(err):
@@ -366,7 +367,7 @@ def run_phase(
                         hm = min(hm, est)
                 if not (lo < hm < hi):
                     hm = 0.5 * (lo + hi)
-                y_m, _e, st_m = rk_step(t, y, hm, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+                y_m, _e, st_m, _r = rk_step(t, y, hm, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
                 normalize_quaternions(y_m, P)
                 o = rhs(t + hm, y_m, P, mem2_t, mem2_len, mem2_p)
                 stats[1] += B.shape[0]
@@ -392,7 +393,7 @@ def run_phase(
                 t_new = t + hh
                 out_hit = abs(t_new - t_out) <= 1e-9 * h
                 stop_hit = False
-                y_new, err, st = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
+                y_new, err, st, st_res = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
                 normalize_quaternions(y_new, P)
                 k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
                 stats[1] += B.shape[0]

@@ -152,9 +152,9 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
     """
     wall0 = _time.perf_counter()
     system = run.system
-    require_valid(system)
     t = float(run.initial.time)
     phases = run.phases
+    _check_phases(run)
     pm = _apply_phase(PhaseModel(system), phases[0], t)
     y = initial_state_vector(run, pm)
     dt = phases[0].dt or run.dt
@@ -249,6 +249,20 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
     columns, units = assemble_columns(run, pm, P, chunks, phase_of_chunk)
     meta = describe(run)
     return Trajectory(columns, units, tuple(events), status, reason, stats, meta)
+
+
+def _check_phases(run: RunSpec) -> None:
+    """Raise ValueError if any phase's model is physically impossible (before running)."""
+    pm = PhaseModel(run.system)
+    for phase in run.phases:
+        pm = _apply_phase(pm, phase, 0.0)
+        require_valid(pm.system)
+        for conf in pm.system.confluences:
+            if pm.conf_model(conf.name) == "point_mass" and not conf.mass > 0:
+                raise ValueError(
+                    f"phase {phase.name!r}: point-mass confluence {conf.name!r} needs mass > 0, "
+                    f"not {conf.mass!r} kg (set it with ('{conf.name}.mass', value))"
+                )
 
 
 def _failure(code, fail, phase, P, pm):

@@ -263,12 +263,8 @@ def test_impossible_equilibrium_point_ends_with_ep_failed(max_iter):
             assert np.all(np.isfinite(col)), name
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "When the EP solve fails inside an RK stage (rk_step returns a bad status), run_phase stores "
-    "fail = (t, status, 0.0) (core/integrate.py, the 'if st != EP_CONVERGED' branch after rk_step) "
-    "instead of the failing solve's residual, so the reason says 'residual 0 N' for a solve that "
-    "stopped with MAX_ITER far from F = 0; rk_step should hand back the stage's residual."))
 def test_ep_failure_reason_reports_the_real_residual():
+    """A solve that fails inside an RK stage reports that solve's residual (was 0 N)."""
     run = paper_run(2, t_end=5.0)
     system = dataclasses.replace(run.system, solver=SolverOptions(max_iter=2))
     traj = simulate(dataclasses.replace(run, system=system))

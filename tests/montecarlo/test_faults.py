@@ -105,7 +105,8 @@ def test_sigkill_campaign_then_resume(reference, tmp_path):
     env = dict(os.environ, **{SLEEP_ENV: "0.15"})
     cmd = [POSTTRAJ, "mc", str(MC_DECK), "-n", "16", "--seed", "5", "--workers", "2", "--batch-size", "2",
            "-o", str(out), "--no-report"] + [a for s in SHORT for a in ("--set", s)]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     try:
         deadline = time.time() + 90
         while time.time() < deadline and len(list((out / "samples").glob("part-*.parquet"))) < 2:
