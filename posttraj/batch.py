@@ -21,11 +21,12 @@ def default_outdir(deck_path, root="outputs") -> Path:
 
 
 def run_deck(deck_path, outdir=None, overrides=(), allow_outside_paths=(), plots=True,
-             on_trajectory=None) -> DeckRun:
+             on_chunk=None) -> DeckRun:
     """Load and run one deck; write its products; return what happened.
 
     Raises ``DeckError`` for a bad deck; a run that fails physically is written
-    (marked partial) and reported in ``summary['status']``.
+    (marked partial) and reported in ``summary['status']``.  ``on_chunk`` is passed
+    to ``simulate`` (live viewers get each block of rows as it is computed).
     """
     from posttraj.deck.load import load_deck
     from posttraj.executive.run import simulate
@@ -33,9 +34,7 @@ def run_deck(deck_path, outdir=None, overrides=(), allow_outside_paths=(), plots
 
     t0 = time.perf_counter()
     deck = load_deck(deck_path, overrides=overrides, allow_outside_paths=allow_outside_paths)
-    traj = simulate(deck.run)
-    if on_trajectory is not None:
-        on_trajectory(traj)
+    traj = simulate(deck.run, on_chunk=on_chunk)
     outdir = Path(outdir) if outdir else default_outdir(deck_path)
     text = deck.text
     if overrides:

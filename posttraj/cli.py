@@ -157,23 +157,21 @@ def run(decks, outdir, overrides, allow_paths, no_plots, to_rerun) -> None:
     for name in decks:
         p = Path(name)
         files.extend(sorted(p.glob("*.deck")) if p.is_dir() else [p])
-    on_traj = None
+    on_chunk = None
     if to_rerun:
         try:
             import rerun  # noqa: F401
         except ImportError:
             click.echo("rerun-sdk is not installed: pip install posttraj[rerun]", err=True)
             sys.exit(1)
-        from viewer.rerun_app import stream_trajectory
-
-        on_traj = stream_trajectory
+        on_chunk = _rerun_live()
     bad_deck = failed = 0
     for path in files:
         out = None
         if outdir:
             out = Path(outdir) / path.stem if len(files) > 1 else Path(outdir)
         try:
-            res = run_deck(path, out, overrides, allow_paths, plots=not no_plots, on_trajectory=on_traj)
+            res = run_deck(path, out, overrides, allow_paths, plots=not no_plots, on_chunk=on_chunk)
         except DeckError as exc:
             bad_deck += 1
             click.echo(exc.format(), err=True)
@@ -200,6 +198,33 @@ def run(decks, outdir, overrides, allow_paths, no_plots, to_rerun) -> None:
         sys.exit(1)
     if failed:
         sys.exit(2)
+
+
+def _rerun_live():
+    """An ``on_chunk`` callback streaming each block of rows to a rerun viewer as it is
+    computed: to $POSTTRAJ_RERUN_URL if set (e.g. rerun+http://127.0.0.1:9876/proxy),
+    else to a spawned native viewer."""
+    import os
+
+    state: dict = {}
+
+    def on_chunk(columns, units, meta):
+        import pandas as pd
+
+        from viewer.rerun_app import TrajectoryStreamer, blueprint, recording
+
+        if "streamer" not in state:
+            rec = recording(recording_id=str(meta.get("title") or "run"))
+            url = os.environ.get("POSTTRAJ_RERUN_URL")
+            if url:
+                rec.connect_grpc(url, default_blueprint=blueprint())
+            else:
+                rec.spawn(default_blueprint=blueprint())
+            state["streamer"] = TrajectoryStreamer(rec, meta)
+        state["streamer"].log(pd.DataFrame(columns))
+        state["streamer"].rec.flush(timeout_sec=10.0)
+
+    return on_chunk
 
 
 def _print_run_table(s: dict) -> None:

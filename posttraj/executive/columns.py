@@ -70,3 +70,12 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         cols[f"{conf.name}.ep_residual"] = rows_T[c1 + 3 * nc + 1]
         units[f"{conf.name}.ep_residual"] = _u("N", "", "|sum of line forces|")
     return cols, units
+
+
+def concat_columns(pieces):
+    """Join the (columns, units) of successive blocks of rows into one (columns, units)."""
+    if len(pieces) == 1:
+        return pieces[0]
+    names = list(pieces[0][0])
+    cols = {name: np.concatenate([p[0][name] for p in pieces]) for name in names}
+    return cols, pieces[0][1]

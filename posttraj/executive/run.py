@@ -143,8 +143,11 @@ def _initial_memory(P, t0, y0, h):
     return t0 - h, out[2].copy(), mem_p, out
 
 
-def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
+def simulate(run: RunSpec, *, max_steps: int = 50_000_000, on_chunk=None, chunk_s: float = 1.0) -> Trajectory:
     """Run ``run`` (a ``RunSpec``) through its phases and return its ``Trajectory``.
+
+    ``on_chunk(columns, units, meta)``, if given, is called with each block of about
+    ``chunk_s`` seconds of output rows as soon as it is computed (live viewers).
 
     Raises ValueError for a physically impossible model (mass <= 0, L0 <= 0, ...).
     Never raises for a failure during the run: the status and reason say what
@@ -161,7 +164,10 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
     P = build_params(pm)
     mem_t, mem_len, mem_p, _ = _initial_memory(P, t, y, dt)
 
-    chunks, phase_of_chunk = [], []
+    from posttraj.executive.columns import assemble_columns, concat_columns
+
+    meta = describe(run)
+    pieces = []  # assembled columns of each block of rows, with the parameters it ran with
     events: list[EventRecord] = []
     stats = dict(steps=0, rhs_evals=0, ep_iterations=0, ep_iterations_max=0, ep_residual_max=0.0)
     status, reason = RunStatus.COMPLETED, ""
@@ -193,6 +199,8 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
         t_phase0 = t
         log.info("phase %s starts at t = %.6f s", phase.name, t)
         cap = int(min(2_000_000, max(64, (t_stop - t) / output_dt + 16)))
+        if on_chunk is not None:
+            cap = int(max(64, min(cap, chunk_s / output_dt + 16)))
         while True:
             rows = np.empty((cap, 1 + n_body_states(pm.system) + 2 * len(P.line_f) + 3 * len(P.conf_i) + 2))
             ev_t = np.empty(256 + len(kind))
@@ -205,8 +213,10 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
             )
             code, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side, st, fail = res
             record_start = False
-            chunks.append(rows[:n_rows].copy())
-            phase_of_chunk.append(phase.name)
+            piece = assemble_columns(run, pm, P, [rows[:n_rows]], [phase.name])
+            pieces.append(piece)
+            if on_chunk is not None and n_rows:
+                on_chunk(piece[0], piece[1], meta)
             for k in range(n_ev):
                 idx = abs(int(ev_i[k])) - 1
                 rising = ev_i[k] > 0
@@ -244,10 +254,7 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000) -> Trajectory:
     else:
         events.append(EventRecord(t, "run_failed", phase.name, "", float("nan")))
     stats["wall_time_s"] = _time.perf_counter() - wall0
-    from posttraj.executive.columns import assemble_columns
-
-    columns, units = assemble_columns(run, pm, P, chunks, phase_of_chunk)
-    meta = describe(run)
+    columns, units = concat_columns(pieces)
     return Trajectory(columns, units, tuple(events), status, reason, stats, meta)
 
 

@@ -116,3 +116,28 @@ def test_stream_trajectory_accepts_an_engine_trajectory(tmp_path, run_dir):
     rec.disconnect()
     _, times = _read(tmp_path / "hook.rrd")
     assert len(times["/world/parachute"]) == len(pd.read_parquet(run_dir / "trajectory.parquet"))
+
+
+def test_engine_streams_chunks_live_to_rerun(tmp_path):
+    """``posttraj run --rerun`` path: simulate(on_chunk=...) feeds the recording block by
+    block while the run is computed; the recording ends with every row of the trajectory."""
+    import pandas as pd
+
+    from posttraj.cases import paper_run
+    from posttraj.executive.run import simulate
+
+    path = tmp_path / "live.rrd"
+    rec = recording(path, line_names=("single_riser", "riser_1", "riser_2", "riser_3"))
+    blocks = []
+    state = {}
+
+    def on_chunk(columns, units, meta):
+        state.setdefault("streamer", TrajectoryStreamer(rec, meta)).log(pd.DataFrame(columns))
+        blocks.append(len(columns["time"]))
+
+    traj = simulate(paper_run(2, t_end=3.0), on_chunk=on_chunk, chunk_s=0.5)
+    rec.flush(timeout_sec=30.0)
+    rec.disconnect()
+    assert len(blocks) >= 5 and sum(blocks) == len(traj.time)
+    _, times = _read(path)
+    assert len(times["/tension/single_riser"]) == len(np.unique(traj.time))
