@@ -35,8 +35,9 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
-from typing import Any, Callable
+from typing import Any
 
 from posttraj.model.spec import RunSpec
 

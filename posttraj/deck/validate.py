@@ -15,15 +15,31 @@ from dataclasses import dataclass, fields
 from posttraj.deck import paths
 from posttraj.deck.checks import check_run
 from posttraj.deck.dispersions import read_dispersion, read_montecarlo
-from posttraj.deck.errors import DeckError, Loc, Problem
+from posttraj.deck.errors import DeckError, Loc
 from posttraj.deck.parse import RawDeck, RawGroup, parse_values
 from posttraj.deck.reader import Context, GroupReader, peek_text, suggest
 from posttraj.deck.spec import DeckSpec
 from posttraj.deck.tables import parse_table
 from posttraj.model.spec import (
-    EVENT_KINDS, Body, BodyInitial, Confluence, ConfluenceInitial, ConstantAtmosphere, Event,
-    ExponentialAtmosphere, Gust, InitialState, Line, Phase, Planet, RunSpec, SolverOptions,
-    System, TabulatedAtmosphere, Wind, inertia_tensor,
+    EVENT_KINDS,
+    Body,
+    BodyInitial,
+    Confluence,
+    ConfluenceInitial,
+    ConstantAtmosphere,
+    Event,
+    ExponentialAtmosphere,
+    Gust,
+    InitialState,
+    Line,
+    Phase,
+    Planet,
+    RunSpec,
+    SolverOptions,
+    System,
+    TabulatedAtmosphere,
+    Wind,
+    inertia_tensor,
 )
 from posttraj.units import UNIT_TO_SI, split_unit
 

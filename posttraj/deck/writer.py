@@ -10,7 +10,11 @@ from collections.abc import Sequence
 from posttraj.deck.parse import RawDeck
 from posttraj.deck.spec import DispersionSpec, MonteCarloSpec
 from posttraj.model.spec import (
-    ConstantAtmosphere, ExponentialAtmosphere, RunSpec, SolverOptions, TabulatedAtmosphere,
+    ConstantAtmosphere,
+    ExponentialAtmosphere,
+    RunSpec,
+    SolverOptions,
+    TabulatedAtmosphere,
 )
 
 

@@ -6,9 +6,9 @@ import shutil
 
 import pytest
 from click.testing import CliRunner
+from deck_helpers import DECKS, edit, line_of
 
 from posttraj.cli import main
-from deck_helpers import DECKS, edit, line_of
 
 LANDER_INIT = "  body = 'lander', altitude = 8400.0, latitude_deg = 0.0, longitude_deg = 0.0"
 

@@ -7,7 +7,6 @@ import numpy as np
 from posttraj.model.spec import (
     Body,
     BodyInitial,
-    Confluence,
     ConstantAtmosphere,
     Event,
     InitialState,

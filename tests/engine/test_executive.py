@@ -34,7 +34,7 @@ from posttraj.model.spec import (
 )
 from posttraj.model.system import PhaseModel, build_params, initial_state_vector
 
-from .helpers import MARS_PAPER, NO_AIR, grid_rows, time_run
+from .helpers import MARS_PAPER, grid_rows, time_run
 
 G = 3.7
 # a planet so large that gravity is uniform to 1e-7 over a few km: g = mu / R^2 = 3.7 m/s^2

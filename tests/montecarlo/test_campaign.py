@@ -6,13 +6,17 @@ from __future__ import annotations
 import json
 import subprocess
 
-
 import pyarrow.parquet as pq
 import pytest
 from conftest import MC_DECK, POSTTRAJ, SHORT, sha
 
 from posttraj.montecarlo.campaign import (
-    CampaignError, campaign_row, replay, row_differences, run_campaign, trajectory_differences,
+    CampaignError,
+    campaign_row,
+    replay,
+    row_differences,
+    run_campaign,
+    trajectory_differences,
 )
 
 N = 10

@@ -10,7 +10,11 @@ import pytest
 
 from posttraj.deck.spec import DispersionSpec
 from posttraj.montecarlo.dispersions import (
-    applied_values, apply, run_rng, sample_inputs, value_from_uniform,
+    applied_values,
+    apply,
+    run_rng,
+    sample_inputs,
+    value_from_uniform,
 )
 
 
