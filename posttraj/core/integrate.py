@@ -103,19 +103,23 @@ def rk_step(t, y, h, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol):
     n = y.shape[0]
     K = np.empty((s, n))
     K[0] = k1
+    yi = np.empty(n)
     for i in range(1, s):
-        yi = y.copy()
-        for j in range(i):
-            if A[i, j] != 0.0:
-                yi += (h * A[i, j]) * K[j]
+        for m in range(n):
+            acc = y[m]
+            for j in range(i):
+                acc += (h * A[i, j]) * K[j, m]
+            yi[m] = acc
         out = rhs(t + C[i] * h, yi, P, mem_t, mem_len, mem_p)
         K[i] = out[0]
         if out[7] != EP_CONVERGED:
             return yi, 0.0, out[7], out[6]
-    y_new = y.copy()
-    for i in range(s):
-        if B[i] != 0.0:
-            y_new += (h * B[i]) * K[i]
+    y_new = np.empty(n)
+    for m in range(n):
+        acc = y[m]
+        for i in range(s):
+            acc += (h * B[i]) * K[i, m]
+        y_new[m] = acc
     err = 0.0
     if np.any(E != 0.0):
         acc = 0.0
