@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from posttraj.core._jit import jit
-from posttraj.core.params import ATM_CONSTANT, ATM_EXPONENTIAL
+from posttraj.core.params import ATM_CONSTANT, ATM_EXPONENTIAL, ATM_TABLE
 
 
 @jit
@@ -22,6 +22,23 @@ def density(alt, P):
     else:
         rho = np.exp(np.interp(alt, P.atm_table[:, 0], P.atm_table[:, 1]))
     return rho * P.atm_scale
+
+
+@jit
+def speed_of_sound(alt, P):
+    """Speed of sound [m/s] at geodetic altitude ``alt`` [m]: the table's column
+    (linear in altitude) or the model's constant; nan if the atmosphere gives none."""
+    if P.atm_kind == ATM_TABLE:
+        return np.interp(alt, P.atm_table[:, 0], P.atm_table[:, 2])
+    return P.atm_sound
+
+
+@jit
+def drag_coefficient(mach, P, body):
+    """CD of ``body`` at ``mach`` from its table (linear, ends held)."""
+    s = P.body_i[body, 2]
+    n = P.body_i[body, 3]
+    return np.interp(mach, P.cd_table[s : s + n, 0], P.cd_table[s : s + n, 1])
 
 
 @jit

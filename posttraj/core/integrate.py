@@ -22,7 +22,7 @@ import numpy as np
 
 from posttraj.core._jit import jit
 from posttraj.core.confluence import EP_CONVERGED
-from posttraj.core.environment import density
+from posttraj.core.environment import density, speed_of_sound
 from posttraj.core.params import ATM_CONSTANT
 from posttraj.core.planet import geodetic_N
 from posttraj.core.rhs import air_velocity_N, rhs
@@ -461,10 +461,12 @@ def run_phase(
 
 @jit
 def body_air_rows(r_N, v_N, t, P):
-    """Air-relative speed [m/s] and dynamic pressure [Pa], each (n,), for rows r_N, v_N (n, 3)."""
+    """Air-relative speed [m/s], dynamic pressure [Pa] and Mach number (nan without a
+    speed of sound), each (n,), for rows r_N, v_N (n, 3)."""
     n = r_N.shape[0]
     speed = np.empty(n)
     qbar = np.empty(n)
+    mach = np.empty(n)
     still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
     w = P.omega_planet
     for i in range(n):
@@ -474,9 +476,11 @@ def body_air_rows(r_N, v_N, t, P):
             va2 = v_N[i, 2]
             speed[i] = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
             rho = P.atm_rho0 * P.atm_scale
+            alt = 0.0
         else:
             v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
             speed[i] = np.sqrt(np.sum(v_air * v_air))
             rho = density(alt, P)
         qbar[i] = 0.5 * rho * speed[i] ** 2
-    return speed, qbar
+        mach[i] = speed[i] / speed_of_sound(alt, P)
+    return speed, qbar, mach

@@ -33,11 +33,12 @@ ATM_CONSTANT = 0
 ATM_EXPONENTIAL = 1
 ATM_TABLE = 2
 
-# body_i columns
-BI_DOF, BI_OFFSET = 0, 1
-# body_f columns: mass [kg], CD*S [m^2], cp (3) [m, B], fill start [s], fill time [s], fill fraction
-BF_MASS, BF_CDS, BF_CP, BF_FILL_T0, BF_FILL_TIME, BF_FILL_FRAC0 = 0, 1, 2, 5, 6, 7
-BF_WIDTH = 8
+# body_i columns: dof, state offset, first row and rows of its CD(Mach) table in cd_table
+BI_DOF, BI_OFFSET, BI_CDT_START, BI_CDT_LEN = 0, 1, 2, 3
+# body_f columns: mass [kg], CD*S [m^2], cp (3) [m, B], fill start [s], fill time [s],
+# fill fraction, Sref [m^2]
+BF_MASS, BF_CDS, BF_CP, BF_FILL_T0, BF_FILL_TIME, BF_FILL_FRAC0, BF_SREF = 0, 1, 2, 5, 6, 7, 8
+BF_WIDTH = 9
 # pt_i columns
 PI_KIND, PI_INDEX = 0, 1
 # line_topo columns: point a, point b, EP slot of a, EP slot of b (-1 if known), active
@@ -63,7 +64,8 @@ class RHSParams(NamedTuple):
     atm_scale_height: float  # m
     atm_ref_alt: float  # m
     atm_scale: float  # density multiplier
-    atm_table: np.ndarray  # (n_atm, 2): altitude [m] increasing, log(density [kg/m^3])
+    atm_table: np.ndarray  # (n_atm, 3): altitude [m] increasing, log(density [kg/m^3]), a [m/s]
+    atm_sound: float  # m/s, speed of sound of constant/exponential models (nan: unknown)
     # wind (relative to the rotating planet, local east-north-up)
     wind_table: np.ndarray  # (n_wind, 4): altitude [m], east, north, up [m/s]
     wind_scale: float
@@ -74,7 +76,8 @@ class RHSParams(NamedTuple):
     gust_n: float
     gust_u: float
     # bodies
-    body_i: np.ndarray  # (nb, 2) int: dof, state offset
+    body_i: np.ndarray  # (nb, 4) int, see BI_*
+    cd_table: np.ndarray  # (n_rows, 2): Mach, CD of every body's table, stacked
     body_f: np.ndarray  # (nb, BF_WIDTH), see BF_*
     body_inertia: np.ndarray  # (nb, 2, 3, 3): inertia about the CG in B [kg m^2], its inverse
     # points

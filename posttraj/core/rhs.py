@@ -26,7 +26,7 @@ from posttraj.core.confluence import (
     solve_ep,
     tension_law,
 )
-from posttraj.core.environment import density, wind_enu
+from posttraj.core.environment import density, drag_coefficient, speed_of_sound, wind_enu
 from posttraj.core.params import (
     ATM_CONSTANT,
     BF_CDS,
@@ -35,6 +35,8 @@ from posttraj.core.params import (
     BF_FILL_T0,
     BF_FILL_TIME,
     BF_MASS,
+    BF_SREF,
+    BI_CDT_LEN,
     BI_DOF,
     BI_OFFSET,
     CI_MODEL,
@@ -261,20 +263,27 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
         fx, fy, fz = m * gx, m * gy, m * gz
         dx = dy = dz = 0.0
         cds = P.body_f[i, BF_CDS]
-        if cds > 0.0:
+        has_table = P.body_i[i, BI_CDT_LEN] > 0
+        if cds > 0.0 or (has_table and P.body_f[i, BF_SREF] > 0.0):
+            area_factor = 1.0
             fill_time = P.body_f[i, BF_FILL_TIME]
             if fill_time > 0.0:
                 frac = min(1.0, max(0.0, (t - P.body_f[i, BF_FILL_T0]) / fill_time))
                 frac0 = P.body_f[i, BF_FILL_FRAC0]
-                cds *= frac0 + (1.0 - frac0) * frac
+                area_factor = frac0 + (1.0 - frac0) * frac
             if still_air:
                 va0, va1, va2 = y[o + 3], y[o + 4], y[o + 5]
                 rho = P.atm_rho0 * P.atm_scale
+                alt = 0.0  # not needed: constant density and speed of sound
             else:
                 v_air, alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], t, P)
                 va0, va1, va2 = v_air[0], v_air[1], v_air[2]
                 rho = density(alt, P)
             speed = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+            if has_table:  # CD(Mach) table replaces CD
+                mach = speed / speed_of_sound(alt, P)
+                cds = drag_coefficient(mach, P, i) * P.body_f[i, BF_SREF]
+            cds *= area_factor
             q = -0.5 * rho * speed * cds
             dx, dy, dz = q * va0, q * va1, q * va2
         fx += dx

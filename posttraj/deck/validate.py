@@ -98,7 +98,7 @@ def validate(
     atmosphere = _read_atmosphere(ctx, one("atmosphere"), read_table) if one("atmosphere") else None
     wind = _read_wind(ctx, one("wind"), one("gust"), read_table)
     solver = _read_solver(ctx, one("solver"))
-    bodies = [b for b in (_read_body(ctx, g) for g in groups.get("body", [])) if b]
+    bodies = [b for b in (_read_body(ctx, g, read_table) for g in groups.get("body", [])) if b]
     confluences = [c for c in (_read_confluence(ctx, g) for g in groups.get("confluence", [])) if c]
     names = _check_names(ctx, bodies, confluences, groups)
     lines = [x for x in (_read_line(ctx, g, names) for g in groups.get("line", [])) if x]
@@ -185,8 +185,9 @@ def _read_atmosphere(ctx, group, read_table):
     allowed = {"model": None, "density": "density", "density0": "density", "scale_height": "length",
                "reference_altitude": "length", "density_scale": None, "file": None, **columns}
     per_model = {
-        "constant": {"model", "density", "density_scale"},
-        "exponential": {"model", "density0", "scale_height", "reference_altitude", "density_scale"},
+        "constant": {"model", "density", "density_scale", "speed_of_sound"},
+        "exponential": {"model", "density0", "scale_height", "reference_altitude", "density_scale",
+                        "speed_of_sound"},
         "table": {"model", "file", "density_scale", *columns},
     }
     r = GroupReader(ctx, group, allowed, prefix="atmosphere.")
@@ -199,11 +200,13 @@ def _read_atmosphere(ctx, group, read_table):
     scale = r.number("density_scale", default=1.0)
     if model == "constant":
         density = r.number("density", required=True)
-        return None if density is None else ConstantAtmosphere(density, scale)
+        sound = r.number("speed_of_sound", default=None)
+        return None if density is None else ConstantAtmosphere(density, scale, sound)
     if model == "exponential":
         rho0, h_s = r.number("density0", required=True), r.number("scale_height", required=True)
         h_ref = r.number("reference_altitude", default=0.0)
-        return None if None in (rho0, h_s) else ExponentialAtmosphere(rho0, h_s, h_ref, scale)
+        sound = r.number("speed_of_sound", default=None)
+        return None if None in (rho0, h_s) else ExponentialAtmosphere(rho0, h_s, h_ref, scale, sound)
     table = _table_source(ctx, r, read_table, columns, ("altitude", "density"))
     if table is None:
         return None
@@ -214,27 +217,34 @@ def _read_atmosphere(ctx, group, read_table):
     )
 
 
-def _table_source(ctx, r: GroupReader, read_table, columns, required):
-    """Columns from ``file = '...'`` or from inline arrays; equal lengths checked."""
-    if r.has("file"):
-        path = r.text("file")
+def _table_source(ctx, r: GroupReader, read_table, columns, required, file_key="file", rename=None):
+    """Columns from ``file = '...'`` or from inline arrays; equal lengths checked.
+
+    ``rename`` maps a CSV header to the column it fills (e.g. ``cd`` -> ``cd_values``).
+    """
+    if r.has(file_key):
+        path = r.text(file_key)
         for key in columns:
             if r.has(key):
                 ctx.error(r.loc(key), f"give '{key}' either inline or in the file, not both")
         if path is None:
             return None
         if read_table is None:
-            ctx.error(r.loc("file"), "tables cannot be read here (no deck folder)")
+            ctx.error(r.loc(file_key), "tables cannot be read here (no deck folder)")
             return None
-        got = read_table(path, r.loc("file"))
+        got = read_table(path, r.loc(file_key))
         if isinstance(got, str):
-            ctx.error(r.loc("file"), got)
+            ctx.error(r.loc(file_key), got)
             return None
         label, text = got
-        table = parse_table(ctx, label, text, columns, required)
+        csv_columns = {(rename or {}).get(k, k): v for k, v in columns.items()}
+        csv_required = tuple((rename or {}).get(k, k) for k in required)
+        table = parse_table(ctx, label, text, csv_columns, csv_required)
         if table is not None:
+            back = {v: k for k, v in (rename or {}).items()}
+            table = {back.get(k, k): v for k, v in table.items()}
             for key in table:
-                ctx.prov[r.prefix + key] = r.loc("file")
+                ctx.prov[r.prefix + key] = r.loc(file_key)
         return table
     table = {}
     for key in columns:
@@ -295,9 +305,10 @@ def _read_solver(ctx, group) -> SolverOptions:
 
 
 # -- bodies, confluences, lines ----------------------------------------------
-def _read_body(ctx, group) -> Body | None:
+def _read_body(ctx, group, read_table=None) -> Body | None:
     allowed = {"name": None, "dof": None, "mass": "mass", "inertia": "inertia", "cd": None,
-               "sref": "area", "cp": "length", "attach": "length", "shape": None}
+               "sref": "area", "cp": "length", "attach": "length", "shape": None,
+               "cd_mach": None, "cd_values": None, "aero_file": None}
     name = peek_text(group, "name") or "?"
     r = GroupReader(ctx, group, allowed, multi=("attach",), prefix=name + ".")
     ctx.prov[name] = group.loc
@@ -312,6 +323,14 @@ def _read_body(ctx, group) -> Body | None:
     cd, sref = r.number("cd", default=0.0), r.number("sref", default=0.0)
     cp = r.numbers("cp", counts=(3,), default=(0.0, 0.0, 0.0))
     shape = r.text("shape", SHAPES, default="capsule")
+    cd_mach, cd_values = (), ()
+    if r.has("aero_file") or r.has("cd_mach") or r.has("cd_values"):
+        # CD vs Mach: aero_file = 'tables/x.csv' (columns mach, cd) or inline cd_mach/cd_values
+        table = _table_source(ctx, r, read_table, {"cd_mach": None, "cd_values": None},
+                              ("cd_mach", "cd_values"), file_key="aero_file",
+                              rename={"cd_mach": "mach", "cd_values": "cd"})
+        if table is not None:
+            cd_mach, cd_values = tuple(table["cd_mach"]), tuple(table["cd_values"])
     attach = []
     for entry, factor in r.entries("attach"):
         vals = entry.values
@@ -339,7 +358,7 @@ def _read_body(ctx, group) -> Body | None:
         return None
     tensor = inertia_tensor(inertia) if (dof == 6 and inertia) else Body.__dataclass_fields__["inertia"].default
     return Body(name=name, mass=mass, dof=dof, inertia=tensor, cd=cd, sref=sref, cp=cp,
-                attach=tuple(attach), shape=shape)
+                attach=tuple(attach), shape=shape, cd_mach=cd_mach, cd_values=cd_values)
 
 
 def _read_confluence(ctx, group) -> Confluence | None:

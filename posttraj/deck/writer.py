@@ -84,6 +84,8 @@ def runspec_to_deck(
                 items.append((col, getattr(atm, col)))
     else:
         raise TypeError(f"unknown atmosphere {type(atm).__name__}")
+    if isinstance(atm, ConstantAtmosphere | ExponentialAtmosphere) and atm.speed_of_sound is not None:
+        items.append(("speed_of_sound", atm.speed_of_sound))
     parts.append(_group("atmosphere", items + [("density_scale", atm.density_scale)]))
     wind = system.wind
     parts.append(_group("wind", [("altitude", wind.altitude), ("east", wind.east),
@@ -100,6 +102,8 @@ def runspec_to_deck(
         if b.dof == 6:
             items.append(("inertia", b.inertia))
         items += [("cd", b.cd), ("sref", b.sref), ("cp", b.cp), ("shape", b.shape)]
+        if b.cd_mach:
+            items += [("cd_mach", b.cd_mach), ("cd_values", b.cd_values)]
         items += [("attach", (p,) + tuple(r)) for p, r in b.attach]
         parts.append(_group("body", items))
     for c in system.confluences:

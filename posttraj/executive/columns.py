@@ -35,12 +35,13 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
             key = f"{name}[{i}]"
             cols[key] = rows_T[1 + start + i]
             units[key] = _u(unit, frame)
+    has_sound = bool(np.isfinite(P.atm_sound) or np.all(np.isfinite(P.atm_table[:, 2])))
     for b in system.bodies:
         sl = layout.slice(f"{b.name}.r_BN_N")
         r = np.ascontiguousarray(rows[:, 1 + sl.start : 1 + sl.stop])
         v = np.ascontiguousarray(rows[:, 1 + sl.start + 3 : 1 + sl.stop + 3])
         lat, lon, alt = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
-        speed, qbar = body_air_rows(r, v, t, P)
+        speed, qbar, mach = body_air_rows(r, v, t, P)
         cols[f"{b.name}.altitude"] = alt
         units[f"{b.name}.altitude"] = _u("m", "", "geodetic altitude")
         cols[f"{b.name}.latitude"] = np.degrees(lat)
@@ -51,6 +52,9 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         units[f"{b.name}.speed"] = _u("m/s", "", "air-relative speed of the CG")
         cols[f"{b.name}.dynamic_pressure"] = qbar
         units[f"{b.name}.dynamic_pressure"] = _u("Pa", "", "1/2 rho V^2")
+        if has_sound:  # only when the atmosphere gives a speed of sound
+            cols[f"{b.name}.mach"] = mach
+            units[f"{b.name}.mach"] = _u("1", "", "Mach number")
     c0 = 1 + nb_state
     for i, ln in enumerate(system.lines):
         cols[f"{ln.name}.tension"] = rows_T[c0 + i]

@@ -77,6 +77,28 @@ def check_system(system: System) -> list[tuple[str, str]]:
             msg = inertia_problem(b.inertia)
             if msg:
                 add(f"{b.name}.inertia", f"inertia of '{b.name}' {msg}")
+    has_sound = (
+        (isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None)
+        or (not isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None)
+    )
+    for b in system.bodies:
+        if not (b.cd_mach or b.cd_values):
+            continue
+        if len(b.cd_mach) != len(b.cd_values) or len(b.cd_mach) < 1:
+            add(f"{b.name}.cd_mach", f"CD table of '{b.name}' needs as many Mach points as CD values")
+        elif any(q <= p for p, q in zip(b.cd_mach, b.cd_mach[1:])):
+            add(f"{b.name}.cd_mach", f"Mach points of the CD table of '{b.name}' must be strictly increasing")
+        elif any(not c >= 0 for c in b.cd_values):
+            add(f"{b.name}.cd_values", f"CD values of '{b.name}' must be >= 0")
+        if not has_sound:
+            add(f"{b.name}.cd_mach", f"'{b.name}' has a CD vs Mach table but the atmosphere gives no "
+                "speed of sound (add speed_of_sound to the atmosphere)")
+    if isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None:
+        if any(not a > 0 for a in atm.speed_of_sound):
+            add("atmosphere.speed_of_sound", "table speed_of_sound must be > 0")
+    elif not isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None:
+        if not atm.speed_of_sound > 0:
+            add("atmosphere.speed_of_sound", f"speed_of_sound must be > 0, not {atm.speed_of_sound!r} m/s")
     for ln in system.lines:
         if not ln.l0 > 0:
             add(f"{ln.name}.l0", f"l0 of line '{ln.name}' must be > 0, not {ln.l0!r} m")

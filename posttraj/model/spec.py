@@ -47,10 +47,11 @@ class Planet:
 
 @dataclass(frozen=True)
 class ConstantAtmosphere:
-    """Density independent of altitude [kg/m^3]."""
+    """Density independent of altitude [kg/m^3]; speed of sound [m/s] if known."""
 
     density: float
     density_scale: float = 1.0
+    speed_of_sound: float | None = None
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,7 @@ class ExponentialAtmosphere:
     scale_height: float
     reference_altitude: float = 0.0
     density_scale: float = 1.0
+    speed_of_sound: float | None = None  # m/s, constant, if known
 
 
 @dataclass(frozen=True)
@@ -122,6 +124,10 @@ class Body:
         Centre of pressure, B frame from the CG [m]; the drag acts there.
     attach : tuple of (name, Vec3)
         Named attach points, B frame from the CG [m].
+    cd_mach, cd_values : tuple of float
+        Optional drag coefficient table versus Mach number (Mach strictly increasing,
+        linear interpolation, end values held); when given it replaces ``cd`` and the
+        atmosphere must give a speed of sound.
     fill_time : float
         If > 0, CD*Sref grows linearly from ``fill_initial_fraction`` of its value to
         the full value over this time after the phase that sets it starts [s].
@@ -138,6 +144,8 @@ class Body:
     cp: Vec3 = (0.0, 0.0, 0.0)
     attach: tuple[tuple[str, Vec3], ...] = ()
     shape: str = "capsule"
+    cd_mach: tuple[float, ...] = ()
+    cd_values: tuple[float, ...] = ()
 
     def attach_point(self, name: str) -> Vec3:
         for key, r_B in self.attach:

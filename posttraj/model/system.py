@@ -90,19 +90,28 @@ def _endpoint(system: System, ref: str) -> tuple[int, int, tuple[float, float, f
     return cp.POINT_BODY, names.index(body_name), tuple(float(v) for v in body.attach_point(attach))
 
 
+def _sound(value) -> float:
+    return float("nan") if value is None else float(value)
+
+
 def _atmosphere_arrays(atm) -> dict:
     f = np.array
     if isinstance(atm, ConstantAtmosphere):
         return dict(atm_kind=cp.ATM_CONSTANT, atm_rho0=float(atm.density), atm_scale_height=1.0,
-                    atm_ref_alt=0.0, atm_alt=f([0.0]), atm_log_rho=f([0.0]))
+                    atm_ref_alt=0.0, atm_alt=f([0.0]), atm_log_rho=f([0.0]), atm_a=f([np.nan]),
+                    atm_sound=_sound(atm.speed_of_sound))
     if isinstance(atm, ExponentialAtmosphere):
         return dict(atm_kind=cp.ATM_EXPONENTIAL, atm_rho0=float(atm.density0),
                     atm_scale_height=float(atm.scale_height), atm_ref_alt=float(atm.reference_altitude),
-                    atm_alt=f([0.0]), atm_log_rho=f([0.0]))
+                    atm_alt=f([0.0]), atm_log_rho=f([0.0]), atm_a=f([np.nan]),
+                    atm_sound=_sound(atm.speed_of_sound))
     if isinstance(atm, TabulatedAtmosphere):
         return dict(atm_kind=cp.ATM_TABLE, atm_rho0=0.0, atm_scale_height=1.0, atm_ref_alt=0.0,
                     atm_alt=f(atm.altitude, dtype=float),
-                    atm_log_rho=np.log(f(atm.density, dtype=float)))
+                    atm_log_rho=np.log(f(atm.density, dtype=float)),
+                    atm_a=f(atm.speed_of_sound if atm.speed_of_sound is not None
+                            else np.full(len(atm.altitude), np.nan), dtype=float),
+                    atm_sound=float("nan"))
     raise TypeError(f"unknown atmosphere {atm!r}")
 
 
@@ -197,8 +206,15 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         body_f[i, cp.BF_FILL_T0] = fill_t0[i]
         body_f[i, cp.BF_FILL_TIME] = fill_time[i]
         body_f[i, cp.BF_FILL_FRAC0] = fill_frac0[i]
+        body_f[i, cp.BF_SREF] = b.sref
+    cd_rows, body_cdt = [], []
+    for b in bodies:
+        body_cdt.append((len(cd_rows), len(b.cd_mach)))
+        cd_rows.extend(zip(b.cd_mach, b.cd_values))
+    cd_table = np.array(cd_rows or [(0.0, 0.0)], dtype=np.float64).reshape(-1, 2)
     atm = _atmosphere_arrays(system.atmosphere)
-    atm_table = np.ascontiguousarray(np.column_stack([atm.pop("atm_alt"), atm.pop("atm_log_rho")]))
+    atm_table = np.ascontiguousarray(
+        np.column_stack([atm.pop("atm_alt"), atm.pop("atm_log_rho"), atm.pop("atm_a")]))
     wind_table = np.ascontiguousarray(
         np.column_stack([wind.altitude, wind.east, wind.north, wind.up]).astype(float))
     gust = wind.gust
@@ -213,7 +229,8 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         gust_e=float(gust.amplitude_enu[0]) if gust else 0.0,
         gust_n=float(gust.amplitude_enu[1]) if gust else 0.0,
         gust_u=float(gust.amplitude_enu[2]) if gust else 0.0,
-        body_i=i64([[b.dof, off] for b, off in zip(bodies, offsets)]).reshape(nb, 2),
+        body_i=i64([[b.dof, off, s0, n0] for b, off, (s0, n0) in zip(bodies, offsets, body_cdt)]).reshape(nb, 4),
+        cd_table=cd_table,
         body_f=body_f,
         body_inertia=np.ascontiguousarray(np.stack([inertia, inertia_inv], axis=1)),
         pt_i=i64([[k, i] for k, i in zip(pt_kind, pt_index)]).reshape(-1, 2),

@@ -91,7 +91,9 @@ def test_showcase_uses_tables_phases_and_units():
     fill, descent, cut = run.phases
     assert fill.fill == ("parachute",) and fill.fill_time == 2.0 and fill.fill_initial_fraction == 0.05
     assert descent.end.kind == "altitude" and descent.end.value == 5000.0 and descent.end.direction == -1
-    assert cut.release == ("riser_2",) and cut.set == (("parachute.cd", 0.5),)
+    assert cut.release == ("riser_2",) and cut.set == (("parachute.sref", 150.0),)
+    canopy = run.system.bodies[0]
+    assert canopy.cd_mach[0] == 0.0 and canopy.cd_values[-1] == 0.60 and len(canopy.cd_mach) == 6
     lander = run.initial.bodies[1]
     assert lander.latitude == pytest.approx(math.radians(-4.5)) and lander.altitude == 8000.0
 

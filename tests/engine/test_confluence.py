@@ -101,9 +101,14 @@ def test_residual_below_tolerance_on_random_taut_geometries(geo):
     assert status == EP_CONVERGED, EP_STATUS_NAMES[status]
     assert res <= F_TOL
     assert np.linalg.norm(real_force(x[0], attach, l0, k)) <= F_TOL * (1 + 1e-6)
-    # the root is unique (all taut, convex energy): it is the constructed p* = 0
+    # the root is unique (all taut, convex energy): it is the constructed p* = 0, and
+    # |x - p*| <= |F| / lambda_min(H) with H = -dF/dx there (lambda_min can be far below
+    # min(k): for coplanar lines the out-of-plane stiffness is only sum T / L)
+    F, J, _ = ep_forces(x, pts, P, np.zeros(len(l0)), 0.0, True)
+    lam = float(np.linalg.eigvalsh(-(J + J.T) / 2).min())
+    assert lam > 0
     stiffness = float(np.sum(k))
-    assert np.linalg.norm(x[0]) <= 10 * F_TOL / min(k) + 1e-12 * stiffness / min(k)
+    assert np.linalg.norm(x[0]) <= 2 * F_TOL / lam + 1e-12 * stiffness / lam
     assert it <= 25
 
 
