@@ -5,7 +5,9 @@
                                 [--distance M --target BODY|CONFLUENCE]
 
 ``--taut LINE`` picks the first output time at which LINE is taut; ``--overview`` turns
-"follow" off and frames every body path (and, for a Monte Carlo folder, the whole cloud).
+"follow" off and frames every body path of a single run. For a Monte Carlo folder it frames
+the shown run's bodies and every run's lander position at the shown time (default: the end
+of the run, i.e. the final points); the 3-km-long trails run out of the frame above.
 """
 
 from __future__ import annotations
@@ -19,17 +21,80 @@ from viewer import browser
 from viewer import scene as sc
 
 
+OVERVIEW_DIRECTION = np.array([0.55, -0.7, 0.45])
+
+
+def overview_points(app) -> np.ndarray:
+    """Scene points (follow off) the overview camera frames.
+
+    A Monte Carlo folder: the shown run's bodies at the current row plus every run's lander
+    at the current time (a descent is ~100x taller than its lateral spread, so framing the
+    whole paths would shrink bodies and spread to a pixel). A single run: every body path.
+    """
+    s, i = app.scene, app.drawing.index
+    now = app.drawing.cloud_now()
+    if now is not None:
+        pts = [np.stack([b.position[i] for b in s.bodies]), now]
+    else:
+        pts = [b.position for b in s.bodies]
+    return np.concatenate(pts).astype(np.float64)
+
+
 def _overview_camera(app) -> tuple[np.ndarray, np.ndarray]:
-    """Camera position and target framing all paths (scene frame, follow off)."""
-    pts = [app.scene.body(b.name).position for b in app.scene.bodies]
-    if app.drawing and "cloud_final" in app.drawing._handles:
-        pts.append(np.asarray(app.drawing._handles["cloud_final"].points))
-    allp = np.concatenate(pts).astype(np.float64)
+    """Camera position and target framing :func:`overview_points` (scene frame, follow off)."""
+    allp = overview_points(app)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     centre = 0.5 * (lo + hi)
     extent = max(float(np.linalg.norm(hi - lo)), 20.0)
-    direction = np.array([0.55, -0.7, 0.45])
-    return centre + direction / np.linalg.norm(direction) * 1.3 * extent, centre
+    direction = OVERVIEW_DIRECTION / np.linalg.norm(OVERVIEW_DIRECTION)
+    return centre + direction * 1.1 * extent, centre
+
+
+def in_view(points, position, look_at, *, up=(0.0, 0.0, 1.0), fov=np.deg2rad(75.0),
+            aspect=860 / 800, near=0.01, far=1000.0) -> np.ndarray:
+    """Which ``points`` (N, 3) a perspective camera sees (bool (N,)).
+
+    ``fov`` is vertical [rad] (viser / three.js convention), ``aspect`` width / height of the
+    visible part of the canvas (default: left of the GUI panel, centred on the camera axis).
+    """
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    pos, tgt = np.asarray(position, np.float64), np.asarray(look_at, np.float64)
+    fwd = (tgt - pos) / np.linalg.norm(tgt - pos)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    cam_up = np.cross(right, fwd)
+    d = p - pos
+    z = d @ fwd
+    tan_v = np.tan(0.5 * fov)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = (d @ right) / z, (d @ cam_up) / z
+    ok = np.isfinite(p).all(axis=1) & (z > near) & (z < far)
+    return ok & (np.abs(y) <= tan_v) & (np.abs(x) <= tan_v * aspect)
+
+
+def blank_scene(png: bytes, min_fraction: float = 0.0002) -> bool:
+    """True if the 3D part of a screenshot shows (almost) nothing but the background."""
+    return browser.non_background_fraction(png, browser.SCENE_REGION) < min_fraction
+
+
+def _point_camera(camera, position, look_at, far: float) -> None:
+    """Put a client camera at ``position`` looking at ``look_at`` (scene frame, [m]).
+
+    Order matters: viser's ``position`` setter moves ``look_at`` by the same offset (it
+    keeps the orientation), so ``look_at`` must be set after ``position``.
+    """
+    camera.far = float(far)
+    camera.position = tuple(float(v) for v in position)
+    camera.look_at = tuple(float(v) for v in look_at)
+
+
+def aim_overview(app) -> tuple[np.ndarray, np.ndarray, float]:
+    """Point every connected client's camera at the overview; return (position, target, far)."""
+    pos, target = _overview_camera(app)
+    far = max(app.camera_far, 4.0 * float(np.linalg.norm(pos - target)))
+    for client in app.server.get_clients().values():
+        _point_camera(client.camera, pos, target, far)
+    return pos, target, far
 
 
 def take_screenshot(outdir, png, *, time: float | None = None, taut: str | None = None,
@@ -50,6 +115,8 @@ def take_screenshot(outdir, png, *, time: float | None = None, taut: str | None 
             t = sc.first_taut_time(app.scene, taut)
             if t is None:
                 raise SystemExit(f"{taut} is never taut in this run")
+        if t is None and overview and app.folder.is_montecarlo:
+            t = float(app.scene.time[-1])  # every run's final point
         if t is not None:
             app.set_time(t)
         if overview:
@@ -58,10 +125,7 @@ def take_screenshot(outdir, png, *, time: float | None = None, taut: str | None 
             page.goto(app.url)
             browser.wait_for_scene(page)
             if overview:
-                pos, target = _overview_camera(app)
-                for client in app.server.get_clients().values():
-                    client.camera.look_at = tuple(target)
-                    client.camera.position = tuple(pos)
+                aim_overview(app)
                 page.wait_for_timeout(1500)
             elif distance is not None:
                 i = app.drawing.index
@@ -76,13 +140,16 @@ def take_screenshot(outdir, png, *, time: float | None = None, taut: str | None 
 
                 pos = aim + CAMERA_OFFSET / np.linalg.norm(CAMERA_OFFSET) * distance
                 for client in app.server.get_clients().values():
-                    client.camera.look_at = tuple(float(v) for v in aim)
-                    client.camera.position = tuple(float(v) for v in pos)
+                    _point_camera(client.camera, pos, aim, max(app.camera_far, 4.0 * distance))
                 page.wait_for_timeout(1500)
-            browser.dismiss_notifications(page)
-            page.wait_for_timeout(500)
+            for _ in range(2):  # a toast may pop up after the camera move
+                browser.dismiss_notifications(page)
+                page.wait_for_timeout(500)
+            shot = page.screenshot()
             Path(png).parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(png))
+            Path(png).write_bytes(shot)
+            if blank_scene(shot):
+                raise RuntimeError(f"{png}: the 3D view is blank")
         return Path(png)
     finally:
         app.stop()

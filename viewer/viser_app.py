@@ -29,6 +29,23 @@ TRAIL_RGB = {"parachute": (255, 150, 60), "lander": (80, 160, 255)}
 LINE_PLOT_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 CAMERA_OFFSET = np.array([19.0, -24.0, 7.0])  # [m] from the system centroid
 FPS = 30.0
+MIN_FAR = 1000.0  # [m] viser's default far clipping plane
+
+
+def camera_far(points: np.ndarray) -> float:
+    """Far clipping plane [m] that keeps everything in ``points`` (N, 3) visible.
+
+    viser's camera clips at 1 km by default, but a real descent is kilometres long: with
+    follow off (or an overview camera) the bodies and the Monte Carlo cloud then lie
+    beyond the far plane and the 3D view is empty. Four bounding-box diagonals leave room
+    to orbit and zoom out.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]
+    if len(p) == 0:
+        return MIN_FAR
+    diag = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+    return max(MIN_FAR, 4.0 * diag + 4.0 * float(np.linalg.norm(CAMERA_OFFSET)))
 
 
 def _rgb_segments(rgb: np.ndarray) -> np.ndarray:
@@ -47,6 +64,7 @@ class SceneDrawing:
         self.index = 0
         self._handles: dict[str, object] = {}
         self._statics: list[object] = []
+        self._cloud_tracks: list[tuple[np.ndarray, np.ndarray]] = []
 
     # ---------------------------------------------------------------- building
     def draw(self) -> None:
@@ -100,8 +118,13 @@ class SceneDrawing:
                  f"conf:{name}")
         self.update(0)
 
-    def add_cloud(self, trails: list[np.ndarray], finals: np.ndarray, rgb: np.ndarray) -> None:
-        """All runs' lander trails (list of (P, 3)) and final points, coloured per run."""
+    def add_cloud(self, trails: list[np.ndarray], finals: np.ndarray, rgb: np.ndarray,
+                  times: list[np.ndarray] | None = None) -> None:
+        """All runs' lander trails (list of (P, 3)) and final points, coloured per run.
+
+        With ``times`` (one (P,) array per trail [s]) every run's position at the current
+        time is drawn too (``cloud_now``, moved by :meth:`update`).
+        """
         segs, cols = [], []
         for tr, c in zip(trails, rgb):
             sg = sc.polyline_segments(tr)
@@ -114,9 +137,24 @@ class SceneDrawing:
         self._handles["cloud_final"] = self.api.add_point_cloud(
             "/world/cloud/final", points=np.asarray(finals, np.float32), colors=np.asarray(rgb, np.uint8),
             point_size=0.8, precision="float32")
+        if times is not None:
+            self._cloud_tracks = [(np.asarray(t, np.float64), np.asarray(tr, np.float64))
+                                  for t, tr in zip(times, trails)]
+            self._handles["cloud_now"] = self.api.add_point_cloud(
+                "/world/cloud/now", points=self.cloud_now(), colors=np.asarray(rgb, np.uint8),
+                point_size=1.5, precision="float32")
+
+    def cloud_now(self, t: float | None = None) -> np.ndarray | None:
+        """(R, 3) float32 position of every run's lander at time ``t`` [s] (default: the
+        current row; a run that ended earlier stays at its last point), None without a cloud."""
+        if not self._cloud_tracks:
+            return None
+        t = float(self.scene.time[self.index]) if t is None else float(t)
+        return np.array([[np.interp(t, tt, tr[:, k]) for k in range(3)]
+                         for tt, tr in self._cloud_tracks], dtype=np.float32)
 
     def set_cloud_visible(self, visible: bool) -> None:
-        for key in ("cloud_trails", "cloud_final"):
+        for key in ("cloud_trails", "cloud_final", "cloud_now"):
             if key in self._handles:
                 self._handles[key].visible = visible
 
@@ -157,6 +195,8 @@ class SceneDrawing:
             h.colors = _rgb_segments(s.segment_rgb(i))
         for name, pos in s.confluences.items():
             self._handles[f"conf:{name}"].position = tuple(float(v) for v in pos[i])
+        if "cloud_now" in self._handles:
+            self._handles["cloud_now"].points = self.cloud_now()
 
 
 def _force_text(force: float) -> str:
@@ -194,6 +234,7 @@ class ViewerApp:
         self._last_plot = 0.0
         self.gui: dict[str, object] = {}
         self.quiet = False
+        self.camera_far = MIN_FAR
 
     # ---------------------------------------------------------------- properties
     @property
@@ -247,7 +288,15 @@ class ViewerApp:
         self._show_run(run_id, df, meta)
         if self.folder.is_montecarlo:
             self._draw_cloud()
+        self.camera_far = camera_far(self._extent_points())
+        srv.initial_camera.far = self.camera_far
         return self
+
+    def _extent_points(self) -> np.ndarray:
+        """Every body CG of the shown run and every cloud trail point (scene frame)."""
+        pts = [b.position for b in self.scene.bodies]
+        pts += [tr for _, tr in self.drawing._cloud_tracks]
+        return np.concatenate(pts).astype(np.float64)
 
     def _add_gui(self, first: sc.Scene) -> None:
         import viser
@@ -303,19 +352,21 @@ class ViewerApp:
         bodies = [b["name"] for b in self._meta.get("bodies", [])]
         body = "lander" if "lander" in bodies else bodies[-1]
         cols = [f"{body}.r_BN_N[{k}]" for k in range(3)]
-        trails, finals, peaks = [], [], []
+        trails, times, finals, peaks = [], [], [], []
         for rid in self.folder.run_ids[:max_runs]:
-            df = pd.read_parquet(self.folder.trajectory_path(rid), columns=cols)
+            df = pd.read_parquet(self.folder.trajectory_path(rid), columns=["time", *cols])
             r = self.frame.to_scene(df[cols].to_numpy(np.float64))
+            t = df["time"].to_numpy(np.float64)
             step = max(1, len(r) // 300)
             trails.append(np.concatenate([r[::step], r[-1:]]))
+            times.append(np.concatenate([t[::step], t[-1:]]))
             finals.append(r[-1])
             peak = self.folder.peak_tension(rid)
             peaks.append(np.nan if peak is None else peak)
         peaks = np.nan_to_num(np.asarray(peaks), nan=0.0)
         span = float(peaks.max() - peaks.min()) or 1.0  # colour by rank in the campaign
         rgb = sc.tension_rgb(peaks - peaks.min() + 1e-9 * span, np.ones(len(peaks), bool), span)
-        self.drawing.add_cloud(trails, np.asarray(finals), rgb)
+        self.drawing.add_cloud(trails, np.asarray(finals), rgb, times=times)
 
     def _show_run(self, run_id, df, meta) -> None:
         with self._lock:
@@ -495,6 +546,7 @@ def export_viser(outdir, path, run: str | int | None = None, fps: float = 20.0,
                                            wxyz=(0.92, 0.2, 0.3, 0.0))
         server.initial_camera.position = tuple(CAMERA_OFFSET)
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        server.initial_camera.far = camera_far(np.concatenate([b.position for b in s.bodies]))
         drawing = SceneDrawing(server.scene, s, follow=True)
         drawing.show_trails = False  # the whole path is drawn; per-frame trails bloat the file
         serializer = server.get_scene_serializer()
