@@ -20,62 +20,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from posttraj.io.parquet import META_KEY
+from posttraj.io.parquet import META_KEY, build_table, encode_table, write_bytes  # noqa: F401  (re-exported)
 from posttraj.io.results import atomic_write_text
 
 TIMING_COLUMNS = ("wall_time_s", "worker")
-
-
-def write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _table(columns: dict, units: dict | None, meta: dict | None):
-    """Arrow table with units in the field metadata (as ``io.parquet.write_table``)."""
-    import pyarrow as pa
-
-    units = units or {}
-    fields, arrays = [], []
-    for name, values in columns.items():
-        arr = values if isinstance(values, (pa.Array, pa.ChunkedArray)) else pa.array(values)
-        md = {k.encode(): str(v).encode() for k, v in units.get(name, {}).items()}
-        fields.append(pa.field(name, arr.type, metadata=md or None))
-        arrays.append(arr)
-    schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta or {}, sort_keys=True).encode()})
-    return pa.Table.from_arrays(arrays, schema=schema)
-
-
-def _encode(table) -> bytes:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd", use_dictionary=False,
-                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None)
-    return sink.getvalue().to_pybytes()
-
-
-def encode_table(columns: dict, units: dict | None = None, meta: dict | None = None) -> bytes:
-    """Parquet file bytes (zstd, byte-stream-split floats) of ``columns``; used in workers,
-    so that compression runs in parallel and the parent only writes bytes."""
-    return _encode(_table(columns, units, meta))
 
 
 def trajectory_path(outdir, run_id: int) -> Path:
@@ -174,12 +126,12 @@ def consolidate(outdir, leading: list[str], units: dict, meta: dict) -> int:
     for c, arr in samples.items():  # a column that is null in every row stays float
         if pa.types.is_null(arr.type):
             samples[c] = pc.cast(arr, pa.float64())
-    write_bytes(outdir / "samples.parquet", _encode(_table(samples, units, meta)))
+    write_bytes(outdir / "samples.parquet", encode_table(samples, units, meta))
     tcols = {"run_id": table["run_id"].combine_chunks()}
     for c in timing:
         tcols[c] = table[c].combine_chunks()
     write_bytes(outdir / "timings.parquet",
-                _encode(_table(tcols, {"wall_time_s": {"unit": "s"}}, {"note": "per-run wall time; not deterministic"})))
+                encode_table(tcols, {"wall_time_s": {"unit": "s"}}, {"note": "per-run wall time; not deterministic"}))
     for f in files:
         f.unlink(missing_ok=True)
     try:

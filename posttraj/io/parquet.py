@@ -12,27 +12,18 @@ import os
 import tempfile
 from pathlib import Path
 
-import numpy as np
 
 META_KEY = b"posttraj"
 
 
-def _atomic_write_table(table, path: Path) -> None:
-    import pyarrow.parquet as pq
-
+def write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
-        float_cols = [f.name for f in table.schema if str(f.type) in ("double", "float")]
-        pq.write_table(
-            table,
-            tmp,
-            compression="zstd",
-            use_dictionary=False,
-            column_encoding={c: "BYTE_STREAM_SPLIT" for c in float_cols} or None,
-        )
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -40,30 +31,40 @@ def _atomic_write_table(table, path: Path) -> None:
         raise
 
 
-def write_table(
-    path,
-    columns: dict[str, np.ndarray],
-    units: dict[str, dict[str, str]] | None = None,
-    meta: dict | None = None,
-) -> None:
-    """Write ``columns`` (name -> 1-D array, equal lengths) to ``path`` atomically.
-
-    ``units`` maps a column name to its field metadata, e.g.
-    ``{"unit": "m", "frame": "N", "description": "..."}``; ``meta`` is stored as
-    JSON under the file metadata key ``posttraj``.
-    """
+def build_table(columns: dict, units: dict | None = None, meta: dict | None = None):
+    """Arrow table of ``columns`` (name -> 1-D array, equal lengths) with ``units`` in the
+    field metadata (``{"unit": "m", "frame": "N", ...}``) and ``meta`` as JSON under the
+    file metadata key ``posttraj``."""
     import pyarrow as pa
 
     units = units or {}
     fields, arrays = [], []
     for name, values in columns.items():
-        arr = pa.array(values)
+        arr = values if isinstance(values, pa.Array | pa.ChunkedArray) else pa.array(values)
         md = {k.encode(): str(v).encode() for k, v in units.get(name, {}).items()}
         fields.append(pa.field(name, arr.type, metadata=md or None))
         arrays.append(arr)
-    schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta or {}).encode()})
-    table = pa.Table.from_arrays(arrays, schema=schema)
-    _atomic_write_table(table, Path(path))
+    schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta or {}, sort_keys=True).encode()})
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def encode_table(columns: dict, units: dict | None = None, meta: dict | None = None) -> bytes:
+    """Parquet file bytes: zstd, no dictionary, byte-stream-split floats (LIBRARIES.md:
+    3x the write speed of the defaults and 0.64x the raw size)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = build_table(columns, units, meta)
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd", use_dictionary=False,
+                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None)
+    return sink.getvalue().to_pybytes()
+
+
+def write_table(path, columns: dict, units: dict | None = None, meta: dict | None = None) -> None:
+    """Write ``columns`` to a parquet file at ``path`` atomically (see :func:`build_table`)."""
+    write_bytes(path, encode_table(columns, units, meta))
 
 
 def read_meta(path) -> dict:

@@ -6,6 +6,8 @@ after its test (``start_viewer`` checks the port is closed).
 
 from __future__ import annotations
 
+import time
+
 import functools
 import http.server
 import threading
@@ -69,9 +71,16 @@ def test_play_advances_the_slider_and_moves_the_bodies(page, start_viewer, run_d
     page.get_by_role("button", name="Play").click()
     page.wait_for_timeout(1500)
     page.get_by_role("button", name="Pause").click()
+    # the click reaches the server over the websocket: wait for it to be handled
+    deadline = time.monotonic() + 10.0
+    while app.playing and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not app.playing
     t_server = app.time
-    assert t_server > 0.5 and not app.playing
-    page.wait_for_timeout(500)
+    assert t_server > 0.5
+    deadline = time.monotonic() + 10.0  # the readout follows over the websocket
+    while abs(_readout_time(page) - t_server) > 0.011 and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
     assert _readout_time(page) == pytest.approx(t_server, abs=0.011)
     slider_box = page.locator("input").filter(has_not=page.locator("[type=checkbox]"))
     assert any(v not in ("", "0") for v in (i.input_value() for i in slider_box.all()))
@@ -90,8 +99,11 @@ def test_choosing_a_montecarlo_run_changes_the_scene(page, start_viewer, mc_dir)
     before = page.screenshot()
     page.get_by_role("combobox", name="run").click()
     page.get_by_role("option", name=app._run_label(0)).click()
-    page.wait_for_timeout(1500)
+    deadline = time.monotonic() + 10.0  # the choice reaches the server over the websocket
+    while app.run_id != 0 and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
     assert app.run_id == 0
+    page.wait_for_timeout(1500)  # let the client draw the new run
     after = page.screenshot()
     assert browser.png_difference(before, after) > 0.002
 

@@ -9,6 +9,8 @@ camera looked past the scene. Four full 60 s runs cost about as much as short on
 
 from __future__ import annotations
 
+import time
+
 import shutil
 import subprocess
 import sys
@@ -90,9 +92,13 @@ def test_overview_screenshot_of_a_real_campaign_is_not_blank(start_viewer, real_
         page.goto(app.url)
         browser.wait_for_scene(page)
         pos, target, far = shot.aim_overview(app)
-        page.wait_for_timeout(1500)
         (client,) = app.server.get_clients().values()
         cam = client.camera
+        deadline = time.monotonic() + 10.0  # the client echoes the camera back over the websocket
+        while time.monotonic() < deadline and not (
+            np.allclose(cam.look_at, target, atol=1e-6) and np.allclose(cam.position, pos, atol=1e-6)
+        ):
+            page.wait_for_timeout(100)
         np.testing.assert_allclose(cam.look_at, target, atol=1e-6)  # not dragged by position
         np.testing.assert_allclose(cam.position, pos, atol=1e-6)
         assert cam.far == pytest.approx(far)
