@@ -276,7 +276,8 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter,
 
     Returns
     -------
-    x : ndarray (n_ep, 3) solution [m]; iterations : int; residual : float
+    x : ndarray (n_ep, 3) solution [m] (a view of this call's own scratch buffer);
+        iterations : int; residual : float
         |sum of real line forces| [N]; status : int (EP_* code).  Never raises.
     """
     n = 3 * n_ep
@@ -295,11 +296,11 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter,
     n_taut = ep_forces_into(x, pts, line_topo, line_f, onset, len_prev, inv_dt, True, F, J)
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
-        return x.copy(), 0, f_norm, EP_NONFINITE
+        return x, 0, f_norm, EP_NONFINITE
     for it in range(max_iter + 1):
         if _is_converged(f_norm, f_tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
-            return x.copy(), it, f_norm, status
+            return x, it, f_norm, status
         if it == max_iter:
             break
         # Newton step on H dx = F with H = -J (positive semi-definite), tiny
@@ -313,7 +314,7 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter,
             H[i, i] += 1e-12 * dmax
         b[:] = F
         if not _solve_dense_inplace(H, b, dx_flat):
-            return x.copy(), it, f_norm, EP_SINGULAR
+            return x, it, f_norm, EP_SINGULAR
         step = _norm(dx_flat)
         # Line search.  F = -grad(Phi) for the convex line energy Phi, so along
         # the Newton direction d the slope h(alpha) = d . F(x + alpha d) falls
@@ -363,14 +364,14 @@ def solve_ep(pts, guess, line_topo, line_f, n_ep, onset, f_tol, x_tol, max_iter,
                 alpha = a_new
         f_try = _norm(F_t)
         if not np.isfinite(f_try):
-            return x.copy(), it + 1, f_try, EP_NONFINITE
+            return x, it + 1, f_try, EP_NONFINITE
         x[:, :] = x_try
         F[:] = F_t
         n_taut = n_taut_t
         f_norm = f_try
         if _is_stalled(alpha * step, x_tol):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
-            return x.copy(), it + 1, f_norm, status
+            return x, it + 1, f_norm, status
         if not _is_converged(f_norm, f_tol):
             ep_forces_into(x, pts, line_topo, line_f, onset, len_prev, inv_dt, True, F, J)
-    return x.copy(), max_iter, f_norm, EP_MAX_ITER
+    return x, max_iter, f_norm, EP_MAX_ITER

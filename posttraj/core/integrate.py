@@ -468,19 +468,20 @@ def body_air_rows(r_N, v_N, t, P):
     qbar = np.empty(n)
     mach = np.empty(n)
     still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
-    w = P.omega_planet
-    for i in range(n):
-        if still_air:  # no altitude needed
+    if still_air:  # no altitude needed: constant density and speed of sound
+        w = P.omega_planet
+        rho = P.atm_rho0 * P.atm_scale
+        for i in range(n):
             va0 = v_N[i, 0] + w * r_N[i, 1]
             va1 = v_N[i, 1] - w * r_N[i, 0]
             va2 = v_N[i, 2]
             speed[i] = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
-            rho = P.atm_rho0 * P.atm_scale
-            alt = 0.0
-        else:
-            v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
-            speed[i] = np.sqrt(np.sum(v_air * v_air))
-            rho = density(alt, P)
-        qbar[i] = 0.5 * rho * speed[i] ** 2
+            qbar[i] = 0.5 * rho * speed[i] ** 2
+            mach[i] = speed[i] / P.atm_sound
+        return speed, qbar, mach
+    for i in range(n):
+        v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
+        speed[i] = np.sqrt(np.sum(v_air * v_air))
+        qbar[i] = 0.5 * density(alt, P) * speed[i] ** 2
         mach[i] = speed[i] / speed_of_sound(alt, P)
     return speed, qbar, mach

@@ -60,8 +60,15 @@ from posttraj.core.planet import dcm_PL, geodetic_N, gravity_xyz, rotate_P_to_N
 @jit
 def body_dcms(y, body_i):
     """DCMs (n_bodies, 3, 3) B -> N from the state; identity for 3DOF bodies."""
+    out = np.zeros((body_i.shape[0], 3, 3))
+    body_dcms_into(y, body_i, out)
+    return out
+
+
+@jit
+def body_dcms_into(y, body_i, out):
+    """:func:`body_dcms` written into ``out`` (n_bodies, 3, 3), which must be zeroed."""
     nb = body_i.shape[0]
-    out = np.zeros((nb, 3, 3))
     for i in range(nb):
         if body_i[i, BI_DOF] == 6:
             o = body_i[i, BI_OFFSET] + 6
@@ -78,7 +85,6 @@ def body_dcms(y, body_i):
             out[i, 2, 2] = 1.0 - 2.0 * (x * x + yy * yy)
         else:
             out[i, 0, 0] = out[i, 1, 1] = out[i, 2, 2] = 1.0
-    return out
 
 
 @jit
@@ -129,9 +135,16 @@ def point_positions(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin):
 
     Rows of equilibrium points are left zero (they are solved).
     """
+    pos = np.zeros((pt_i.shape[0], 3))
+    vel = np.zeros((pt_i.shape[0], 3))
+    point_positions_into(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin, pos, vel)
+    return pos, vel
+
+
+@jit
+def point_positions_into(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin, pos, vel):
+    """:func:`point_positions` written into ``pos``, ``vel`` (n_points, 3), zeroed."""
     npt = pt_i.shape[0]
-    pos = np.zeros((npt, 3))
-    vel = np.zeros((npt, 3))
     for i in range(npt):
         j = pt_i[i, PI_INDEX]
         if pt_i[i, PI_KIND] == POINT_BODY:
@@ -152,7 +165,6 @@ def point_positions(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin):
             for a in range(3):
                 pos[i, a] = y[o + a] - origin[a]
                 vel[i, a] = y[o + 3 + a]
-    return pos, vel
 
 
 @jit
@@ -178,11 +190,29 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
     nl = P.line_topo.shape[0]
     nc = P.conf_i.shape[0]
     npt = P.pt_i.shape[0]
-    y_dot = np.zeros(P.n_state)
-    dcms = body_dcms(y, P.body_i)
+    # one zeroed buffer for every array this call makes (views below): fewer allocations
+    n_ep = P.n_ep
+    work = np.zeros(P.n_state + 9 * nc + 3 * n_ep + 2 * nl + 9 * npt + 9 * nb + 3)
+    y_dot = work[: P.n_state]
+    w0 = P.n_state
+    conf_local = work[w0 : w0 + 3 * nc].reshape((nc, 3))
+    conf_r_N = work[w0 + 3 * nc : w0 + 6 * nc].reshape((nc, 3))
+    w0 += 9 * nc
+    guess = work[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
+    w0 += 3 * n_ep
+    tensions = work[w0 : w0 + nl]
+    lengths = work[w0 + nl : w0 + 2 * nl]
+    w0 += 2 * nl
+    force_on_pt = work[w0 : w0 + 3 * npt].reshape((npt, 3))
+    pos = work[w0 + 3 * npt : w0 + 6 * npt].reshape((npt, 3))
+    vel = work[w0 + 6 * npt : w0 + 9 * npt].reshape((npt, 3))
+    w0 += 9 * npt
+    dcms = work[w0 : w0 + 9 * nb].reshape((nb, 3, 3))
+    origin = work[w0 + 9 * nb : w0 + 9 * nb + 3]
+    body_dcms_into(y, P.body_i, dcms)
     o0 = P.body_i[0, BI_OFFSET]
-    origin = y[o0 : o0 + 3].copy()
-    pos, vel = point_positions(y, P.pt_i, P.pt_r_B, P.body_i, P.conf_i, dcms, origin)
+    origin[:] = y[o0 : o0 + 3]
+    point_positions_into(y, P.pt_i, P.pt_r_B, P.body_i, P.conf_i, dcms, origin, pos, vel)
 
     # --- equilibrium points -------------------------------------------------
     ep_iter = 0
@@ -191,9 +221,7 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
     dt_mem = t - mem_t
     inv_dt = 1.0 / dt_mem if dt_mem > 0.0 else 0.0
     lead = dt_mem if np.isfinite(dt_mem) else 0.0
-    conf_local = np.zeros((nc, 3))
     if P.n_ep > 0:
-        guess = np.zeros((P.n_ep, 3))
         for c in range(nc):
             j = P.conf_i[c, 2]
             if j >= 0:
@@ -214,15 +242,11 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
                 pos[i] = conf_local[c]
             else:
                 conf_local[c] = pos[i]
-    conf_r_N = np.empty((nc, 3))
     for c in range(nc):
         for a in range(3):
             conf_r_N[c, a] = origin[a] + conf_local[c, a]
 
     # --- line tensions ------------------------------------------------------
-    tensions = np.zeros(nl)
-    lengths = np.zeros(nl)
-    force_on_pt = np.zeros((npt, 3))
     for li in range(nl):
         ia = P.line_topo[li, LT_A]
         ib = P.line_topo[li, LT_B]
