@@ -121,3 +121,21 @@ def test_cli_deck_error_no_traceback(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 1
     assert "Traceback" not in r.stderr and "parachute.cdd" in r.stderr and "bad.deck" in r.stderr
+
+
+def test_cli_scheduler_address_same_bytes(one_worker, tmp_path):
+    """``posttraj mc --scheduler ADDRESS`` against a real dask.distributed scheduler on
+    loopback (its own worker processes) gives the same samples.parquet bytes."""
+    from dask.distributed import LocalCluster
+
+    out1, _ = one_worker
+    out = tmp_path / "sched"
+    with LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                      scheduler_port=0, dashboard_address=None) as cluster:
+        cmd = [POSTTRAJ, "mc", str(MC_DECK), "-n", str(N), "--seed", str(SEED), "--batch-size", "4",
+               "--scheduler", cluster.scheduler_address, "-o", str(out), "--no-report"]
+        cmd += [a for s in SHORT for a in ("--set", s)]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    assert sha(out / "samples.parquet") == sha(out1 / "samples.parquet")
