@@ -48,11 +48,3 @@ def jit(func):
     """``numba.njit(cache=True, fastmath=False)``: same bits on every run."""
     return numba.njit(cache=True, fastmath=False, error_model="numpy")(func)
 
-
-def jit_inline(func):
-    """``jit`` that numba inlines into its callers at the IR level.
-
-    Used for kernels that take the parameter NamedTuple: a real call passes its ~40
-    arrays by value and pays a reference-count update on each (~1 us per call).
-    """
-    return numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(func)

@@ -15,8 +15,14 @@ from posttraj.core._jit import jit
 @jit
 def dcm_NB(q_NB):
     """Direction cosine matrix, shape (3, 3), from a unit quaternion (4,) scalar first."""
-    w, x, y, z = q_NB[0], q_NB[1], q_NB[2], q_NB[3]
     out = np.empty((3, 3))
+    dcm_NB_into(q_NB[0], q_NB[1], q_NB[2], q_NB[3], out)
+    return out
+
+
+@jit
+def dcm_NB_into(w, x, y, z, out):
+    """:func:`dcm_NB` of the unit quaternion (w, x, y, z), written into ``out`` (3, 3)."""
     out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
     out[0, 1] = 2.0 * (x * y - w * z)
     out[0, 2] = 2.0 * (x * z + w * y)
@@ -26,20 +32,23 @@ def dcm_NB(q_NB):
     out[2, 0] = 2.0 * (x * z - w * y)
     out[2, 1] = 2.0 * (y * z + w * x)
     out[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return out
 
 
 @jit
 def quat_dot(q_NB, omega_BN_B):
     """Quaternion rate (4,) for body rates omega_BN_B (3,) [rad/s] in B."""
-    w, x, y, z = q_NB[0], q_NB[1], q_NB[2], q_NB[3]
-    p, q, r = omega_BN_B[0], omega_BN_B[1], omega_BN_B[2]
     out = np.empty(4)
+    quat_dot_into(q_NB[0], q_NB[1], q_NB[2], q_NB[3], omega_BN_B[0], omega_BN_B[1], omega_BN_B[2], out)
+    return out
+
+
+@jit
+def quat_dot_into(w, x, y, z, p, q, r, out):
+    """:func:`quat_dot` of (w, x, y, z) at body rates (p, q, r), written into ``out`` (4,)."""
     out[0] = 0.5 * (-x * p - y * q - z * r)
     out[1] = 0.5 * (w * p + y * r - z * q)
     out[2] = 0.5 * (w * q + z * p - x * r)
     out[3] = 0.5 * (w * r + x * q - y * p)
-    return out
 
 
 @jit

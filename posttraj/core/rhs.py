@@ -27,6 +27,7 @@ from posttraj.core.confluence import (
     tension_law,
 )
 from posttraj.core.environment import density, drag_coefficient, speed_of_sound, wind_enu
+from posttraj.core.kinematics import dcm_NB_into, quat_dot_into
 from posttraj.core.params import (
     ATM_CONSTANT,
     BF_CDS,
@@ -73,16 +74,7 @@ def body_dcms_into(y, body_i, out):
         if body_i[i, BI_DOF] == 6:
             o = body_i[i, BI_OFFSET] + 6
             n = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2 + y[o + 3] ** 2)
-            w, x, yy, z = y[o] / n, y[o + 1] / n, y[o + 2] / n, y[o + 3] / n
-            out[i, 0, 0] = 1.0 - 2.0 * (yy * yy + z * z)
-            out[i, 0, 1] = 2.0 * (x * yy - w * z)
-            out[i, 0, 2] = 2.0 * (x * z + w * yy)
-            out[i, 1, 0] = 2.0 * (x * yy + w * z)
-            out[i, 1, 1] = 1.0 - 2.0 * (x * x + z * z)
-            out[i, 1, 2] = 2.0 * (yy * z - w * x)
-            out[i, 2, 0] = 2.0 * (x * z - w * yy)
-            out[i, 2, 1] = 2.0 * (yy * z + w * x)
-            out[i, 2, 2] = 1.0 - 2.0 * (x * x + yy * yy)
+            dcm_NB_into(y[o] / n, y[o + 1] / n, y[o + 2] / n, y[o + 3] / n, out[i])
         else:
             out[i, 0, 0] = out[i, 1, 1] = out[i, 2, 2] = 1.0
 
@@ -336,11 +328,7 @@ def rhs(t, y, P, mem_t, mem_len, mem_p_N):
             Iw = _mv(P.body_inertia[i, 0], w0, w1, w2)
             gyro = _cross(w0, w1, w2, Iw[0], Iw[1], Iw[2])
             wd = _mv(P.body_inertia[i, 1], mx - gyro[0], my - gyro[1], mz - gyro[2])
-            qw, qx, qy, qz = y[o + 6], y[o + 7], y[o + 8], y[o + 9]
-            y_dot[o + 6] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
-            y_dot[o + 7] = 0.5 * (qw * w0 + qy * w2 - qz * w1)
-            y_dot[o + 8] = 0.5 * (qw * w1 + qz * w0 - qx * w2)
-            y_dot[o + 9] = 0.5 * (qw * w2 + qx * w1 - qy * w0)
+            quat_dot_into(y[o + 6], y[o + 7], y[o + 8], y[o + 9], w0, w1, w2, y_dot[o + 6 : o + 10])
             y_dot[o + 10] = wd[0]
             y_dot[o + 11] = wd[1]
             y_dot[o + 12] = wd[2]
