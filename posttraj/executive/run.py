@@ -231,14 +231,12 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000, on_chunk=None, chunk_
             if code == ci.LOOP_ROWS_FULL:
                 continue
             break
-        if code == ci.LOOP_TERMINAL_EVENT:
-            last = events[-1] if events else None
-            ground = [e for e in events[-len(kind):] if e.event == "ground" and e.time == t]
+        if code == ci.LOOP_TERMINAL_EVENT:  # the phase's end event, or a body at the ground
+            ground = [e for e in events if e.event == "ground" and e.time == t]
             if ground:
                 status = RunStatus.GROUND_IMPACT
                 reason = f"{ground[0].target} reached the ground at t = {t:.6f} s in phase {phase.name!r}"
                 break
-            assert last is not None
         elif code == ci.LOOP_STOP_TIME:
             if time_end is None or t < time_end - 1e-12:
                 status = RunStatus.MAX_TIME
