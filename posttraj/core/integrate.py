@@ -193,6 +193,21 @@ def _crossed(side, g_new, direction):
 
 
 @jit
+def _memory_after(hh, h, mem_t, mem_len, mem_p, new_t, new_len, new_p):
+    """Memory for the evaluations after a step of length hh (intended step h).
+
+    The memory advances to the step's start (``new_*``) unless the step is shorter
+    than 1 % of the intended one (a step cut short onto an event or an output time):
+    a backward difference over such a sliver (1e-10 s when two lines come taut
+    together) would turn the damping into a stiffness C/dt of 1e12 N/m, below the
+    resolution of any Newton solve.
+    """
+    if hh >= 0.01 * h:
+        return new_t, new_len, new_p
+    return mem_t, mem_len, mem_p
+
+
+@jit
 def _hermite(t0, y0, f0, t1, y1, f1, t):
     """Cubic Hermite interpolant of the state at t in [t0, t1] from values and slopes."""
     h = t1 - t0
@@ -340,7 +355,8 @@ def run_phase(
             for a in range(3):
                 mem2_p[c, a] = prel[c, a]
                 mem2_p[c, 3 + a] = (prel[c, a] - mem_p[c, a]) / (t - mem_t)
-        k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
+        m_t, m_len, m_p = _memory_after(hh, h, mem_t, mem_len, mem_p, mem2_t, mem2_len, mem2_p)
+        k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, m_t, m_len, m_p)
         stats[1] += 1
         if stn != EP_CONVERGED:
             fail[0], fail[1], fail[2] = t_new, stn, resn
@@ -373,7 +389,8 @@ def run_phase(
                     hm = 0.5 * (lo + hi)
                 y_m, _e, st_m, _r = rk_step(t, y, hm, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
                 normalize_quaternions(y_m, P)
-                o = rhs(t + hm, y_m, P, mem2_t, mem2_len, mem2_p)
+                mm_t, mm_len, mm_p = _memory_after(hm, h, mem_t, mem_len, mem_p, mem2_t, mem2_len, mem2_p)
+                o = rhs(t + hm, y_m, P, mm_t, mm_len, mm_p)
                 stats[1] += B.shape[0]
                 g_m = _all_events(ev_kind, ev_target, ev_value, t + hm, t_phase0, y_m, P, o[1], o[2])
                 crossed_m = False
@@ -399,7 +416,8 @@ def run_phase(
                 stop_hit = False
                 y_new, err, st, st_res = rk_step(t, y, hh, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol)
                 normalize_quaternions(y_new, P)
-                k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, mem2_t, mem2_len, mem2_p)
+                m_t, m_len, m_p = _memory_after(hh, h, mem_t, mem_len, mem_p, mem2_t, mem2_len, mem2_p)
+                k1n, Tn, Ln, pcn, preln, itn, resn, stn = rhs(t_new, y_new, P, m_t, m_len, m_p)
                 stats[1] += B.shape[0]
                 if stn != EP_CONVERGED:
                     fail[0], fail[1], fail[2] = t_new, stn, resn
@@ -425,7 +443,7 @@ def run_phase(
         y = y_new
         k1, T, L, pc, prel, it, res = k1n, Tn, Ln, pcn, preln, itn, resn
         g = g_new
-        mem_t, mem_len, mem_p = mem2_t, mem2_len, mem2_p
+        mem_t, mem_len, mem_p = m_t, m_len, m_p
         stats[0] += 1
         stats[2] += it
         stats[3] = max(stats[3], it)
@@ -438,7 +456,7 @@ def run_phase(
                 if t_o > t_prev:
                     y_o = _hermite(t_prev, y_prev, k_prev, t_new, y_new, k1n, t_o)
                     normalize_quaternions(y_o, P)
-                    o = rhs(t_o, y_o, P, mem2_t, mem2_len, mem2_p)
+                    o = rhs(t_o, y_o, P, mem_t, mem_len, mem_p)
                     stats[1] += 1
                     n_rows = _record(rows, n_rows, t_o, y_o, n_body_state, o[1], o[2], o[3], o[5], o[6])
                 k_out += 1.0
