@@ -303,6 +303,8 @@ def run_phase(
         return (LOOP_EP_FAILED, t, y, mem_t, mem_len, mem_p, n_rows, n_ev, side0, stats, fail)
     g = _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, T, L)
     side = side0.copy()
+    locate = np.zeros(n_events, dtype=np.bool_)
+    last_fire = np.full(n_events, -np.inf)
     for i in range(n_events):
         if side[i] == 0:
             side[i] = 1 if g[i] > 0.0 else -1
@@ -366,9 +368,15 @@ def run_phase(
         # ---- event location: earliest crossing inside (t, t_new] ----------
         # One joint Illinois search on the step length for the earliest of all
         # crossing events: each trial is a real step from t, so the run lands on it.
+        # Zeno guard: a line's slack/taut change within one step of its previous one
+        # (a grazing bounce; they accumulate without end) is not located, only logged
+        # at the end of the step that contains it.
         any_cross = False
         for i in range(n_events):
-            if ev_kind[i] != EV_TIME and _crossed(side[i], g_new[i], ev_dir[i]):
+            locate[i] = ev_kind[i] != EV_TIME and _crossed(side[i], g_new[i], ev_dir[i]) and not (
+                ev_kind[i] == EV_LINE_LENGTH and not ev_terminal[i] and t_new - last_fire[i] < h_nominal
+            )
+            if locate[i]:
                 any_cross = True
         if any_cross:
             lo, hi = 0.0, hh
@@ -380,9 +388,7 @@ def run_phase(
                     break
                 hm = hi
                 for i in range(n_events):
-                    if ev_kind[i] != EV_TIME and _crossed(side[i], g_new[i], ev_dir[i]) and (
-                        (w_lo[i] > 0.0) != (w_hi[i] > 0.0)
-                    ):
+                    if locate[i] and ((w_lo[i] > 0.0) != (w_hi[i] > 0.0)):
                         est = lo + w_lo[i] * (hi - lo) / (w_lo[i] - w_hi[i])
                         hm = min(hm, est)
                 if not (lo < hm < hi):
@@ -395,7 +401,7 @@ def run_phase(
                 g_m = _all_events(ev_kind, ev_target, ev_value, t + hm, t_phase0, y_m, P, o[1], o[2])
                 crossed_m = False
                 for i in range(n_events):
-                    if ev_kind[i] != EV_TIME and _crossed(side[i], g_m[i], ev_dir[i]):
+                    if locate[i] and _crossed(side[i], g_m[i], ev_dir[i]):
                         crossed_m = True
                 if crossed_m:
                     hi = hm
@@ -430,6 +436,7 @@ def run_phase(
         for i in range(n_events):
             new_side = 1 if g_new[i] > 0.0 else -1
             if new_side != side[i]:
+                last_fire[i] = t_new
                 if _crossed(side[i], g_new[i], ev_dir[i]) or ev_kind[i] == EV_LINE_LENGTH:
                     ev_log_t[n_ev] = t_new
                     ev_log_i[n_ev] = i * (1 if new_side > 0 else -1) + (1 if new_side > 0 else -1)
