@@ -58,3 +58,32 @@ def test_dispersed_paper_vehicle_runs_through_slack_and_taut(slack, v_east, v_no
         assert np.all(traj[f"{ln}.tension"] >= 0.0)
     # the single riser carries load (it may start taut: attitude moves the riser apex)
     assert traj["single_riser.tension"].max() > 0.0
+
+
+def test_grazing_bounce_does_not_make_an_event_storm():
+    """Sample 397 of a 1000-run case-3 campaign: the single riser and riser_1 come taut
+    at near-zero relative speed and bounce (a Zeno sequence).  Before the guard it took
+    674 852 events and 512 142 steps; the guard logs a change within one step of the
+    previous one at the step end instead of locating it."""
+    from posttraj.deck.load import load_deck
+    from posttraj.deck.paths import set_values
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[2]
+    run = load_deck(root / "decks" / "case3_montecarlo.deck").run
+    run = set_values(run, [
+        ("parachute.cd", 0.45647478798063623), ("atmosphere.density_scale", 1.062352441007852),
+        ("single_riser.k", 60399.662404301336), ("single_riser.c", 598.050265349799),
+        ("riser_1.k", 48023.67715976757), ("riser_1.c", 469.33285624082686),
+        ("riser_2.k", 46046.08351381269), ("riser_2.c", 460.9676387166247),
+        ("riser_3.k", 47508.64742850047), ("riser_3.c", 468.9602543960151),
+        ("initial.lander.horizontal_speed", 1.1302603537307896),
+        ("initial.lander.heading", 2.5180463260052144),
+        ("initial.lander.euler[1]", 0.013115071873403675),
+        ("initial.lander.euler[2]", 0.012620123588916128),
+    ])
+    run = dataclasses.replace(run, t_max=2.0, phases=(dataclasses.replace(
+        run.phases[0], end=dataclasses.replace(run.phases[0].end, value=1.0)),))
+    traj = simulate(run)
+    assert traj.status is RunStatus.COMPLETED, traj.reason
+    assert traj.stats["steps"] < 1.05 * 100 + 50  # dt = 0.01 s over 1 s, plus located events
+    assert len(traj.events) < 200
