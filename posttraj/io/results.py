@@ -113,6 +113,16 @@ def summarize(traj) -> dict:
             rec["max_swing_deg"] = float(np.nanmax(swing_angle_deg(traj, name)))
         bodies[name] = rec
     out["bodies"] = bodies
+    final = {}
+    if len(t):
+        for b in traj.meta.get("bodies", []):
+            name = b["name"]
+            blocks = ("r_BN_N", "v_BN_N", "q_NB", "omega_BN_B") if b.get("dof") == 6 else ("r_BN_N", "v_BN_N")
+            final[name] = {blk: [float(cols[f"{name}.{blk}[{i}]"][-1]) for i in range(4 if blk == "q_NB" else 3)]
+                           for blk in blocks}
+        for c in traj.meta.get("confluences", []):
+            final[c["name"]] = {"r_CN_N": [float(cols[f"{c['name']}.r_CN_N[{i}]"][-1]) for i in range(3)]}
+    out["final_state"] = final  # N frame, SI (q_NB scalar first)
     out["events"] = [{"time": e.time, "event": e.event, "phase": e.phase, "target": e.target} for e in traj.events]
     first = {}
     for e in traj.events:
