@@ -77,10 +77,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
             msg = inertia_problem(b.inertia)
             if msg:
                 add(f"{b.name}.inertia", f"inertia of '{b.name}' {msg}")
-    has_sound = (
-        (isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None)
-        or (not isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None)
-    )
+    has_sound = atm.speed_of_sound is not None  # a table column, or a model constant
     for b in system.bodies:
         if not (b.cd_mach or b.cd_values):
             continue
@@ -93,12 +90,8 @@ def check_system(system: System) -> list[tuple[str, str]]:
         if not has_sound:
             add(f"{b.name}.cd_mach", f"'{b.name}' has a CD vs Mach table but the atmosphere gives no "
                 "speed of sound (add speed_of_sound to the atmosphere)")
-    if isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None:
-        if any(not a > 0 for a in atm.speed_of_sound):
-            add("atmosphere.speed_of_sound", "table speed_of_sound must be > 0")
-    elif not isinstance(atm, TabulatedAtmosphere) and atm.speed_of_sound is not None:
-        if not atm.speed_of_sound > 0:
-            add("atmosphere.speed_of_sound", f"speed_of_sound must be > 0, not {atm.speed_of_sound!r} m/s")
+    if has_sound and any(not a > 0 for a in np.atleast_1d(atm.speed_of_sound)):
+        add("atmosphere.speed_of_sound", "speed_of_sound must be > 0 m/s")
     for ln in system.lines:
         if not ln.l0 > 0:
             add(f"{ln.name}.l0", f"l0 of line '{ln.name}' must be > 0, not {ln.l0!r} m")
