@@ -86,16 +86,6 @@ def quat_from_dcm(dcm):
 
 
 @jit
-def cross(a, b):
-    """Cross product of two (3,) vectors."""
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-@jit
 def euler321_dcm(roll, pitch, yaw):
     """DCM (3, 3) that maps rotated-frame components to reference components for a
     3-2-1 (yaw about z, pitch about y, roll about x) body-axis sequence [rad]."""

@@ -14,7 +14,7 @@ import numpy as np
 
 from posttraj.core import params as cp
 from posttraj.core.kinematics import euler321_dcm, quat_from_dcm
-from posttraj.core.planet import P_from_geodetic, dcm_PL, geodetic_from_P, rotate_P_to_N
+from posttraj.core.planet import P_from_geodetic, dcm_PL, geodetic_from_P, rotate_N_to_P, rotate_P_to_N
 from posttraj.model.spec import (
     ConstantAtmosphere,
     ExponentialAtmosphere,
@@ -273,7 +273,7 @@ def initial_state_vector(run: RunSpec, pm: PhaseModel) -> np.ndarray:
         bi = inits[name]
         if bi.relative_to:
             r_ref, v_ref, _ = place(bi.relative_to, depth + 1)
-            r_P_ref = rotate_N_to_P_py(r_ref, planet.omega, t0)
+            r_P_ref = rotate_N_to_P(np.asarray(r_ref, dtype=float), planet.omega, t0)
             lat, lon, _ = geodetic_from_P(r_P_ref, planet.r_equator, planet.r_polar)
             C_NL = enu_to_N(lat, lon, t0, planet.omega)
             r_N = r_ref + C_NL @ np.array(bi.offset_enu, dtype=float)
@@ -308,12 +308,6 @@ def initial_state_vector(run: RunSpec, pm: PhaseModel) -> np.ndarray:
         y[layout.slice(f"{conf.name}.r_CN_N")] = r_N
         y[layout.slice(f"{conf.name}.v_CN_N")] = v_N
     return y
-
-
-def rotate_N_to_P_py(v_N, omega, t):
-    from posttraj.core.planet import rotate_N_to_P
-
-    return rotate_N_to_P(np.asarray(v_N, dtype=float), omega, t)
 
 
 def with_value(system: System, path: str, value) -> System:
