@@ -40,9 +40,6 @@ def run_deck(deck_path, outdir=None, overrides=(), allow_outside_paths=(), plots
     if overrides:
         text = "! overrides: " + ", ".join(overrides) + "\n" + text
     summary = write_run(outdir, traj, deck_text=text, deck_name=Path(deck_path).name,
-                        deck_sha256=deck.sha256, seed=deck.seed, plots=plots)
-    summary["wall_time_total_s"] = time.perf_counter() - t0
-    from posttraj.io.results import write_summary
-
-    write_summary(outdir / "summary.json", summary)
+                        deck_sha256=deck.sha256, seed=deck.seed, plots=plots,
+                        extra={"wall_time_load_and_run_s": time.perf_counter() - t0})
     return DeckRun(Path(deck_path), outdir, summary, traj, time.perf_counter() - t0)

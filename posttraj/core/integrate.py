@@ -134,19 +134,9 @@ def rk_step(t, y, h, k1, P, mem_t, mem_len, mem_p, A, B, C, E, atol, rtol):
 
 
 @jit
-def event_value(kind, target, value, t, t_phase0, y, P, tensions, lengths):
-    """g for one event criterion; zero at the event."""
-    if kind == EV_TIME:
-        return t - value
-    if kind == EV_PHASE_TIME:
-        return (t - t_phase0) - value
-    if kind == EV_TENSION:
-        return tensions[target] - value
-    if kind == EV_LINE_LENGTH:
-        return lengths[target] - P.line_f[target, 0] - TAUT_STRETCH
+def _air_event_value(kind, target, value, t, y, P):
+    """g of a speed or dynamic-pressure event of body ``target``."""
     o = P.body_i[target, 1]
-    if kind == EV_ALTITUDE:
-        return geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - value
     v_air, alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], t, P)
     speed = np.sqrt(np.sum(v_air * v_air))
     if kind == EV_SPEED:
@@ -156,8 +146,9 @@ def event_value(kind, target, value, t, t_phase0, y, P, tensions, lengths):
 
 @jit
 def _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, tensions, lengths):
-    """g of every event (n_events,).  The cheap kinds are evaluated here directly,
-    so that the parameter tuple is passed on only for speed / dynamic pressure."""
+    """g = quantity - value of every event (n_events,), zero at the event.  The cheap
+    kinds are evaluated here, so that the parameter tuple is passed on to a function
+    only for speed and dynamic pressure."""
     g = np.empty(ev_kind.shape[0])
     for i in range(ev_kind.shape[0]):
         kind = ev_kind[i]
@@ -176,8 +167,12 @@ def _all_events(ev_kind, ev_target, ev_value, t, t_phase0, y, P, tensions, lengt
                 g[i] = bound
             else:
                 g[i] = geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - ev_value[i]
+        elif kind == EV_TIME:
+            g[i] = t - ev_value[i]
+        elif kind == EV_PHASE_TIME:
+            g[i] = (t - t_phase0) - ev_value[i]
         else:
-            g[i] = event_value(kind, target, ev_value[i], t, t_phase0, y, P, tensions, lengths)
+            g[i] = _air_event_value(kind, target, ev_value[i], t, y, P)
     return g
 
 

@@ -178,7 +178,7 @@ def simulate(run: RunSpec, *, max_steps: int = 50_000_000, on_chunk=None, chunk_
         if iphase > 0:
             new_pm = _apply_phase(pm, phase, t)
             # the confluence positions of the last accepted point
-            out = rhs(t, y, build_params(pm), mem_t, mem_len, mem_p)
+            out = rhs(t, y, P, mem_t, mem_len, mem_p)  # P: the ending phase's parameters
             y = _switch_layout(y, pm, new_pm, t, mem_t, out[3], out[4], mem_p)
             pm = new_pm
             P = build_params(pm)

@@ -74,16 +74,22 @@ def _read_tables(outdir):
     return tables, files
 
 
+def sample_files(outdir) -> list[Path]:
+    """Every file holding sample rows: the part files of finished batches, then
+    ``samples.parquet`` if the campaign has been consolidated."""
+    outdir = Path(outdir)
+    files = sorted((outdir / "samples").glob("part-*.parquet"))
+    if (outdir / "samples.parquet").exists():
+        files.append(outdir / "samples.parquet")
+    return files
+
+
 def done_ids(outdir) -> set[int]:
     """Run ids that already have a row (in ``samples.parquet`` or a part file)."""
     import pyarrow.parquet as pq
 
-    outdir = Path(outdir)
     ids: set[int] = set()
-    files = sorted((outdir / "samples").glob("part-*.parquet"))
-    if (outdir / "samples.parquet").exists():
-        files.append(outdir / "samples.parquet")
-    for f in files:
+    for f in sample_files(outdir):
         ids.update(int(x) for x in pq.read_table(f, columns=["run_id"])["run_id"].to_pylist())
     return ids
 

@@ -140,19 +140,25 @@ def write_summary(path, summary: dict) -> None:
 
 
 def write_run(outdir, traj, *, deck_text: str | None = None, deck_name: str = "deck.deck",
-              deck_sha256: str | None = None, seed=None, plots: bool = True) -> dict:
-    """Write every product of one run into ``outdir``; returns the summary dict."""
+              deck_sha256: str | None = None, seed=None, plots: bool = True,
+              extra: dict | None = None) -> dict:
+    """Write every product of one run into ``outdir``; returns the summary dict.
+
+    ``summary.json`` is written last (with ``extra`` merged in), so its presence
+    means the other products are complete.
+    """
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     write_trajectory(outdir / "trajectory.parquet", traj, deck_sha256, seed)
     write_events(outdir / "events.parquet", traj, deck_sha256, seed)
-    summary = summarize(traj)
-    summary.update(version=__version__, deck_sha256=deck_sha256, seed=seed, partial=not traj.status.ok)
-    write_summary(outdir / "summary.json", summary)
     if deck_text is not None:
         atomic_write_text(outdir / deck_name, deck_text)
+    summary = summarize(traj)
+    summary.update(version=__version__, deck_sha256=deck_sha256, seed=seed, partial=not traj.status.ok)
     if plots and len(traj.time):
         from posttraj.io.plots import plot_run
 
         summary["plots"] = plot_run(traj, outdir)
+    summary.update(extra or {})
+    write_summary(outdir / "summary.json", summary)
     return summary

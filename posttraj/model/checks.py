@@ -66,6 +66,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
             add("gust.duration", f"gust duration must be > 0, not {wind.gust.duration!r} s")
         if not wind.gust.start_time >= 0:
             add("gust.start_time", f"gust start_time must be >= 0, not {wind.gust.start_time!r} s")
+    has_sound = atm.speed_of_sound is not None  # a table column, or a model constant
     for b in system.bodies:
         if not b.mass > 0:
             add(f"{b.name}.mass", f"mass of '{b.name}' must be > 0, not {b.mass!r} kg")
@@ -77,8 +78,6 @@ def check_system(system: System) -> list[tuple[str, str]]:
             msg = inertia_problem(b.inertia)
             if msg:
                 add(f"{b.name}.inertia", f"inertia of '{b.name}' {msg}")
-    has_sound = atm.speed_of_sound is not None  # a table column, or a model constant
-    for b in system.bodies:
         if not (b.cd_mach or b.cd_values):
             continue
         if len(b.cd_mach) != len(b.cd_values) or len(b.cd_mach) < 1:

@@ -517,13 +517,11 @@ def run_campaign(
 def _status_counts(outdir) -> Counter:
     import pyarrow.parquet as pq
 
-    outdir = Path(outdir)
+    from posttraj.io.campaign import sample_files
+
     c: Counter = Counter()
-    files = sorted((outdir / "samples").glob("part-*.parquet"))
-    if (outdir / "samples.parquet").exists():
-        files.append(outdir / "samples.parquet")
     seen = set()
-    for f in files:
+    for f in sample_files(outdir):
         t = pq.read_table(f, columns=["run_id", "status"])
         for i, s in zip(t["run_id"].to_pylist(), t["status"].to_pylist()):
             if i not in seen:
@@ -535,12 +533,10 @@ def _status_counts(outdir) -> Counter:
 def _all_columns(outdir) -> set[str]:
     import pyarrow.parquet as pq
 
-    outdir = Path(outdir)
+    from posttraj.io.campaign import sample_files
+
     names: set[str] = set()
-    files = sorted((outdir / "samples").glob("part-*.parquet"))
-    if (outdir / "samples.parquet").exists():
-        files.append(outdir / "samples.parquet")
-    for f in files:
+    for f in sample_files(outdir):
         names.update(pq.read_schema(f).names)
     return names
 
