@@ -103,6 +103,7 @@ EV_DYNAMIC_PRESSURE = 4
 EV_TENSION = 5
 EV_LINE_LENGTH = 6  # g = L - L0 - TAUT_STRETCH: taut (rising), slack (falling)
 EV_DAMPING_ONSET = 7  # g = L - L0 - damping_onset: the end of the damping ramp (rising)
+EV_DISTANCE = 8  # g = |r_a - r_b| - value, CGs of bodies a, b; target = a * n_bodies + b
 
 # A line counts as taut once stretched by more than this [m].  Without it a line
 # resting exactly at its free length (the three risers of the paper's case at the
@@ -351,6 +352,12 @@ def _all_events(ev, t, t_phase0, y, P, tensions, lengths):
                 g[i] = bound
             else:
                 g[i] = geodetic_N(y[o : o + 3], t, P.omega_planet, P.r_eq, P.r_pol)[2] - value
+        elif kind == EV_DISTANCE:
+            nb = P.body_i.shape[0]
+            oa = P.body_i[target // nb, BI_OFFSET] + S_R
+            ob = P.body_i[target % nb, BI_OFFSET] + S_R
+            d0, d1, d2 = y[oa] - y[ob], y[oa + 1] - y[ob + 1], y[oa + 2] - y[ob + 2]
+            g[i] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - value
         elif kind == EV_TIME:
             g[i] = t - value
         elif kind == EV_PHASE_TIME:

@@ -39,8 +39,10 @@ ATM_MARS_GRC = 4  # NASA Glenn Mars model, formula (core.environment.mars_grc)
 # and, if 6DOF, q_NB (4), omega_BN_B (3); a point-mass confluence r_CN_N (3), v_CN_N (3)
 S_R, S_V, S_Q, S_OMEGA = 0, 3, 6, 10
 BODY6_SIZE, BODY3_SIZE, CONF_PM_SIZE = 13, 6, 6
-# body_i columns: dof, state offset, first row and rows of its CD(Mach) table in cd_table
-BI_DOF, BI_OFFSET, BI_CDT_START, BI_CDT_LEN = 0, 1, 2, 3
+# body_i columns: dof, state offset, first row and rows of its CD(Mach) table in cd_table,
+# first row and rows of its canopy stages in canopy_f (0 rows: no canopy model)
+BI_DOF, BI_OFFSET, BI_CDT_START, BI_CDT_LEN, BI_CAN_START, BI_CAN_LEN = 0, 1, 2, 3, 4, 5
+BI_WIDTH = 6
 # body_f columns: mass [kg], CD*S [m^2], cp (3) [m, B], fill start [s], fill time [s],
 # fill fraction, Sref [m^2]
 BF_MASS, BF_CDS, BF_CP, BF_FILL_T0, BF_FILL_TIME, BF_FILL_FRAC0, BF_SREF = 0, 1, 2, 5, 6, 7, 8
@@ -65,6 +67,13 @@ AI_WIDTH = 5
 AF_WIDTH = 10
 ADDED_NONE, ADDED_GIVEN, ADDED_GEOMETRY = 0, 1, 2
 
+# canopy_f columns, one row per canopy stage (row 0 of a canopy: before line stretch):
+# start time [s] (inf: not started), fill time [s], exponent n, drag area at the start
+# and at the end of the stage's inflation [m^2], law, first row and rows of its
+# normalised curve in canopy_table (tau, fraction)
+CF_T0, CF_TFILL, CF_N, CF_FROM, CF_TO, CF_LAW, CF_TAB_START, CF_TAB_LEN = 0, 1, 2, 3, 4, 5, 6, 7
+CF_WIDTH = 8
+LAW_EXPONENT, LAW_TABLE, LAW_INSTANT = 0, 1, 2
 # pt_i columns
 PI_KIND, PI_INDEX = 0, 1
 # line_topo columns: point a, point b, EP slot of a, EP slot of b (-1 if known), active
@@ -118,8 +127,10 @@ class RHSParams(NamedTuple):
     gust_n: float
     gust_u: float
     # bodies
-    body_i: np.ndarray  # (nb, 4) int, see BI_*
+    body_i: np.ndarray  # (nb, BI_WIDTH) int, see BI_*
     cd_table: np.ndarray  # (n_rows, 2): Mach, CD of every body's table, stacked
+    canopy_f: np.ndarray  # (n_stage_rows, CF_WIDTH), see CF_*
+    canopy_table: np.ndarray  # (n_rows, 2): tau [-], normalised drag area [-], stacked
     body_f: np.ndarray  # (nb, BF_WIDTH), see BF_*
     body_inertia: np.ndarray  # (nb, 2, 3, 3): inertia about the CG in B [kg m^2], its inverse
     # coefficient tables, damping derivatives, added mass (core/aero.py)

@@ -23,6 +23,7 @@ import numpy as np
 
 from posttraj.core._jit import jit
 from posttraj.core.aero import body_added_mass, density_rate, fill_area_fraction, table_aero
+from posttraj.core.canopy import canopy_cds
 from posttraj.core.confluence import (
     DAMP_BDF2,
     EP_ALL_SLACK,
@@ -43,6 +44,7 @@ from posttraj.core.params import (
     BF_CP,
     BF_MASS,
     BF_SREF,
+    BI_CAN_LEN,
     BI_CDT_LEN,
     BI_DOF,
     BI_OFFSET,
@@ -158,6 +160,11 @@ def cd_drag(t, y, P, i, still_air):
     if has_table:  # CD(Mach) table replaces CD
         mach = speed / speed_of_sound(alt, P)
         cds = drag_coefficient(mach, P, i) * P.body_f[i, BF_SREF]
+    if P.body_i[i, BI_CAN_LEN] > 0:  # canopy stages (core/canopy.py): drag area at nominal CD
+        if has_table:
+            cds *= canopy_cds(t, P, i) / P.body_f[i, BF_CDS]
+        else:
+            cds = canopy_cds(t, P, i)
     cds *= area_factor
     q = -0.5 * rho * speed * cds
     dx, dy, dz = q * va0, q * va1, q * va2

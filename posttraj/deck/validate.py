@@ -14,6 +14,8 @@ import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 
+from posttraj.deck.canopy import GROUPS as CANOPY_GROUPS
+from posttraj.deck.canopy import read_canopy_groups
 from posttraj.deck.checks import check_run
 from posttraj.deck.dispersions import read_dispersion, read_montecarlo
 from posttraj.deck.errors import DeckError, Loc
@@ -58,7 +60,7 @@ from posttraj.model.spec import (
 from posttraj.units import UNIT_TO_SI, split_unit
 
 SINGLE_GROUPS = ("run", "planet", "atmosphere", "wind", "gust", "solver", "montecarlo")
-LIST_GROUPS = ("body", "confluence", "line", "initial", "phase", "dispersion")
+LIST_GROUPS = ("body", "confluence", "line", "initial", "phase", "dispersion", *CANOPY_GROUPS)
 INTEGRATORS = ("rk4", "dp54")
 TOUCHDOWN = ("expected", "failure")  # reaching the ground: LANDED (ok) or GROUND_IMPACT
 SHAPES = ("canopy", "capsule", "box", "sphere")
@@ -129,11 +131,23 @@ def validate(
     names.lines.update({ln.name: ln for ln in lines})
     _check_confluences_used(ctx, confluences, lines)
     initial = _read_initials(ctx, groups.get("initial", []), names, run_opts.get("t_start", 0.0))
+    canopies, deployments, recontacts = read_canopy_groups(
+        ctx, groups, names, read_table, _table_source
+    )
 
     run = None
     if planet and atmosphere and bodies and initial is not None and not ctx.problems:
         system = System(
-            planet, atmosphere, tuple(bodies), tuple(lines), tuple(confluences), wind, solver
+            planet,
+            atmosphere,
+            tuple(bodies),
+            tuple(lines),
+            tuple(confluences),
+            wind,
+            solver,
+            canopies,
+            deployments,
+            recontacts,
         )
         run = RunSpec(
             system=system,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from posttraj.deck.canopy import canopy_group_items
 from posttraj.deck.parse import RawDeck
 from posttraj.deck.spec import DispersionSpec, MonteCarloSpec
 from posttraj.model.spec import (
@@ -197,6 +198,7 @@ def runspec_to_deck(
         if mat is not None and mat.unload_strain:
             items += [("unload_strain", mat.unload_strain), ("unload_load", mat.unload_load)]
         parts.append(_group("line", items))
+    parts += [_group(name, items) for name, items in canopy_group_items(system)]
     for bi in run.initial.bodies:
         items = [("body", bi.name)]
         if bi.relative_to is None:

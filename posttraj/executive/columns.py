@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from posttraj.core import rhs as cr
+from posttraj.core.canopy import canopy_rows
 from posttraj.core.confluence import line_energy_rows
 from posttraj.core.integrate import TAUT_STRETCH, body_air_rows
 from posttraj.core.planet import geodetic_rows
@@ -69,6 +70,8 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
             cols[f"{b.name}.mach"] = mach
             units[f"{b.name}.mach"] = _u("1", "", "Mach number")
         _aero_columns(cols, units, b, aero[:, ib])
+        if any(c.body == b.name for c in system.canopies):
+            _canopy_columns(cols, units, b, system.bodies.index(b), t, P, qbar, mach)
     c_t = rl.slice("tension").start
     c_l = rl.slice("length").start
     c_e = rl.slice("line_ends_N").start
@@ -140,6 +143,34 @@ def _aero_columns(cols, units, body, a) -> None:
         units[f"{name}.added_mass_axial"] = _u("kg", "B", "added mass along x_B")
         cols[f"{name}.added_mass_lateral"] = np.ascontiguousarray(a[:, cr.AR_MA_LAT])
         units[f"{name}.added_mass_lateral"] = _u("kg", "B", "added mass across x_B")
+
+
+def _canopy_columns(cols, units, b, i, t, P, qbar, mach):
+    """Drag area, fill fraction, stage and drag force of a canopy body, per row."""
+    cds, frac, stage = canopy_rows(np.ascontiguousarray(t), P, i)
+    scale = 1.0
+    if len(b.cd_mach):  # the CD(Mach) table scales the nominal-CD drag area
+        scale = np.interp(mach, b.cd_mach, b.cd_values) / b.cd
+    cols[f"{b.name}.cds"] = cds * scale
+    units[f"{b.name}.cds"] = _u("m^2", "", "drag area CD*S in use (stages, inflation)")
+    cols[f"{b.name}.fill_fraction"] = frac
+    units[f"{b.name}.fill_fraction"] = _u("1", "", "CD*S / CD*S of the full open canopy")
+    cols[f"{b.name}.stage"] = stage.astype(np.int32)
+    units[f"{b.name}.stage"] = _u("", "", "canopy stage: 0 before line stretch, k = stage k")
+    cols[f"{b.name}.drag"] = qbar * cds * scale
+    units[f"{b.name}.drag"] = _u("N", "", "drag force magnitude 1/2 rho V^2 CD*S")
+
+
+def deployment_columns(system, cols, units) -> None:
+    """``<line>.paid_out`` [m] for the lines of a deployed bag: the free length paid out
+    so far, the running maximum of min(L, L0) over the rows (slack lines pay out)."""
+    bags = {d.bag for d in system.deployments}
+    for ln in system.lines:
+        ends = {ln.end_a.partition(".")[0], ln.end_b.partition(".")[0]}
+        if ends & bags and f"{ln.name}.length" in cols:
+            paid = np.maximum.accumulate(np.minimum(cols[f"{ln.name}.length"], ln.l0))
+            cols[f"{ln.name}.paid_out"] = paid
+            units[f"{ln.name}.paid_out"] = _u("m", "", "line paid out: running max of min(L, L0)")
 
 
 def concat_columns(pieces):

@@ -22,6 +22,7 @@ from posttraj.core.kinematics import dcm_NB
 from posttraj.core.params import MP_KINK, MP_R0_A, MP_RATE, MP_WIDTH, S_R, S_V
 from posttraj.core.planet import dcm_PL, geodetic_from_P, rotate_N_to_P, rotate_P_to_N
 from posttraj.core.rhs import Memory, advance_memory, rhs
+from posttraj.executive import canopy
 from posttraj.executive.ranges import range_exits
 from posttraj.executive.result import (
     EventRecord,
@@ -73,14 +74,33 @@ def _apply_phase(pm: PhaseModel, phase: Phase, t_start: float) -> PhaseModel:
         released=pm.released | frozenset(phase.release),
         conf_models=tuple(sorted(conf_models.items())),
         fills=tuple((b, *v) for b, v in sorted(fills.items())),
+        canopy_state=pm.canopy_state,  # run state: carried over phase boundaries
     )
 
 
-def _events(pm: PhaseModel, phase: Phase, ground_altitude: float = 0.0):
-    """Event arrays for one phase: [phase end?] + ground per body + line state per line.
+def _event_row(system, ev) -> tuple[int, int, float, int]:
+    """(kind code, target index, value, direction) of an event that is not a time."""
+    code = _KIND_CODES[ev.kind]
+    direction = ev.direction
+    if ev.kind == "taut":
+        direction = 1
+    elif ev.kind == "slack":
+        direction = -1
+    if code in (ci.EV_TENSION, ci.EV_LINE_LENGTH):
+        names = [ln.name for ln in system.lines]
+    else:
+        names = [b.name for b in system.bodies]
+    target = names.index(ev.target) if code != ci.EV_PHASE_TIME else 0
+    return code, target, float(ev.value), direction
+
+
+def _events(pm: PhaseModel, phase: Phase, ground_altitude: float = 0.0, triggers=()):
+    """Event arrays for one phase: [phase end?] + ground per body + line state per line
+    + recontacts + the armed canopy triggers that are events (``triggers``, last).
 
     Returns (``core.integrate.Events``, labels) where labels[i] is
-    (name_rising, name_falling, role, target, value).
+    (name_rising, name_falling, role, target, value); a trigger's role is its index in
+    ``triggers``.
     """
     system = pm.system
     body_names = [b.name for b in system.bodies]
@@ -140,6 +160,13 @@ def _events(pm: PhaseModel, phase: Phase, ground_altitude: float = 0.0):
                 rows.append(
                     (ci.EV_DAMPING_ONSET, i, 0.0, 1, False, ("", "", "onset", ln.name, 0.0))
                 )
+    nb = len(body_names)
+    for rc in system.recontacts:
+        a, b = body_names.index(rc.body_a), body_names.index(rc.body_b)
+        lab = (rc.name, rc.name, "recontact", f"{rc.body_a}-{rc.body_b}", float(rc.distance))
+        rows.append((ci.EV_DISTANCE, a * nb + b, float(rc.distance), -1, False, lab))
+    for j, trig in enumerate(triggers):
+        rows.append((*_event_row(system, trig.event), True, ("", "", j, trig.body, math.nan)))
     table = np.zeros((len(rows), 4), dtype=np.int64)
     table[:, ci.EVC_KIND] = [r[0] for r in rows]
     table[:, ci.EVC_TARGET] = [r[1] for r in rows]
@@ -226,13 +253,22 @@ def simulate(
     y = initial_state_vector(run, pm)
     dt = phases[0].dt or run.dt
     P = build_params(pm)
+    y = canopy.apply_deployments(system, P, y)
+    t_run0 = t
+    marked: frozenset = frozenset()  # (body, stage) whose end of fill is logged
+    pending: list[EventRecord] = []  # canopy events at the run start
+    pm, P, marked = _fire_due(pm, P, t, y, t_run0, marked, phases[0].name, pending)
     mem = _initial_memory(P, t, y, dt)
 
-    from posttraj.executive.columns import assemble_columns, concat_columns
+    from posttraj.executive.columns import (
+        assemble_columns,
+        concat_columns,
+        deployment_columns,
+    )
 
     meta = describe(run)
     pieces = []  # assembled columns of each block of rows, with the parameters it ran with
-    events: list[EventRecord] = []
+    events: list[EventRecord] = list(pending)
     stats = dict(steps=0, rhs_evals=0, ep_iterations=0, ep_iterations_max=0, ep_residual_max=0.0)
     status, reason = RunStatus.COMPLETED, ""
     touchdown = None
@@ -268,7 +304,9 @@ def simulate(
         integrator = phase.integrator or integrator
         output_dt = phase.output_dt or output_dt
         method = ci.METHOD_RK4 if integrator == "rk4" else ci.METHOD_DP54
-        events_table, labels = _events(pm, phase, run.ground_altitude)
+        trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
+        ev_trig = [a for a in trig if a.event is not None]
+        events_table, labels = _events(pm, phase, run.ground_altitude, ev_trig)
         n_events = len(labels)
         t_stop = run.t_max
         time_end = None
@@ -305,8 +343,10 @@ def simulate(
                 ev_t=np.empty(256 + n_events),
                 ev_i=np.empty(256 + n_events, dtype=np.int64),
             )
+            timers = [a.time for a in trig if a.event is None and a.time > t]
+            t_call = min([seg_stop, *timers])
             control = control._replace(
-                max_steps=int(max_steps - stats["steps"]), t_stop=float(seg_stop)
+                max_steps=int(max_steps - stats["steps"]), t_stop=float(t_call)
             )
             phase_peaks = np.full((n_peaks, 2), -np.inf)
             res = ci.run_phase(
@@ -339,12 +379,22 @@ def simulate(
             pieces.append(piece)
             if on_chunk is not None and n_rows:
                 on_chunk(piece[0], piece[1], meta)
+            fired = []  # armed canopy triggers whose event happened in this call
+            ended = False  # the phase's end event (or the ground) happened
             for k in range(n_ev):
                 idx = abs(int(ev_i[k])) - 1
                 rising = ev_i[k] > 0
                 lab = labels[idx]
                 if lab[2] == "onset":
                     continue
+                d = int(events_table.i[idx, ci.EVC_DIRECTION])
+                crossed = d == 0 or (d > 0) == rising
+                if isinstance(lab[2], int):
+                    if crossed and float(ev_t[k]) == t:
+                        fired.append(ev_trig[lab[2]])
+                    continue
+                if lab[2] in ("phase_end", "ground") and crossed and float(ev_t[k]) == t:
+                    ended = True
                 name = lab[0] if rising else lab[1]
                 events.append(EventRecord(float(ev_t[k]), name, phase.name, lab[3], lab[4]))
             _merge_peaks(peaks, phase_peaks, phase.name)
@@ -355,11 +405,25 @@ def simulate(
             stats["ep_residual_max"] = max(stats["ep_residual_max"], float(st.ep_residual_max))
             if code == ci.LOOP_ROWS_FULL:
                 continue
-            if code == ci.LOOP_STOP_TIME and seg_stop < t_stop:
-                pm = _end_fills(pm, t)
+            if code not in (ci.LOOP_STOP_TIME, ci.LOOP_TERMINAL_EVENT):
+                break  # a failure
+            # canopy stages that start (or fills that end) now: new parameters
+            for a in fired:
+                pm, recs = canopy.start_stage(pm, P, t, y, a, phase.name)
+                events.extend(recs)
                 P = build_params(pm)
-                continue
-            break
+            pm, P, marked = _fire_due(pm, P, t, y, t_run0, marked, phase.name, events)
+            if code == ci.LOOP_STOP_TIME and seg_stop < t_stop and t_call == seg_stop:
+                pm = _end_fills(pm, t)  # an added-mass fill ended: full size from now
+                P = build_params(pm)
+            if ended or (code == ci.LOOP_STOP_TIME and t_call >= t_stop):
+                break
+            trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
+            ev_trig = [a for a in trig if a.event is not None]
+            n_keep = sum(1 for lab in labels if not isinstance(lab[2], int))
+            events_table, labels = _events(pm, phase, run.ground_altitude, ev_trig)
+            n_events = len(labels)
+            side = np.concatenate([side[:n_keep], np.zeros(len(ev_trig), np.int64)])
         for lab, sign in zip(labels, side, strict=True):
             if lab[2] in ("ground", "line"):
                 carried_sides[(lab[2], lab[3])] = int(sign)
@@ -401,6 +465,7 @@ def simulate(
     else:
         events.append(EventRecord(t, "run_failed", phase.name, "", float("nan")))
     columns, units = concat_columns(pieces)
+    deployment_columns(system, columns, units)
     exits = range_exits(system, columns)
     warnings = tuple(e.message() for e in exits)
     if exits:
@@ -504,6 +569,29 @@ def _end_fills(pm: PhaseModel, t: float) -> PhaseModel:
         f for f in pm.fills if not (model.get(f[0], "none") != "none" and f[1] + f[2] <= t)
     )
     return dataclasses.replace(pm, fills=keep)
+
+
+def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events):
+    """Start every canopy stage (and mark every end of fill) whose timer is due at t.
+
+    Returns (pm, P, marked); the records go to ``events``.  Loops, because a stage that
+    starts may arm a timer that is already due (a disreef delay shorter than the time
+    its predecessor took to start).
+    """
+    while True:
+        due = [
+            a
+            for a in canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
+            if a.event is None and a.time <= t
+        ]
+        if not due:
+            return pm, P, marked
+        a = due[0]
+        pm, recs = canopy.start_stage(pm, P, t, y, a, phase_name)
+        events.extend(recs)
+        if a.marker:
+            marked = marked | {(a.body, a.stage)}
+        P = build_params(pm)
 
 
 def _check_phases(run: RunSpec) -> None:

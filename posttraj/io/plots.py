@@ -79,11 +79,36 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+_MARKS = {
+    ".line_stretch": ("line stretch", "tab:red", "--"),
+    ".disreef": ("disreef", "tab:purple", ":"),
+}
+
+
+def canopy_marks(traj) -> list[tuple[float, str, str, str]]:
+    """(time, label, colour, line style) of every line-stretch and disreef event."""
+    out = []
+    for e in traj.events:
+        for suffix, (what, colour, style) in _MARKS.items():
+            if e.event.endswith(suffix):
+                body = e.event[: -len(suffix)]
+                label = f"{body} {what}" + (f" ({e.target})" if suffix == ".disreef" else "")
+                out.append((e.time, label, colour, style))
+    return out
+
+
+def _mark(ax, marks, lo, hi) -> None:
+    for t, label, colour, style in marks:
+        if lo <= t <= hi:
+            ax.axvline(t, color=colour, ls=style, lw=0.9, label=label)
+
+
 def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
     """Write tensions.png, tensions_zoom.png, altitude.png, speed.png into outdir.
 
     Curves are min/max-decimated (no peak is lost); phases are shaded and the first
-    occurrence of each event is marked.
+    occurrence of each event is marked; every line stretch and disreef gets a labelled
+    line; canopy.png (drag area and drag force) is written when a body has canopy stages.
     """
     import matplotlib
 
@@ -99,12 +124,14 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
     events = first_events([(e.time, e.event) for e in traj.events])
     t0 = t[0]
     first_taut = min((e.time for e in traj.events if e.event.endswith(".taut")), default=t0)
+    marks = canopy_marks(traj)
     zoom_lo = max(t0, first_taut - 0.3 * zoom_s)
     for suffix, lo, hi in (("", t0, t[-1]), ("_zoom", zoom_lo, zoom_lo + zoom_s)):
         fig, ax = plt.subplots(figsize=(8, 4.5))
         mask = (t >= lo) & (t <= hi)
         for name in names:
             ax.plot(*thin(t[mask], traj.columns[f"{name}.tension"][mask]), label=name, lw=1.0)
+        _mark(ax, marks, lo, hi)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("line tension [N]")
         ax.set_title(f"{title}: line tensions" + (f" ({lo:.2f}-{hi:.2f} s)" if suffix else ""))
@@ -126,6 +153,7 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for b in traj.meta.get("bodies", []):
             ax.plot(*thin(t, traj.columns[f"{b['name']}.{key}"]), label=b["name"], lw=1.0)
+        _mark(ax, marks, t0, t[-1])
         ax.set_xlabel("time [s]")
         ax.set_ylabel(label)
         ax.set_title(f"{title}: {key}")
@@ -134,5 +162,27 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
         ax.legend(fontsize=8)
         fig.tight_layout()
         written.append(_save(fig, outdir / fname))
+        plt.close(fig)
+    canopies = [
+        b["name"] for b in traj.meta.get("bodies", []) if f"{b['name']}.cds" in traj.columns
+    ]
+    if canopies:
+        marks_end = max([m[0] for m in marks], default=t0)
+        hi = min(t[-1], marks_end + 0.25 * (marks_end - t0) + 2.0)
+        mask = t <= hi
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+        for name in canopies:
+            ax1.plot(t[mask], traj.columns[f"{name}.cds"][mask], label=name, lw=1.0)
+            ax2.plot(t[mask], traj.columns[f"{name}.drag"][mask] / 1e3, label=name, lw=1.0)
+        for ax in (ax1, ax2):
+            _mark(ax, marks, t0, hi)
+            ax.grid(alpha=0.3)
+        ax1.set_ylabel("drag area CD*S [m^2]")
+        ax2.set_ylabel("drag force [kN]")
+        ax2.set_xlabel("time [s]")
+        ax1.set_title(f"{title}: canopy inflation")
+        ax1.legend(fontsize=8)
+        fig.tight_layout()
+        written.append(_save(fig, outdir / "canopy.png"))
         plt.close(fig)
     return written

@@ -91,6 +91,60 @@ TOUCHDOWN_KEYS = (
 )
 
 
+def canopy_summary(traj) -> dict:
+    """Per canopy body (shape 'canopy' or a canopy model): its load, the sum of the
+    tensions of the lines attached to it [N] (peak, time, final), its share of the total
+    load of all canopies at the total's peak and at the last row (steady descent), the
+    peak drag force [N] and its canopy events (line stretch, disreefs) [s]."""
+    cols = traj.columns
+    t = traj.time
+    bodies = traj.meta.get("bodies", [])
+    names = [b["name"] for b in bodies if b.get("shape") == "canopy" or f"{b['name']}.cds" in cols]
+    if not names or not len(t):
+        return {}
+    loads = {}
+    for name in names:
+        lines = [
+            ln["name"]
+            for ln in traj.meta.get("lines", [])
+            if name in (ln["end_a"].partition(".")[0], ln["end_b"].partition(".")[0])
+        ]
+        loads[name] = sum((cols[f"{ln}.tension"] for ln in lines), np.zeros(len(t)))
+    total = sum(loads.values())
+    i_peak = int(np.argmax(total))
+
+    def share(name, i):
+        return float(loads[name][i] / total[i]) if total[i] > 0 else None
+
+    out = {}
+    for name in names:
+        load = loads[name]
+        i = int(np.argmax(load))
+        rec = {
+            "peak_load": float(load[i]),
+            "peak_load_time": float(t[i]),
+            "final_load": float(load[-1]),
+            "load_share_at_total_peak": share(name, i_peak),
+            "load_share_final": share(name, -1),
+        }
+        if f"{name}.drag" in cols:
+            j = int(np.argmax(cols[f"{name}.drag"]))
+            rec["peak_drag"] = float(cols[f"{name}.drag"][j])
+            rec["peak_drag_time"] = float(t[j])
+            stretch = [e.time for e in traj.events if e.event == f"{name}.line_stretch"]
+            rec["line_stretch_time"] = stretch[0] if stretch else None
+            rec["disreef_times"] = {
+                e.target: e.time for e in traj.events if e.event == f"{name}.disreef"
+            }
+        out[name] = rec
+    out["total"] = {
+        "peak_load": float(total[i_peak]),
+        "peak_load_time": float(t[i_peak]),
+        "final_load": float(total[-1]),
+    }
+    return out
+
+
 def summarize(traj) -> dict:
     """Summary metrics of one run (JSON-able; SI, angles in degrees as named)."""
     cols = traj.columns
@@ -150,6 +204,9 @@ def summarize(traj) -> dict:
     out["touchdown"] = {
         key: (getattr(td, key) if td is not None else None) for key in TOUCHDOWN_KEYS
     }
+    canopies = canopy_summary(traj)
+    if canopies:
+        out["canopies"] = canopies
     final = {}
     if len(t):
         for b in traj.meta.get("bodies", []):

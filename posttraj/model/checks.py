@@ -155,6 +155,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
     if not solver.max_iter >= 1:
         add("solver.max_iter", f"solver max_iter must be >= 1, not {solver.max_iter!r}")
     out.extend(check_magnitudes(system))
+    out.extend(check_canopies(system))
     return out
 
 
@@ -238,6 +239,99 @@ def check_magnitudes(system: System) -> list[tuple[str, str]]:
                     f"line '{ln.name}' has k = 0 and c = 0: it carries no force (give k > 0)",
                 )
             )
+    return out
+
+
+_LAWS = ("exponent", "table", "instant")
+
+
+def check_canopies(system: System) -> list[tuple[str, str]]:
+    """Problems of canopy stages, deployments and recontacts (paths ``canopy.<body>...``)."""
+    out: list[tuple[str, str]] = []
+    bodies = {b.name: b for b in system.bodies}
+    lines = {ln.name for ln in system.lines}
+    seen: set[str] = set()
+
+    def event_problem(ev) -> str | None:
+        if ev.kind in ("taut", "slack", "tension") and ev.target not in lines:
+            return f"event target '{ev.target}' is not a line"
+        if ev.kind in ("altitude", "speed", "dynamic_pressure") and ev.target not in bodies:
+            return f"event target '{ev.target}' is not a body"
+        return None
+
+    for can in system.canopies:
+        pre = f"canopy.{can.body}"
+        b = bodies.get(can.body)
+        if b is None:
+            out.append((pre, f"canopy body '{can.body}' does not exist"))
+            continue
+        if can.body in seen:
+            out.append((pre, f"body '{can.body}' has two canopy models"))
+        seen.add(can.body)
+        if not b.cd * b.sref > 0:
+            out.append((pre, f"canopy body '{can.body}' needs cd > 0 and sref > 0 (its full CD*S)"))
+        if not (_finite(can.cds_initial) and can.cds_initial >= 0):
+            out.append((pre + ".cds_initial", f"cds_initial must be >= 0, not {can.cds_initial!r}"))
+        if not can.stages:
+            out.append((pre, f"canopy '{can.body}' has no stages"))
+        if can.line_stretch is not None and event_problem(can.line_stretch):
+            out.append((pre + ".line_stretch", event_problem(can.line_stretch)))
+        names = set()
+        for k, st in enumerate(can.stages):
+            sp = f"{pre}.{st.name}"
+            if st.name in names:
+                out.append((sp, f"stage name '{st.name}' is used twice in canopy '{can.body}'"))
+            names.add(st.name)
+            if st.cds is not None and not (_finite(st.cds) and st.cds >= 0):
+                out.append((sp + ".cds", f"stage drag area must be >= 0 m^2, not {st.cds!r}"))
+            if k == 0 and (st.delay is not None or st.event is not None):
+                out.append(
+                    (sp, "the first stage starts at line stretch: it takes no delay or event")
+                )
+            if k > 0 and (st.delay is None) == (st.event is None):
+                out.append((sp, f"stage '{st.name}' needs exactly one of a disreef delay or event"))
+            if st.delay is not None and not (_finite(st.delay) and st.delay >= 0):
+                out.append((sp + ".delay", f"disreef delay must be >= 0 s, not {st.delay!r}"))
+            if st.event is not None and event_problem(st.event):
+                out.append((sp + ".event", event_problem(st.event)))
+            inf = st.inflation
+            if inf.law not in _LAWS:
+                out.append((sp + ".law", f"inflation law must be one of {', '.join(_LAWS)}"))
+                continue
+            if inf.law != "instant":
+                if (inf.fill_time > 0) == (inf.fill_distance > 0):
+                    out.append(
+                        (sp + ".fill_time", "give one of fill_time > 0 or fill_distance > 0")
+                    )
+            if inf.law == "exponent" and not (_finite(inf.n) and inf.n > 0):
+                out.append((sp + ".n", f"inflation exponent n must be > 0, not {inf.n!r}"))
+            if inf.law == "table":
+                tau, frac = inf.tau, inf.cds_fraction
+                if len(tau) < 2 or len(tau) != len(frac):
+                    out.append((sp + ".tau", "the curve needs >= 2 points and as many fractions"))
+                elif any(q <= p for p, q in zip(tau, tau[1:], strict=False)) or tau[0] != 0.0:
+                    out.append((sp + ".tau", "tau must start at 0 and increase strictly"))
+                elif frac[0] != 0.0 or any(not f >= 0 for f in frac):
+                    out.append((sp + ".cds_fraction", "the curve must start at 0 and stay >= 0"))
+    for dep in system.deployments:
+        pre = f"deploy.{dep.bag}"
+        for role in ("bag", "vehicle"):
+            if getattr(dep, role) not in bodies:
+                out.append((pre, f"deployment {role} '{getattr(dep, role)}' is not a body"))
+        if dep.vehicle in bodies and bodies[dep.vehicle].dof != 6:
+            out.append((pre, "the deployment vehicle must be a 6DOF body (its axes aim the bag)"))
+        if not (_finite(dep.speed) and dep.speed >= 0):
+            out.append((pre + ".speed", f"ejection speed must be >= 0, not {dep.speed!r}"))
+        if not np.linalg.norm(np.asarray(dep.direction_B, dtype=float)) > 0:
+            out.append((pre + ".direction", "ejection direction must not be zero"))
+    for rc in system.recontacts:
+        for role in ("body_a", "body_b"):
+            if getattr(rc, role) not in bodies:
+                out.append((f"recontact.{rc.name}", f"'{getattr(rc, role)}' is not a body"))
+        if rc.body_a == rc.body_b:
+            out.append((f"recontact.{rc.name}", "recontact needs two different bodies"))
+        if not (_finite(rc.distance) and rc.distance > 0):
+            out.append((f"recontact.{rc.name}", f"distance must be > 0, not {rc.distance!r}"))
     return out
 
 

@@ -405,6 +405,96 @@ DAMPING_RATES = ("bdf2", "backward_difference")
 
 
 @dataclass(frozen=True)
+class Inflation:
+    """How a canopy's drag area grows from its value when a stage starts to the stage's.
+
+    ``law`` 'exponent': CdS(t) = CdS_from + (CdS_stage - CdS_from) tau^n,
+    tau = (t - t_start) / t_fill clipped to [0, 1] (Knacke, *Parachute Recovery Systems
+    Design Manual*, NWC TP 6575, Sec. 5: the Pflanz opening-force method).
+    ``law`` 'table': the same with tau^n replaced by the normalised curve
+    ``cds_fraction`` versus ``tau`` (linear; starts at 0, may overshoot 1; the last
+    value is held after the table, so it should end at 1).
+    ``law`` 'instant': the stage's drag area at once (t_fill = 0).
+
+    The fill time is ``fill_time`` [s], or ``fill_distance`` / V: n_fill D0 / V with
+    ``fill_distance`` = n_fill D0 [m] and V the canopy body's air-relative speed when
+    the stage starts (Knacke's constant fill distance).
+    """
+
+    law: str = "exponent"
+    n: float = 1.0
+    fill_time: float = 0.0  # s
+    fill_distance: float = 0.0  # m (n_fill * D0)
+    tau: tuple[float, ...] = ()
+    cds_fraction: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class CanopyStage:
+    """One stage of a canopy: a reefed stage, or the full open canopy (``cds`` None).
+
+    ``cds`` [m^2] is the stage's drag area CD*S once inflated; None means the body's
+    own ``cd * sref`` (the full open canopy).  The first stage starts at line
+    stretch; every later stage (a disreef) starts ``delay`` [s] after line stretch,
+    or when ``event`` happens (one of ``delay`` / ``event``), never before the stage
+    ahead of it.
+    """
+
+    name: str
+    cds: float | None = None
+    inflation: Inflation = field(default_factory=Inflation)
+    delay: float | None = None  # s after line stretch
+    event: Event | None = None
+
+
+@dataclass(frozen=True)
+class Canopy:
+    """Event-started inflation and reefing of the drag of body ``body``.
+
+    Before line stretch the body's drag area is ``cds_initial`` [m^2] (a bagged
+    canopy: 0).  ``line_stretch`` is the event that marks line stretch (typically
+    ``Event('taut', target='suspension_lines')``); None means the run's start.  The
+    stages then follow one another; each one's inflation starts from the drag area
+    the canopy has at that moment.  The state of a canopy belongs to the run, not to a
+    phase: it carries over phase boundaries unchanged.
+
+    With a CD(Mach) table on the body, every drag area is scaled by CD(M) / ``cd``.
+    """
+
+    body: str
+    stages: tuple[CanopyStage, ...]
+    line_stretch: Event | None = None
+    cds_initial: float = 0.0
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """A bag (body ``bag``) ejected from body ``vehicle`` when the run starts.
+
+    The bag's initial velocity becomes the vehicle's plus ``speed`` [m/s] along
+    ``direction_B`` (a vector in the vehicle's B frame, normalised here; a mortar's
+    axis), so a pilot-chute extraction or a mortar shot is an initial relative
+    velocity.  Its lines pay out slack (no tension) until full stretch.
+    """
+
+    bag: str
+    vehicle: str
+    speed: float
+    direction_B: Vec3 = (1.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Recontact:
+    """Event ``<name>`` logged (located to 1e-9 s) each time the CG distance of bodies
+    ``body_a`` and ``body_b`` falls below ``distance`` [m]; the run goes on."""
+
+    name: str
+    body_a: str
+    body_b: str
+    distance: float
+
+
+@dataclass(frozen=True)
 class SolverOptions:
     """Equilibrium-point Newton options."""
 
@@ -431,6 +521,9 @@ class System:
     confluences: tuple[Confluence, ...] = ()
     wind: Wind = field(default_factory=Wind)
     solver: SolverOptions = field(default_factory=SolverOptions)
+    canopies: tuple[Canopy, ...] = ()
+    deployments: tuple[Deployment, ...] = ()
+    recontacts: tuple[Recontact, ...] = ()
 
 
 @dataclass(frozen=True)

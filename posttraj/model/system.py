@@ -271,6 +271,9 @@ class PhaseModel:
     released: frozenset[str] = frozenset()
     conf_models: tuple[tuple[str, str], ...] = ()
     fills: tuple[tuple[str, float, float, float], ...] = ()  # (body, t0, duration, frac0)
+    # started canopy stages: (body, stage 1.., start time [s], fill time [s], CdS from [m^2]);
+    # run state, kept unchanged across phase boundaries (executive.canopy)
+    canopy_state: tuple[tuple[str, int, float, float, float], ...] = ()
 
     def conf_model(self, name: str) -> str:
         for key, model in self.conf_models:
@@ -402,6 +405,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         cd_rows.extend(zip(b.cd_mach, b.cd_values, strict=False))
     cd_table = np.array(cd_rows or [(0.0, 0.0)], dtype=np.float64).reshape(-1, 2)
     aero_i, aero_f, aero_grid, aero_tab = _aero_arrays(bodies)
+    canopy_f, canopy_table, body_can = _canopy_arrays(system, pm.canopy_state)
     atm = _atmosphere_arrays(system.atmosphere)
     atm_table = np.ascontiguousarray(
         np.column_stack([atm.pop("atm_alt"), atm.pop("atm_log_rho"), atm.pop("atm_a")])
@@ -431,11 +435,13 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         gust_u=float(gust.amplitude_enu[2]) if gust else 0.0,
         body_i=i64(
             [
-                [b.dof, off, s0, n0]
-                for b, off, (s0, n0) in zip(bodies, offsets, body_cdt, strict=False)
+                [b.dof, off, s0, n0, *can]
+                for b, off, (s0, n0), can in zip(bodies, offsets, body_cdt, body_can, strict=True)
             ]
-        ).reshape(nb, 4),
+        ).reshape(nb, cp.BI_WIDTH),
         cd_table=cd_table,
+        canopy_f=canopy_f,
+        canopy_table=canopy_table,
         body_f=body_f,
         body_inertia=np.ascontiguousarray(np.stack([inertia, inertia_inv], axis=1)),
         aero_i=aero_i,
@@ -459,6 +465,49 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         damping_rate=DAMPING_RATES.index(solver.damping_rate),
         n_state=layout.size,
     )
+
+
+_LAWS = {"exponent": cp.LAW_EXPONENT, "table": cp.LAW_TABLE, "instant": cp.LAW_INSTANT}
+
+
+def stage_cds(system: System, body_name: str, stage) -> float:
+    """Drag area [m^2] a canopy stage inflates to: its own, or the body's CD*Sref."""
+    if stage.cds is not None:
+        return float(stage.cds)
+    body = next(b for b in system.bodies if b.name == body_name)
+    return float(body.cd * body.sref)
+
+
+def _canopy_arrays(system: System, state):
+    """canopy_f (rows, CF_WIDTH), canopy_table (rows, 2) and (start, rows) per body."""
+    names = [b.name for b in system.bodies]
+    body_can = [(0, 0)] * len(names)
+    rows, table = [], []
+    for can in system.canopies:
+        start = len(rows)
+        c0 = float(can.cds_initial)
+        rows.append([-np.inf, 0.0, 1.0, c0, c0, cp.LAW_INSTANT, 0, 0])
+        started = {k: (t0, tf, frm) for body, k, t0, tf, frm in state if body == can.body}
+        for k, stage in enumerate(can.stages, start=1):
+            t0, tf, frm = started.get(k, (np.inf, 0.0, 0.0))
+            inf = stage.inflation
+            rows.append(
+                [
+                    t0,
+                    tf,
+                    inf.n,
+                    frm,
+                    stage_cds(system, can.body, stage),
+                    _LAWS[inf.law],
+                    len(table),
+                    len(inf.tau),
+                ]
+            )
+            table.extend(zip(inf.tau, inf.cds_fraction, strict=True))
+        body_can[names.index(can.body)] = (start, len(rows) - start)
+    canopy_f = np.array(rows, dtype=np.float64).reshape(-1, cp.CF_WIDTH)
+    canopy_table = np.array(table or [(0.0, 0.0)], dtype=np.float64).reshape(-1, 2)
+    return canopy_f, canopy_table, body_can
 
 
 def enu_to_N(lat: float, lon: float, t: float, omega: float) -> np.ndarray:

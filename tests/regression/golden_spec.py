@@ -15,7 +15,18 @@ GOLDEN_DT = 0.1  # s
 def golden_columns(columns: list[str]) -> list[str]:
     keep = ["time"]
     for name in columns:
-        if name.endswith((".tension", ".length", ".altitude", ".speed", ".latitude", ".longitude")):
+        if name.endswith(
+            (
+                ".tension",
+                ".length",
+                ".altitude",
+                ".speed",
+                ".latitude",
+                ".longitude",
+                ".cds",
+                ".drag",
+            )
+        ):
             keep.append(name)
         elif ".r_CN_N[" in name or ".omega_BN_B[" in name or ".q_NB[" in name:
             keep.append(name)
@@ -25,8 +36,10 @@ def golden_columns(columns: list[str]) -> list[str]:
 def tolerance(name: str, reference: np.ndarray) -> float:
     """Absolute tolerance for column ``name`` (stated here, once)."""
     scale = float(np.nanmax(np.abs(reference))) if reference.size else 0.0
-    if name.endswith(".tension"):
+    if name.endswith((".tension", ".drag")):
         return 1e-6 * scale + 1e-3  # N
+    if name.endswith(".cds"):
+        return 1e-9 * scale  # m^2
     if name.endswith((".length", ".altitude")) or ".r_CN_N[" in name:
         return 1e-6  # m
     if name.endswith(".speed"):

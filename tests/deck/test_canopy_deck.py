@@ -1,0 +1,107 @@
+"""$canopy / $stage / $deploy / $recontact groups: parsed values, located errors."""
+
+from __future__ import annotations
+
+import pytest
+from deck_helpers import DECKS, edit, line_of
+
+from posttraj.deck.errors import DeckError
+from posttraj.deck.load import load_deck, loads_deck
+from posttraj.model.spec import Event
+
+DROP = DECKS / "earth_droptest.deck"
+
+
+def test_droptest_canopy_spec():
+    system = load_deck(DROP).run.system
+    (can,) = system.canopies
+    assert can.body == "main" and can.cds_initial == 0.2
+    assert can.line_stretch == Event("taut", target="riser", direction=1)
+    reefed, full = can.stages
+    assert (reefed.name, reefed.cds, reefed.inflation.n, reefed.inflation.fill_time) == (
+        "reefed",
+        40.0,
+        2.0,
+        0.8,
+    )
+    assert reefed.delay is None and reefed.event is None
+    assert full.cds is None and full.delay == 6.0 and full.inflation.fill_distance == 50.0
+    (dep,) = system.deployments
+    assert (dep.bag, dep.vehicle, dep.speed, dep.direction_B) == (
+        "main",
+        "vehicle",
+        35.0,
+        (1.0, 0.0, 0.0),
+    )
+    (rc,) = system.recontacts
+    assert (rc.name, rc.body_a, rc.body_b, rc.distance) == ("bag_recontact", "main", "vehicle", 3.0)
+
+
+def test_disreef_event_and_table_curve_with_units():
+    text = DROP.read_text()
+    text = edit(
+        text,
+        "disreef_delay = 6.0, law = 'exponent', n = 2,\n         fill_distance = 50.0",
+        "disreef = 'altitude', target = 'vehicle', value_km = 1.2, direction = 'falling',\n"
+        "         law = 'table', tau = 0, 0.5, 1.0, cds_fraction = 0, 0.6, 1.0, fill_time = 2.0",
+    )
+    full = loads_deck(text, source="x.deck").run.system.canopies[0].stages[1]
+    assert full.event == Event("altitude", 1200.0, "vehicle", -1)
+    assert full.inflation.law == "table" and full.inflation.cds_fraction == (0.0, 0.6, 1.0)
+
+
+@pytest.mark.parametrize(
+    "old, new, marker, message",
+    [
+        (
+            "stretch_line = 'riser'",
+            "stretch_line = 'risr'",
+            "$canopy",
+            "stretch_line 'risr' is not a line; did you mean 'riser'?",
+        ),
+        (
+            "$stage   canopy = 'main', name = 'reefed'",
+            "$stage   canopy = 'mian', name = 'reefed'",
+            "canopy = 'mian'",
+            "$stage names canopy 'mian', which has no $canopy group",
+        ),
+        (
+            "disreef_delay = 6.0,",
+            "disreef_delay = 6.0, disreef = 'time', value = 3.0,",
+            "disreef_delay = 6.0",
+            "give one of disreef_delay or disreef",
+        ),
+        (
+            "name = 'full', disreef_delay = 6.0,",
+            "name = 'full',",
+            "name = 'full'",
+            "needs exactly one of a disreef delay or event",
+        ),
+        (
+            "fill_time = 0.8",
+            "fill_time = 0.8, fill_distance = 9.0",
+            "fill_time = 0.8",
+            "give one of fill_time > 0 or fill_distance > 0",
+        ),
+        (
+            "law = 'exponent', n = 2, fill_time",
+            "law = 'exponet', n = 2, fill_time",
+            "law = 'exponet'",
+            "did you mean 'exponent'",
+        ),
+        (
+            "bodies = 'main', 'vehicle'",
+            "bodies = 'main', 'vehicl'",
+            "bodies = 'main'",
+            "'vehicl' is not a body",
+        ),
+        ("speed = 35.0,", "speed_km = 35.0,", "speed_km", "unit 'km' does not fit 'speed'"),
+    ],
+)
+def test_located_errors(old, new, marker, message):
+    text = edit(DROP.read_text(), old, new)
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck")
+    got = str(exc.value)
+    assert message in got, got
+    assert f"bad.deck:{line_of(text, marker)}:" in got, got

@@ -1,0 +1,268 @@
+"""Canopy inflation, reefing and deployment against closed forms.
+
+Pflanz's opening-force method (Knacke, *Parachute Recovery Systems Design Manual*,
+NWC TP 6575, 1991, Sec. 5-6; Pflanz 1942): a body of mass m decelerating
+horizontally without gravity while its drag area grows as CdS(t) = CdS_full tau^n,
+tau = (t - t_ls)/t_fill, obeys m dV/dt = -1/2 rho V^2 CdS(t), so
+
+    1/V - 1/V_ls = rho CdS_full t_fill tau^(n+1) / (2 m (n+1))          (tau <= 1)
+
+and the opening force F = 1/2 rho V^2 CdS peaks at
+tau*^(n+1) = n / (A (n+2)), A = rho CdS_full t_fill V_ls / (2 m (n+1)), or at the
+end of the fill (tau = 1) when that is > 1.  As m -> infinity F_max / (q_ls CdS_full)
+goes to the law's opening-force coefficient: 1 for tau^n, the curve's maximum for a
+tabulated curve with overshoot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from posttraj.executive.run import simulate
+from posttraj.model.spec import (
+    Body,
+    BodyInitial,
+    Canopy,
+    CanopyStage,
+    ConstantAtmosphere,
+    Deployment,
+    Event,
+    Inflation,
+    InitialState,
+    Line,
+    Phase,
+    Recontact,
+    RunSpec,
+    System,
+    inertia_tensor,
+)
+from tests.engine.helpers import VACUUM_SMALL
+
+RHO, CDS, V_LS, T_FILL = 1.2, 50.0, 100.0, 1.0
+
+
+def _decel_run(stages, m, *, phases=None, t_end=2.0, cds_initial=0.0, dt=1e-3, line_stretch=None):
+    body = Body("chute", mass=m, dof=3, cd=1.0, sref=CDS)
+    can = Canopy("chute", tuple(stages), line_stretch=line_stretch, cds_initial=cds_initial)
+    system = System(VACUUM_SMALL, ConstantAtmosphere(RHO), (body,), canopies=(can,))
+    init = InitialState(bodies=(BodyInitial("chute", altitude=1000.0, velocity_enu=(V_LS, 0, 0)),))
+    phases = phases or (Phase("decel", end=Event("time", t_end)),)
+    return RunSpec(system, init, phases, t_max=t_end + 1, dt=dt, output_dt=dt)
+
+
+def _peak(t, f):
+    """Peak (time, value) of sampled f: the sample itself at a kink row, else the vertex
+    of the parabola through the largest sample and its neighbours."""
+    i = int(np.argmax(f))
+    if i == 0 or i == len(f) - 1 or abs(t[i] - T_FILL) < 1e-12:
+        return t[i], f[i]
+    h = t[i + 1] - t[i]
+    fm, f0, fp = f[i - 1], f[i], f[i + 1]
+    d = (fm - fp) / (2.0 * (fm - 2.0 * f0 + fp))
+    return t[i] + d * h, f0 - 0.25 * (fm - fp) * d
+
+
+def _pflanz_peak(n, m):
+    a = RHO * CDS * T_FILL * V_LS / (2.0 * m * (n + 1))
+    tau = min(1.0, (n / (a * (n + 2))) ** (1.0 / (n + 1)))
+    force = 0.5 * RHO * CDS * V_LS**2 * tau**n / (1.0 + a * tau ** (n + 1)) ** 2
+    return tau * T_FILL, force, a
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("n", [1, 2, 6])
+@pytest.mark.parametrize("m", [30.0, 400.0, 5000.0])
+def test_pflanz_velocity_history_and_peak_opening_force(n, m):
+    traj = simulate(
+        _decel_run([CanopyStage("full", inflation=Inflation(n=n, fill_time=T_FILL))], m)
+    )
+    assert traj.status.ok, traj.reason
+    t = traj.time
+    fill = t <= T_FILL
+    tau = t[fill] / T_FILL
+    inv_v = 1.0 / V_LS + RHO * CDS * T_FILL * tau ** (n + 1) / (2.0 * m * (n + 1))
+    # RK4 at dt = 1 ms: 3e-9 at the lightest mass (V falls 100 -> 0.3 m/s in 1 s)
+    np.testing.assert_allclose(1.0 / traj["chute.speed"][fill], inv_v, rtol=1e-8)
+    np.testing.assert_allclose(traj["chute.cds"][fill], CDS * tau**n, rtol=1e-12, atol=1e-12)
+    t_peak, f_peak, a = _pflanz_peak(n, m)
+    ts, fs = _peak(t, traj["chute.drag"])
+    assert abs(fs / f_peak - 1.0) < 1e-4, (fs, f_peak, a)
+    assert abs(ts / t_peak - 1.0) < 1e-4, (ts, t_peak, a)
+
+
+@pytest.mark.validation
+def test_peak_force_cases_cover_both_regimes():
+    """The mass ratios above include peaks during the fill and at its end."""
+    taus = [_pflanz_peak(n, m)[0] for n in (1, 2, 6) for m in (30.0, 400.0, 5000.0)]
+    assert min(taus) < 0.5 and max(taus) == 1.0
+
+
+@pytest.mark.validation
+def test_infinite_mass_limit_gives_the_opening_force_coefficient():
+    q_ls = 0.5 * RHO * V_LS**2
+    law = simulate(
+        _decel_run([CanopyStage("full", inflation=Inflation(n=2, fill_time=T_FILL))], 1e12)
+    )
+    assert abs(law["chute.drag"].max() / (q_ls * CDS) - 1.0) < 1e-8
+    # a tabulated normalised curve with 40 % overshoot at tau = 0.8 (Ck = 1.4)
+    curve = Inflation(
+        law="table", fill_time=T_FILL, tau=(0, 0.5, 0.8, 1.0), cds_fraction=(0, 0.3, 1.4, 1.0)
+    )
+    tab = simulate(_decel_run([CanopyStage("full", inflation=curve)], 1e12))
+    assert abs(tab["chute.drag"].max() / (q_ls * CDS) - 1.4) < 1e-8
+    i = int(np.argmax(tab["chute.drag"]))
+    assert abs(tab.time[i] - 0.8) < 1e-9
+    np.testing.assert_allclose(
+        tab["chute.fill_fraction"],
+        np.interp(np.clip(tab.time, 0, 1), curve.tau, curve.cds_fraction),
+        atol=1e-12,
+    )
+
+
+def _reefed_stages():
+    return [
+        CanopyStage("reef_1", cds=5.0, inflation=Inflation(n=2, fill_time=0.2)),
+        CanopyStage("reef_2", cds=15.0, inflation=Inflation(n=1, fill_time=0.2), delay=0.5),
+        CanopyStage(
+            "full",
+            inflation=Inflation(n=2, fill_distance=12.0),
+            event=Event("speed", 40.0, "chute", -1),
+        ),
+    ]
+
+
+def test_reefing_stages_and_disreef_times_are_exact():
+    t_ls = 0.25
+    run = _decel_run(
+        _reefed_stages(), 200.0, t_end=3.0, cds_initial=0.5, line_stretch=Event("time", t_ls)
+    )
+    traj = simulate(run)
+    assert traj.status.ok, traj.reason
+    ev = {(e.event, e.target): e for e in traj.events}
+    assert ev[("chute.line_stretch", "chute")].time == t_ls
+    d1 = ev[("chute.disreef", "reef_2")]
+    assert d1.time == t_ls + 0.5 and d1.value == 15.0
+    d2 = ev[("chute.disreef", "full")]
+    assert d2.value == CDS
+    t = traj.time
+    cds = traj["chute.cds"]
+    stage = traj["chute.stage"]
+    # before line stretch: the bag's drag area; each stage plateau: its drag area exactly
+    assert np.all(cds[t < t_ls] == 0.5) and np.all(stage[t < t_ls] == 0)
+    plateau1 = (t >= t_ls + 0.2) & (t < d1.time)
+    assert plateau1.sum() > 100 and np.all(cds[plateau1] == 5.0) and np.all(stage[plateau1] == 1)
+    plateau2 = (t >= d1.time + 0.2) & (t < d2.time)
+    assert plateau2.sum() > 10 and np.all(cds[plateau2] == 15.0)
+    # the last disreef: at the speed event (located), fill time = fill distance / V then
+    i2 = int(np.searchsorted(t, d2.time))
+    assert t[i2] == d2.time
+    assert abs(traj["chute.speed"][i2] - 40.0) < 1e-6
+    t_fill = 12.0 / traj["chute.speed"][i2]
+    full = ev[("chute.inflated", "full")]
+    assert abs(full.time - (d2.time + t_fill)) < 1e-12
+    assert np.all(cds[t >= full.time] == CDS) and np.all(
+        traj["chute.fill_fraction"][t >= full.time] == 1.0
+    )
+    # each inflation starts from the drag area the canopy had: continuous drag area
+    assert np.max(np.abs(np.diff(cds))) < 1.0
+
+
+def test_canopy_state_survives_phase_boundaries():
+    """A phase boundary in the middle of an inflation changes nothing (the fill is
+    the canopy's, not the phase's): same drag-area history."""
+    stages = [CanopyStage("full", inflation=Inflation(n=2, fill_time=T_FILL))]
+    one = simulate(_decel_run(stages, 30.0))
+    two_phases = (
+        Phase("a", end=Event("time", 0.4005)),
+        Phase("b", end=Event("time", 2.0)),
+    )
+    two = simulate(_decel_run(stages, 30.0, phases=two_phases))
+    assert two.status.ok
+    common = np.isin(two.time, one.time)
+    np.testing.assert_allclose(
+        two["chute.cds"][common],
+        np.interp(two.time[common], one.time, one["chute.cds"]),
+        rtol=1e-12,
+    )
+    np.testing.assert_allclose(
+        two["chute.speed"][common],
+        one["chute.speed"][np.isin(one.time, two.time)],
+        rtol=1e-10,
+    )
+
+
+def _bag_run(v_e=20.0, gap=0.5, l0=6.0, k=2e4, m_v=100.0, m_b=5.0, recontact=()):
+    """Vehicle and bag in vacuum without gravity; the bag leaves at v_e along the
+    vehicle's +x (local up); the line pays out slack until full stretch."""
+    vehicle = Body(
+        "vehicle",
+        mass=m_v,
+        inertia=inertia_tensor((10, 10, 10)),
+        attach=(("mortar", (0.0, 0.0, 0.0)),),
+    )
+    bag = Body("bag", mass=m_b, dof=3, attach=(("apex", (0.0, 0.0, 0.0)),))
+    line = Line("suspension", "vehicle.mortar", "bag.apex", l0=l0, k=k)
+    system = System(
+        VACUUM_SMALL,
+        ConstantAtmosphere(0.0),
+        (vehicle, bag),
+        (line,),
+        deployments=(Deployment("bag", "vehicle", v_e, (1.0, 0.0, 0.0)),),
+        recontacts=tuple(recontact),
+    )
+    init = InitialState(
+        bodies=(
+            BodyInitial("vehicle", altitude=1000.0),
+            BodyInitial("bag", relative_to="vehicle", offset_enu=(0.0, 0.0, gap)),
+        )
+    )
+    return RunSpec(
+        system, init, (Phase("deploy", end=Event("time", 1.0)),), t_max=2.0, dt=1e-4, output_dt=1e-4
+    )
+
+
+@pytest.mark.validation
+def test_deployment_line_stretch_and_snatch_force():
+    """Bag ejected at v_e: line stretch at (L0 - gap)/v_e; an undamped line then
+    stops the relative motion like a spring: peak T = v_e sqrt(k mu), mu the reduced
+    mass, at a quarter period pi/2 sqrt(mu/k) later; momentum is conserved."""
+    v_e, gap, l0, k, m_v, m_b = 20.0, 0.5, 6.0, 2e4, 100.0, 5.0
+    traj = simulate(_bag_run(v_e, gap, l0, k, m_v, m_b))
+    assert traj.status.ok, traj.reason
+    taut = traj.events_named("suspension.taut")[0]
+    assert abs(taut.time - (l0 - gap) / v_e) < 1e-9
+    mu = m_v * m_b / (m_v + m_b)
+    T = traj["suspension.tension"]
+    assert np.all(T[traj.time < taut.time] == 0.0)
+    snatch = traj.time <= traj.events_named("suspension.slack")[0].time  # the first snatch
+    assert abs(T[snatch].max() / (v_e * np.sqrt(k * mu)) - 1.0) < 1e-4
+    t_peak = traj.time[int(np.argmax(T[snatch]))]
+    assert abs(t_peak - taut.time - 0.5 * np.pi * np.sqrt(mu / k)) < 2e-4
+    # paid-out line: grows with the separation, then stays at L0
+    paid = traj["suspension.paid_out"]
+    sep = traj["suspension.length"]
+    before = traj.time < taut.time
+    np.testing.assert_allclose(paid[before], sep[before], rtol=1e-12)
+    assert np.all(paid[~before] == l0)
+    p = sum(
+        m * np.column_stack([traj[f"{b}.v_BN_N[{a}]"] for a in range(3)])
+        for b, m in (("vehicle", m_v), ("bag", m_b))
+    )
+    np.testing.assert_allclose(p - p[0], 0.0, atol=1e-9 * m_b * v_e)
+
+
+@pytest.mark.validation
+def test_recontact_event_time():
+    """After the snatch the undamped line throws the bodies back together: the
+    recontact event (distance below 1 m) is logged at the time the closed form gives:
+    separation s(t) = L0 - (v_e) (t - t_back) after the line goes slack again."""
+    v_e, l0 = 20.0, 6.0
+    traj = simulate(
+        _bag_run(v_e=v_e, l0=l0, recontact=(Recontact("bag_recontact", "vehicle", "bag", 1.0),))
+    )
+    slack = traj.events_named("suspension.slack")[0]
+    rec = traj.events_named("bag_recontact")
+    assert len(rec) == 1 and rec[0].target == "vehicle-bag" and rec[0].value == 1.0
+    # an elastic rebound reverses the relative velocity: closing at v_e from L0
+    assert abs(rec[0].time - (slack.time + (l0 - 1.0) / v_e)) < 1e-6
