@@ -266,3 +266,31 @@ def test_recontact_event_time():
     assert len(rec) == 1 and rec[0].target == "vehicle-bag" and rec[0].value == 1.0
     # an elastic rebound reverses the relative velocity: closing at v_e from L0
     assert abs(rec[0].time - (slack.time + (l0 - 1.0) / v_e)) < 1e-6
+
+
+@pytest.mark.parametrize(
+    "inflation",
+    [
+        Inflation(n=2, fill_time=0.8),
+        Inflation(n=1, fill_time=0.8),
+        Inflation(law="table", fill_time=0.8, tau=(0, 0.5, 1.0), cds_fraction=(0, 0.3, 1.0)),
+    ],
+)
+def test_fill_fraction_rate_is_the_derivative(inflation):
+    """core.canopy.canopy_fill_fraction's rate (the added-mass hook) against a central
+    difference of the fraction, inside the fill and after it (0)."""
+    from posttraj.core.canopy import canopy_fill_fraction
+    from posttraj.model.system import PhaseModel, build_params
+
+    run = _decel_run([CanopyStage("full", inflation=inflation)], 10.0)
+    pm = PhaseModel(run.system, canopy_state=(("chute", 1, 0.1, 0.8, 0.0),))
+    P = build_params(pm)
+    h = 1e-6
+    for t in (0.2, 0.37, 0.55, 0.83, 1.2):
+        frac, rate = canopy_fill_fraction(t, P, 0)
+        fd = (canopy_fill_fraction(t + h, P, 0)[0] - canopy_fill_fraction(t - h, P, 0)[0]) / (2 * h)
+        assert abs(rate - fd) < 1e-6, (t, rate, fd)
+    assert canopy_fill_fraction(0.9, P, 0) == (
+        1.0,
+        pytest.approx(canopy_fill_fraction(0.9 - 1e-12, P, 0)[1], rel=1e-6),
+    )
