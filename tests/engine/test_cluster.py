@@ -92,14 +92,39 @@ def cluster_and_single():
 
 @pytest.mark.validation
 def test_symmetric_canopies_share_the_load_equally(cluster_and_single):
-    traj, _, _ = cluster_and_single
+    traj, _, system = cluster_and_single
     assert traj.status.ok, traj.reason
     loads = np.array([traj[f"riser_{i}.tension"] for i in (1, 2, 3)])
     total = loads.sum(axis=0)
     loaded = total > 1e3
     assert loaded.sum() > 500
-    share = loads[:, loaded] / total[loaded]
+    # Rows in a damping ramp (a line stretched by less than the solver's damping_onset,
+    # 1e-5 m: T = k x + c L_dot x / onset, so dT/dL = T / x ~ 5e7 N/m) resolve the load
+    # only to dT/dL times the float64 resolution of the confluence's solved position:
+    # the Newton solve stops at a few ulp of its local coordinates (~45 m from the
+    # local origin, the first canopy), and the 120 deg rotation of main_1 onto main_2 is
+    # not exact in floating point (main_2 and main_3, mirror images, agree exactly).
+    # There, |T_i - T_mean| is bounded by T_i / x_i * 64 ulp(L) (the solver's stall
+    # resolution, core/confluence.solve_ep; measured 8 ulp, 2.7e-6 N on 482 N at the
+    # bdf2 scheme's stepped-onto ramp-end row); 1e-9 of the load would be 1.4 ulp.
+    onset = system.solver.damping_onset
+    x = {
+        ln.name: traj[f"{ln.name}.strain"] * ln.l0
+        for ln in system.lines
+        if ln.name.startswith(("riser", "leg"))
+    }
+    in_ramp = np.zeros_like(loaded)
+    for xs in x.values():
+        in_ramp |= (xs > 0.0) & (xs <= onset * (1.0 + 1e-6))
+    resolved = loaded & ~in_ramp
+    assert resolved.sum() > 500 and (loaded & in_ramp).sum() >= 1
+    share = loads[:, resolved] / total[resolved]
     assert np.max(np.abs(share - 1.0 / 3.0)) < 1e-9
+    ramp = loaded & in_ramp
+    ulp_l = 64.0 * np.finfo(float).eps * traj["riser_1.length"][ramp]
+    for i in (1, 2, 3):
+        bound = loads[i - 1, ramp] / x[f"riser_{i}"][ramp] * ulp_l
+        assert np.all(np.abs(loads[i - 1, ramp] - loads[:, ramp].mean(axis=0)) <= bound)
     # the three line stretches are one event time; the summary gives the shares
     stretch = {e.time for e in traj.events if e.event.endswith(".line_stretch")}
     assert len(stretch) == 1
