@@ -1062,6 +1062,13 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
                         v.loc,
                         f"fill names '{v.value}', which is not a body{suggest(str(v.value), names.bodies)}",
                     )
+                elif any(c.body == v.value for c in run.system.canopies):
+                    ctx.error(
+                        v.loc,
+                        f"fill names '{v.value}', which has a canopy model: its stages give "
+                        "its drag area (and added mass); give the inflation as a $stage "
+                        "(law = 'exponent', n = 1 is a linear fill) instead of a phase fill",
+                    )
                 else:
                     fill.append(v.value)
         fill_time = r.number("fill_time", default=0.0)

@@ -597,7 +597,15 @@ def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events):
 def _check_phases(run: RunSpec) -> None:
     """Raise ValueError if any phase's model is physically impossible (before running)."""
     pm = PhaseModel(run.system)
+    canopy_bodies = {c.body for c in run.system.canopies}
     for phase in run.phases:
+        both = sorted(canopy_bodies.intersection(phase.fill))
+        if both:
+            raise ValueError(
+                f"phase {phase.name!r}: fill of {', '.join(both)}, which has a canopy model "
+                "(its stages give the drag area and added mass); give the inflation as a "
+                "CanopyStage instead"
+            )
         pm = _apply_phase(pm, phase, 0.0)
         require_valid(pm.system)
         for conf in pm.system.confluences:

@@ -96,6 +96,13 @@ def test_disreef_event_and_table_curve_with_units():
             "'vehicl' is not a body",
         ),
         ("speed = 35.0,", "speed_km = 35.0,", "speed_km", "unit 'km' does not fit 'speed'"),
+        (
+            "$phase  name = 'deployment', end = 'phase_time', value = 15.0",
+            "$phase  name = 'deployment', end = 'phase_time', value = 15.0,\n"
+            "        fill = 'main', fill_time = 2.0",
+            "fill = 'main'",
+            "fill names 'main', which has a canopy model",
+        ),
     ],
 )
 def test_located_errors(old, new, marker, message):
@@ -105,3 +112,15 @@ def test_located_errors(old, new, marker, message):
     got = str(exc.value)
     assert message in got, got
     assert f"bad.deck:{line_of(text, marker)}:" in got, got
+
+
+def test_phase_fill_of_a_canopy_body_is_refused_in_the_api():
+    """A phase fill would multiply the stages' drag area: refused, not combined."""
+    import dataclasses as dc
+
+    from posttraj.executive.run import simulate
+
+    run = load_deck(DROP).run
+    ph = dc.replace(run.phases[0], fill=("main",), fill_time=2.0)
+    with pytest.raises(ValueError, match="fill of main, which has a canopy model"):
+        simulate(dc.replace(run, phases=(ph, *run.phases[1:])))
