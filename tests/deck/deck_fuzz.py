@@ -183,11 +183,27 @@ def _located(p, source: str, text: str) -> bool:
     return all(c.isprintable() or c == "\n" for c in shown)
 
 
+def _warm_up(decks: dict[str, str]) -> None:
+    """Run each unmutated deck briefly, before any hang guard is armed: the first run of a
+    process compiles the numba kernels (a minute or more on a loaded machine with a cold
+    cache), and that compile time is not a hang of the deck being fuzzed."""
+    for name, text in decks.items():
+        try:
+            run = loads_deck(text, source=name, base_dir=DECKS).run
+            simulate(
+                dataclasses.replace(run, t_max=min(run.t_max, run.initial.time + RUN_SPAN)),
+                max_steps=200_000,
+            )
+        except Exception:  # noqa: BLE001 - a bundled deck's own failure is another test's
+            pass
+
+
 def fuzz(n: int, seed: int = 9, min_runs: int = 0, max_runs: int | None = None) -> Figures:
     """Check ``n`` mutants; run accepted ones (at least ``min_runs`` more mutants are
     drawn until that many ran, at most ``max_runs``)."""
     rng = random.Random(seed)
     decks = corpus()
+    _warm_up(decks)
     names = sorted(decks)
     fig = Figures()
     old = signal.signal(signal.SIGALRM, _alarm) if hasattr(signal, "SIGALRM") else None
