@@ -247,6 +247,19 @@ def endpoint_N(df, meta: dict, endpoint: str) -> np.ndarray:
     return attach_point_N(r, _vec(df, f"{body_name}.q_NB", 4), offset)
 
 
+def line_end_N(df, meta: dict, line: dict, end: str) -> np.ndarray:
+    """Inertial positions (T, 3) [m] of end ``end`` ("a" or "b") of ``line`` (a meta entry).
+
+    Read from the recorded ``<line>.r_end_<end>_N`` columns (FORMATS.md) when the table has
+    them, so the drawn line is the engine's own; older tables (and trajectories thinned to
+    fewer columns) fall back to :func:`endpoint_N`, which re-derives it from the body states.
+    """
+    stem = f"{line['name']}.r_end_{end}_N"
+    if f"{stem}[0]" in df.columns:
+        return _vec(df, stem, 3)
+    return endpoint_N(df, meta, line[f"end_{end}"])
+
+
 def reference_point_N(df, meta: dict, row: int = 0) -> np.ndarray:
     """Mean body CG at ``row`` [m], N: the default origin of the scene frame."""
     pos = body_positions_N(df.iloc[[row]], meta)
@@ -277,8 +290,8 @@ def build_scene(df, meta: dict, frame: LocalFrame | None = None) -> Scene:
         bodies.append(BodyTrack(name, shape, frame.to_scene(r), q_SB, attach, b.get("sref")))
     lines = []
     for ln in meta.get("lines", []):
-        a = frame.to_scene(endpoint_N(df, meta, ln["end_a"]))
-        bb = frame.to_scene(endpoint_N(df, meta, ln["end_b"]))
+        a = frame.to_scene(line_end_N(df, meta, ln, "a"))
+        bb = frame.to_scene(line_end_N(df, meta, ln, "b"))
         ten_col = f"{ln['name']}.tension"
         tension = df[ten_col].to_numpy(np.float64) if ten_col in df.columns else np.zeros(n)
         taut_col = f"{ln['name']}.taut"

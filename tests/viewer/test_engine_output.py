@@ -69,3 +69,20 @@ def test_readout_shows_the_angle_of_attack(engine_run_dir):
     assert text.startswith("α_t ") and "parachute" in text and "lander" in text
     want = np.degrees(df["parachute.alpha_total"].to_numpy()[i])
     assert f"parachute {want:.1f}°" in text
+
+
+def test_lines_are_drawn_from_the_recorded_line_ends(engine_run_dir):
+    """The scene draws each line from the engine's ``r_end_a_N``/``r_end_b_N`` columns, and
+    those agree with the ends re-derived from the body states (attach point rotated by q_NB,
+    or the confluence point) to round-off: two independent routes to one geometry."""
+    df, meta = load_run(open_folder(engine_run_dir))
+    s = sc.build_scene(df, meta)
+    frame = sc.LocalFrame.at(sc.reference_point_N(df, meta))
+    by_name = {ln["name"]: ln for ln in meta["lines"]}
+    for track in s.lines:
+        ln = by_name[track.name]
+        for k, end in enumerate("ab"):
+            recorded = sc._vec(df, f"{track.name}.r_end_{end}_N", 3)
+            derived = sc.endpoint_N(df, meta, ln[f"end_{end}"])
+            assert np.max(np.abs(recorded - derived)) < 1e-6  # m, at ~3.4e6 m from the centre
+            np.testing.assert_array_equal(track.points[:, k], frame.to_scene(recorded))
