@@ -5,6 +5,8 @@ Heavy libraries are imported inside the commands so that ``posttraj --help`` is 
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 
@@ -465,6 +467,23 @@ def _parse_trajectories(text: str):
     )
 
 
+def _repeat_options(until, until_step, verify_k, batch_size, no_report) -> list[str]:
+    """The options a resumed campaign must repeat to finish the same way (the stopping
+    rule, the dt verification, the batching and the report choice)."""
+    out = []
+    if until:
+        out += ["--until", until]
+        if until_step != 100:
+            out += ["--until-step", str(until_step)]
+    if verify_k:
+        out += ["--verify-dt", str(verify_k)]
+    if batch_size is not None:
+        out += ["--batch-size", str(batch_size)]
+    if no_report:
+        out.append("--no-report")
+    return out
+
+
 def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
     import shlex
 
@@ -640,6 +659,7 @@ def mc(
         extra += ["--scheduler", scheduler]
     elif workers:
         extra += ["--workers", str(workers)]
+    extra += _repeat_options(until, until_step, verify_k, batch_size, no_report)
     resume_cmd = _resume_command(deck, camp.n, camp.seed, camp.outdir, overrides, extra)
     executor = client = None
     try:
@@ -747,7 +767,7 @@ def _mc_verify_dt(outdir, n: int, k: int) -> None:
     from posttraj.verify import verify_dt
 
     ids = sorted({int(i) for i in np.linspace(0, n - 1, min(k, n))})
-    runs = {}
+    runs: dict[str, dict] = {}
     for i in ids:
         _, traj, run = mcc.replay(outdir, i)
         if traj is None or run is None or not traj.status.ok:
@@ -755,12 +775,12 @@ def _mc_verify_dt(outdir, n: int, k: int) -> None:
             continue
         runs[str(i)] = verify_dt(run, traj)
     rated = [(i, v["worst"]) for i, v in runs.items() if v.get("worst")]
-    out = {"run_ids": ids, "runs": runs}
+    out: dict[str, Any] = {"run_ids": ids, "runs": runs}
     if rated:
-        i, w = max(rated, key=lambda iv: iv[1]["error_estimate_rel"])
-        out["worst"] = {"run_id": int(i), **w}
+        worst_id, w = max(rated, key=lambda iv: iv[1]["error_estimate_rel"])
+        out["worst"] = {"run_id": int(worst_id), **w}
         click.echo(
-            f"verify-dt over {len(ids)} runs: worst {w['name']} of run {i}: "
+            f"verify-dt over {len(ids)} runs: worst {w['name']} of run {worst_id}: "
             f"{w['peak']:.6g} at dt, {w['peak_half_dt']:.6g} at dt/2 "
             f"({100 * w['change_rel']:+.3f} %), error estimate {100 * w['error_estimate_rel']:.3f} %"
         )

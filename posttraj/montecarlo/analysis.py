@@ -17,6 +17,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +38,9 @@ _DESCRIPTIONS = {
     "final_latitude_deg": "geodetic latitude of {obj} at the end of the run",
     "final_longitude_deg": "longitude of {obj} at the end of the run",
     "max_swing_deg": "largest angle between {obj}'s +x axis and the local vertical",
+    "max_alpha_total_deg": "largest total angle of attack of {obj} over the recorded rows "
+    "(the alpha_total column; PHYSICS.md)",
+    "max_alpha_total_time": "time of {obj}'s largest total angle of attack",
     "peak_acceleration": "largest non-gravitational acceleration of {obj} (every step)",
     "peak_acceleration_time": "time of {obj}'s largest acceleration",
     "peak_g_load": "largest g-load of {obj} (acceleration / standard gravity)",
@@ -138,6 +142,8 @@ def describe_metric(name: str, field_description: str = "") -> str:
         return f"dispersed input {name[6:]} (read back from the built run)"
     if name == "t_final":
         return "time at the end of the run"
+    if name == "trajectory.rows":
+        return "rows of the run's stored coarse trajectory (trajectories/ part files)"
     obj, _, rest = name.partition(".")
     if obj == "event_time":
         return f"first time of event {rest}"
@@ -354,7 +360,7 @@ def sensitivities(data: CampaignData) -> dict[str, list[dict]]:
         X = X[:, keep]
         rho = [st.spearman(X[:, j], y[ok]) for j in range(X.shape[1])]
         prcc = st.partial_rank_correlations(X, y[ok])
-        rows = [
+        rows: list[dict[str, Any]] = [
             {"input": data.inputs[keep[j]], "spearman": rho[j], "prcc": float(prcc[j])}
             for j in range(len(keep))
         ]
@@ -407,7 +413,7 @@ def footprint(data: CampaignData, body: str | None = None) -> dict | None:
         return None
     r_eq = data.planet.get("r_equator", math.nan)
     r_pol = data.planet.get("r_polar", math.nan)
-    nom = (
+    nom: tuple[Any, Any, Any] = (
         data.nominal.get(lat_c),
         data.nominal.get(lon_c),
         data.nominal.get(alt_c, 0.0) if alt_c else 0.0,
@@ -417,12 +423,19 @@ def footprint(data: CampaignData, body: str | None = None) -> dict | None:
     # the map's plane is horizontal at the reference: heights do not enter east/north
     # beyond the tangent-plane projection, so project points at the reference's altitude
     alt_flat = np.full_like(lat, ref[2])
-    east, north = fp.local_east_north(lat, lon, alt_flat, *ref, r_eq, r_pol)
+    east, north = fp.local_east_north(lat, lon, alt_flat, ref[0], ref[1], ref[2], r_eq, r_pol)
     heading = 90.0
     start = data.nominal_start.get(body)
     if has_nominal and start is not None:
         e0, n0 = fp.local_east_north(
-            np.array([start[0]]), np.array([start[1]]), np.array([ref[2]]), *ref, r_eq, r_pol
+            np.array([start[0]]),
+            np.array([start[1]]),
+            np.array([ref[2]]),
+            ref[0],
+            ref[1],
+            ref[2],
+            r_eq,
+            r_pol,
         )
         de, dn = -float(e0[0]), -float(n0[0])
         if math.hypot(de, dn) > 1e-3:

@@ -198,3 +198,21 @@ def test_report_in_chromium_is_offline_renders_and_shows_the_samples_numbers(cam
         for name, (exact, shown), r in zip(order, row["cells"], ref, strict=False):
             assert abs(float(exact) - r) <= 1e-12 * max(1.0, abs(r)), (row["metric"], name)
             assert shown == fmt(int(exact) if name == "n" else float(exact))
+
+
+def test_every_metric_column_has_a_description(campaign):
+    """Each samples.parquet column the report lists says what it is (no generic fallback)."""
+    from posttraj.montecarlo.analysis import SKIP_COLUMNS, SKIP_SUFFIXES, describe_metric
+
+    out, _ = campaign
+    t = pq.read_table(out / "samples.parquet")
+    missing = []
+    for f in t.schema:
+        if f.name in SKIP_COLUMNS or f.name.endswith(SKIP_SUFFIXES):
+            continue
+        meta = {k.decode(): v.decode() for k, v in (f.metadata or {}).items()}
+        text = describe_metric(f.name, meta.get("description", ""))
+        generic = text.startswith(("solver statistic ", "touchdown ")) or not text
+        if generic:
+            missing.append(f.name)
+    assert not missing, missing
