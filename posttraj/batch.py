@@ -17,6 +17,10 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from posttraj.executive.result import Trajectory
 
 
 class OutputFolderError(Exception):
@@ -28,7 +32,7 @@ class DeckRun:
     deck: Path
     outdir: Path
     summary: dict
-    trajectory: object
+    trajectory: Trajectory
     wall_s: float
 
 

@@ -31,7 +31,7 @@ def halve_steps(run):
 def peaks(traj) -> dict[str, tuple[float, float]]:
     """Peaks of a trajectory: name -> (value, time [s]) for every line's tension [N] and
     every body's dynamic pressure [Pa]."""
-    out = {}
+    out: dict[str, tuple[float, float]] = {}
     t = traj.time
     if not len(t):
         return out

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +22,7 @@ class OutputFolder:
 
     path: Path
     kind: str  # "run" or "montecarlo"
-    samples: object | None  # pandas.DataFrame
+    samples: Any  # pandas.DataFrame, or None for a single run
     run_ids: tuple[int, ...]
 
     @property

@@ -15,6 +15,7 @@ import shutil
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,8 +72,8 @@ class SceneDrawing:
         self.follow = follow
         self.show_trails = True
         self.index = 0
-        self._handles: dict[str, object] = {}
-        self._statics: list[object] = []
+        self._handles: dict[str, Any] = {}  # viser scene handles
+        self._statics: list[Any] = []
         self._cloud_tracks: list[tuple[np.ndarray, np.ndarray]] = []
 
     # ---------------------------------------------------------------- building
@@ -321,15 +322,15 @@ class ViewerApp:
         self.folder = folder
         self.requested_port = requested_port
         self.run_id: int | None = None
-        self.drawing: SceneDrawing | None = None
-        self.frame: sc.LocalFrame | None = None
+        self._drawing: SceneDrawing | None = None
+        self._frame: sc.LocalFrame | None = None
         self._time = 0.0
         self._playing = False
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_plot = 0.0
-        self.gui: dict[str, object] = {}
+        self.gui: dict[str, Any] = {}  # viser GUI handles
         self.quiet = False
         self.camera_far = MIN_FAR
 
@@ -348,6 +349,20 @@ class ViewerApp:
         host = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(host, host)
         host = f"[{host}]" if ":" in host else host
         return f"http://{host}:{self.port}/"
+
+    @property
+    def drawing(self) -> SceneDrawing:
+        """The scene drawing of the loaded run (after :meth:`build`)."""
+        if self._drawing is None:
+            raise RuntimeError("ViewerApp.build() has not loaded a run yet")
+        return self._drawing
+
+    @property
+    def frame(self) -> sc.LocalFrame:
+        """The local scene frame of the loaded run (after :meth:`build`)."""
+        if self._frame is None:
+            raise RuntimeError("ViewerApp.build() has not loaded a run yet")
+        return self._frame
 
     @property
     def scene(self) -> sc.Scene:
@@ -381,7 +396,7 @@ class ViewerApp:
         srv.initial_camera.up = (0.0, 0.0, 1.0)
         run_id = self.folder.resolve_run(run)
         df, meta = load_run(self.folder, run_id)
-        self.frame = sc.LocalFrame.at(sc.reference_point_N(df, meta))
+        self._frame = sc.LocalFrame.at(sc.reference_point_N(df, meta))
         self._meta = meta
         self._add_gui(sc.build_scene(df, meta, self.frame))
         self._show_run(run_id, df, meta)
@@ -436,7 +451,7 @@ class ViewerApp:
         self.gui["readout"] = gui.add_markdown("")
 
     def _plot_series(self, s: sc.Scene):
-        series = [{"label": "t [s]"}]
+        series: list[dict[str, Any]] = [{"label": "t [s]"}]
         for k, ln in enumerate(s.lines):
             series.append(
                 {
@@ -480,8 +495,8 @@ class ViewerApp:
         with self._lock:
             s = sc.build_scene(df, meta, self.frame)
             follow = self.gui["follow"].value if "follow" in self.gui else True
-            if self.drawing is None:
-                self.drawing = SceneDrawing(self.server.scene, s, follow=follow)
+            if self._drawing is None:
+                self._drawing = SceneDrawing(self.server.scene, s, follow=follow)
             else:
                 self.drawing.remove_run()
                 self.drawing.scene = s

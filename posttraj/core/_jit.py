@@ -40,7 +40,9 @@ if "NUMBA_CACHE_DIR" not in os.environ:
 
 import numba  # noqa: E402
 
-if numba.config.CACHE_DIR != os.environ["NUMBA_CACHE_DIR"]:  # numba imported earlier
+if (
+    getattr(numba.config, "CACHE_DIR", None) != os.environ["NUMBA_CACHE_DIR"]
+):  # numba imported earlier
     numba.config.reload_config()
 
 

@@ -158,19 +158,66 @@ class RHSParams(NamedTuple):
     n_state: int
 
     # ---- named columns, for Python-side readers (not used by the kernels) ----
-    body_dof = property(lambda self: self.body_i[:, BI_DOF])
-    body_offset = property(lambda self: self.body_i[:, BI_OFFSET])
-    body_mass = property(lambda self: self.body_f[:, BF_MASS])
-    body_cds = property(lambda self: self.body_f[:, BF_CDS])
-    body_cp_B = property(lambda self: self.body_f[:, BF_CP : BF_CP + 3])
-    pt_kind = property(lambda self: self.pt_i[:, PI_KIND])
-    pt_index = property(lambda self: self.pt_i[:, PI_INDEX])
-    line_a = property(lambda self: self.line_topo[:, LT_A])
-    line_b = property(lambda self: self.line_topo[:, LT_B])
-    line_active = property(lambda self: self.line_topo[:, LT_ACTIVE])
-    line_l0 = property(lambda self: self.line_f[:, LF_L0])
-    line_k = property(lambda self: self.line_f[:, LF_K])
-    line_c = property(lambda self: self.line_f[:, LF_C])
-    conf_model = property(lambda self: self.conf_i[:, CI_MODEL])
-    conf_offset = property(lambda self: self.conf_i[:, CI_OFFSET])
-    conf_ep_index = property(lambda self: self.conf_i[:, CI_EP])
+    @property
+    def body_dof(self):
+        return self.body_i[:, BI_DOF]
+
+    @property
+    def body_offset(self):
+        return self.body_i[:, BI_OFFSET]
+
+    @property
+    def body_mass(self):
+        return self.body_f[:, BF_MASS]
+
+    @property
+    def body_cds(self):
+        return self.body_f[:, BF_CDS]
+
+    @property
+    def body_cp_B(self):
+        return self.body_f[:, BF_CP : BF_CP + 3]
+
+    @property
+    def pt_kind(self):
+        return self.pt_i[:, PI_KIND]
+
+    @property
+    def pt_index(self):
+        return self.pt_i[:, PI_INDEX]
+
+    @property
+    def line_a(self):
+        return self.line_topo[:, LT_A]
+
+    @property
+    def line_b(self):
+        return self.line_topo[:, LT_B]
+
+    @property
+    def line_active(self):
+        return self.line_topo[:, LT_ACTIVE]
+
+    @property
+    def line_l0(self):
+        return self.line_f[:, LF_L0]
+
+    @property
+    def line_k(self):
+        return self.line_f[:, LF_K]
+
+    @property
+    def line_c(self):
+        return self.line_f[:, LF_C]
+
+    @property
+    def conf_model(self):
+        return self.conf_i[:, CI_MODEL]
+
+    @property
+    def conf_offset(self):
+        return self.conf_i[:, CI_OFFSET]
+
+    @property
+    def conf_ep_index(self):
+        return self.conf_i[:, CI_EP]

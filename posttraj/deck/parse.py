@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 from posttraj.deck.errors import DeckError, Loc, Problem
 
@@ -79,7 +80,7 @@ class RawDeck:
 class Token:
     kind: str  # GROUP END KEY EQ COMMA STAR VALUE BAD NEWLINE EOF
     text: str
-    value: object
+    value: Any  # the parsed value (str, float, int, bool) or None
     line: int
     col: int
 
@@ -169,15 +170,15 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
                     chars.append(line[j])
                     j += 1
                 i = j
-            elif ch == "." and _LOGICAL_DOT.match(line, i):
-                m = _LOGICAL_DOT.match(line, i)
+            elif ch == "." and (m := _LOGICAL_DOT.match(line, i)):
                 word = m.group(1).lower()
                 toks.append(Token("VALUE", m.group(), word.startswith("t"), ln, col))
                 i = m.end()
             elif ch in _DIGITS or ch in "+-.":
                 m = _NUMBER.match(line, i)
                 end = m.end() if m else i
-                junk = _JUNK.match(line, end).end()
+                j_m = _JUNK.match(line, end)  # always matches (possibly empty)
+                junk = j_m.end() if j_m else end
                 if m is None or junk != end:
                     bad = line[i : max(junk, i + 1)]
                     probs.add(ln, col, f"bad number '{bad}'")
@@ -191,8 +192,7 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
                 else:
                     toks.append(Token("VALUE", m.group(), value, ln, col))
                 i = end
-            elif ch in _LETTERS:
-                m = _NAME.match(line, i)
+            elif ch in _LETTERS and (m := _NAME.match(line, i)):
                 toks.append(Token("KEY", m.group(), m.group().lower(), ln, col))
                 i = m.end()
             else:
@@ -304,7 +304,7 @@ class _Parser:
             values = self.values(eq=self.toks[self.i - 1])
         else:
             self.error(key, f"missing '=' after key '{key.text}'")
-            values = self.values() if self._starts_value(after_newline=False) else ()
+            values = self.values() if self._starts_value(after_newline=False) else []
         return RawEntry(key.value, tuple(values), self.loc(key), index)
 
     def index(self, key: Token) -> int | None:

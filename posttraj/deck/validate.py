@@ -13,6 +13,7 @@ import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
 from posttraj.deck.canopy import GROUPS as CANOPY_GROUPS
 from posttraj.deck.canopy import read_canopy_groups
@@ -29,7 +30,7 @@ from posttraj.deck.reader import (
     unit_mismatch,
     unknown_unit,
 )
-from posttraj.deck.spec import DeckSpec
+from posttraj.deck.spec import DeckSpec, DispersionSpec
 from posttraj.deck.tables import parse_table
 from posttraj.model import paths
 from posttraj.model.spec import (
@@ -172,7 +173,8 @@ def validate(
         )
         phases = _read_phases(ctx, groups.get("phase", []), names, run)
         run = RunSpec(**{**run.__dict__, "phases": tuple(phases)})
-    dispersions, montecarlo = (), None
+    dispersions: tuple[DispersionSpec, ...] = ()
+    montecarlo = None
     if run is not None and not ctx.problems:
         run = _apply_overrides(ctx, run, overrides)
     if run is not None and not ctx.problems:
@@ -193,8 +195,9 @@ def validate(
                 ctx.error(
                     d.loc, f"'{d.target}' is dispersed twice (first on line {seen[d.target].line})"
                 )
-            seen.setdefault(d.target, d.loc)
-    if ctx.problems:
+            if d.loc is not None:
+                seen.setdefault(d.target, d.loc)
+    if ctx.problems or run is None:
         raise DeckError(ctx.problems)
     seed = (
         montecarlo.seed
@@ -507,7 +510,7 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
         if table is not None:
             cd_mach, cd_values = tuple(table["cd_mach"]), tuple(table["cd_values"])
     aero = _read_coefficients(ctx, r, read_table)
-    attach = []
+    attach: list[tuple[str, tuple[float, float, float]]] = []
     for entry, factor in r.entries("attach"):
         vals = entry.values
         if not vals or len(vals) % 4:
@@ -543,16 +546,17 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
                     f"attach = '{pname.value}', 0.0, 0.0, 0.0",
                 )
                 continue
-            attach.append((pname.value, tuple(float(v.value) * factor for v in xyz)))
+            x, y, z = (float(v.value) * factor for v in xyz)
+            attach.append((pname.value, (x, y, z)))
             ctx.prov[f"{name}.attach.{pname.value}"] = pname.loc
     if name is None or mass is None or dof not in (3, 6) or (dof == 6 and inertia is None):
         if name:
             ctx.broken.add(name)
         return None
-    tensor = (
+    tensor: tuple[float, ...] = (
         inertia_tensor(inertia)
         if (dof == 6 and inertia)
-        else Body.__dataclass_fields__["inertia"].default
+        else Body.__dataclass_fields__["inertia"].default  # type: ignore[assignment]
     )
     return Body(
         name=name,
@@ -954,7 +958,8 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
                 f"point-mass confluence '{conf.name}' has no $initial group",
             )
     for name, bi in bodies.items():  # relative_to chains must end at an absolute body
-        chain, cur = [name], bi
+        chain = [name]
+        cur: BodyInitial | None = bi
         while cur is not None and cur.relative_to is not None:
             nxt = cur.relative_to
             if nxt in chain:
@@ -1120,7 +1125,7 @@ def _direction(ctx, r: GroupReader) -> int:
 
 
 def _read_sets(ctx, r: GroupReader, run: RunSpec) -> list:
-    out = []
+    out: list[tuple[str, Any]] = []
     for entry, _ in r.entries("set"):
         vals = entry.values
         if not vals or len(vals) % 2:
@@ -1213,11 +1218,11 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
         try:
             values = parse_values(rhs.strip())
         except ValueError:
-            values = (rhs.strip(),) if _NAME_RE.match(rhs.strip()) else None
+            values = (rhs.strip(),) if _NAME_RE.match(rhs.strip()) else ()
         if not values:
             ctx.error(vloc, f"bad value '{rhs.strip()}' in --set")
             continue
-        value = values[0] if len(values) == 1 else values
+        value: Any = values[0] if len(values) == 1 else values
         factor = 1.0
         if not paths.is_path(run, path):
             got = _unit_path(run, path)

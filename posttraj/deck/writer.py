@@ -6,6 +6,7 @@ Floats are written with ``repr`` so that reading the text back gives the same bi
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from posttraj.deck.canopy import canopy_group_items
 from posttraj.deck.parse import RawDeck
@@ -260,7 +261,7 @@ def runspec_to_deck(
 
 
 def _dispersion_items(d: DispersionSpec) -> list:
-    items = [("target", d.target), ("distribution", d.distribution)]
+    items: list[tuple[str, Any]] = [("target", d.target), ("distribution", d.distribution)]
     if d.distribution in ("normal", "truncated_normal"):
         items += [("mean", d.mean), ("sigma", d.sigma)]
     if d.distribution in ("uniform", "truncated_normal"):

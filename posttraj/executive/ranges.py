@@ -60,11 +60,12 @@ def table_ranges(system: System) -> list[TableRange]:
     """Every (table, body) range that applies to ``system``."""
     out: list[TableRange] = []
     atm = system.atmosphere
-    atm_range = None
+    atm_range: tuple[float, float] | None = None
     if isinstance(atm, TabulatedAtmosphere):
         atm_range = (float(atm.altitude[0]), float(atm.altitude[-1]))
     elif isinstance(atm, StandardAtmosphere):
-        atm_range = tuple(float(v) for v in atm.altitude_range())
+        lo, hi = atm.altitude_range()
+        atm_range = (float(lo), float(hi))
     wind = system.wind
     wind_range = None
     if len(wind.altitude) > 1:

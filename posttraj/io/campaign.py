@@ -35,6 +35,7 @@ import re
 import socket
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -243,9 +244,9 @@ def verify_run_files(outdir, row: dict) -> list[str]:
     return problems
 
 
-def run_slices(table) -> dict[int, object]:
+def run_slices(table) -> dict[int, Any]:
     """``run_id -> Table`` (without the run_id column) of a trajectories part."""
-    out = {}
+    out: dict[int, Any] = {}
     if table.num_rows == 0:
         return out
     ids = table["run_id"].to_numpy()
@@ -318,7 +319,7 @@ def read_trajectory_table(outdir, run_id: int, columns=None):
             damaged.append(f.name)
             continue
         lo, hi = _id_range(meta)
-        if lo is not None and not lo <= run_id <= hi:
+        if lo is not None and hi is not None and not lo <= run_id <= hi:
             continue
         t = _read_table(f, want)
         t = t.filter(pc.equal(t["run_id"], int(run_id)))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -177,7 +178,7 @@ def summarize(traj) -> dict:
         name = b["name"]
         if not len(t):
             continue
-        rec = {
+        rec: dict[str, Any] = {
             "final_altitude": float(cols[f"{name}.altitude"][-1]),
             "final_speed": float(cols[f"{name}.speed"][-1]),
             "final_latitude_deg": float(cols[f"{name}.latitude"][-1]),
@@ -231,7 +232,7 @@ def summarize(traj) -> dict:
         {"time": e.time, "event": e.event, "phase": e.phase, "target": e.target}
         for e in traj.events
     ]
-    first = {}
+    first: dict[str, float] = {}
     for e in traj.events:
         first.setdefault(e.event, e.time)
     out["first_event_times"] = first

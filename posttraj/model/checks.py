@@ -69,7 +69,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
                     f"atmosphere.{col}",
                     f"table column '{col}' has {len(v)} values, altitude has {len(atm.altitude)}",
                 )
-    if standard and atm.model not in STANDARD_ATMOSPHERES:
+    if isinstance(atm, StandardAtmosphere) and atm.model not in STANDARD_ATMOSPHERES:
         add(
             "atmosphere.model",
             f"unknown standard atmosphere {atm.model!r} (one of {', '.join(STANDARD_ATMOSPHERES)})",
@@ -87,7 +87,8 @@ def check_system(system: System) -> list[tuple[str, str]]:
             add("gust.duration", f"gust duration must be > 0, not {wind.gust.duration!r} s")
         if not wind.gust.start_time >= 0:
             add("gust.start_time", f"gust start_time must be >= 0, not {wind.gust.start_time!r} s")
-    has_sound = standard or atm.speed_of_sound is not None  # a table column, or a constant
+    sound = None if isinstance(atm, StandardAtmosphere) else atm.speed_of_sound
+    has_sound = standard or sound is not None  # a table column, or a constant
     for b in system.bodies:
         if not b.mass > 0:
             add(f"{b.name}.mass", f"mass of '{b.name}' must be > 0, not {b.mass!r} kg")
@@ -120,7 +121,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 f"'{b.name}' has a CD vs Mach table but the atmosphere gives no "
                 "speed of sound (add speed_of_sound to the atmosphere)",
             )
-    if not standard and has_sound and any(not a > 0 for a in np.atleast_1d(atm.speed_of_sound)):
+    if sound is not None and any(not a > 0 for a in np.atleast_1d(sound)):
         add("atmosphere.speed_of_sound", "speed_of_sound must be > 0 m/s")
     for ln in system.lines:
         if not ln.l0 > 0:

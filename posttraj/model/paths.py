@@ -316,7 +316,8 @@ def _walk(path, steps, obj, names, index) -> Ref:
         if type(obj).__name__ == "Body" and name in _INERTIA_INDEX and last and index is None:
             return Ref(path, (*steps, "inertia"), "float", "inertia", virtual=name)
         if type(obj).__name__ == "Phase" and name == "value" and last:
-            return _leaf(path, (*steps, "end", "value"), obj.end.value, None, "value", index)
+            end = obj.end  # type: ignore[union-attr]  # a Phase, checked above
+            return _leaf(path, (*steps, "end", "value"), end.value, None, "value", index)
         f = _field(obj, name)
         if f is None:
             raise _unknown(path, None)
@@ -450,9 +451,10 @@ def _coerce_number(path: str, kind: str, value):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise PathError(f"'{path}' takes a number, not {value!r}")
     if kind == "int":
-        if not math.isfinite(value) or float(value) != int(value):
+        x = float(value)
+        if not math.isfinite(x) or x != int(x):
             raise PathError(f"'{path}' takes a whole number, not {value!r}")
-        return int(value)
+        return int(x)
     return float(value)
 
 
@@ -594,7 +596,7 @@ def _list_obj(prefix: str, obj, out: list[str]) -> None:
 
 
 def _system_paths(system: System) -> list[str]:
-    out = []
+    out: list[str] = []
     for head in ("planet", "atmosphere", "wind"):
         _list_obj(head + ".", getattr(system, head), out)
     if system.wind.gust is not None:

@@ -57,7 +57,7 @@ class StateLayout:
         raise KeyError(name)
 
     def column_names(self) -> list[str]:
-        out = []
+        out: list[str] = []
         for key, _, size in self.blocks:
             out.extend(f"{key}[{i}]" for i in range(size))
         return out
@@ -170,7 +170,8 @@ def _endpoint(system: System, ref: str) -> tuple[int, int, tuple[float, float, f
     body = system.bodies[names.index(body_name)]
     if not attach:
         return cp.POINT_BODY, names.index(body_name), (0.0, 0.0, 0.0)
-    return cp.POINT_BODY, names.index(body_name), tuple(float(v) for v in body.attach_point(attach))
+    x, y, z = (float(v) for v in body.attach_point(attach))
+    return cp.POINT_BODY, names.index(body_name), (x, y, z)
 
 
 def _sound(value) -> float:
@@ -342,7 +343,10 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         i = names.index(body)
         fill_t0[i], fill_time[i], fill_frac0[i] = t0, duration, frac0
 
-    pt_kind, pt_index, pt_r_B, pt_keys = [], [], [], {}
+    pt_kind: list[int] = []
+    pt_index: list[int] = []
+    pt_r_B: list[tuple[float, float, float]] = []
+    pt_keys: dict = {}
 
     def point(ref: str) -> int:
         if ref not in pt_keys:
@@ -399,7 +403,8 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         body_f[i, cp.BF_FILL_TIME] = fill_time[i]
         body_f[i, cp.BF_FILL_FRAC0] = fill_frac0[i]
         body_f[i, cp.BF_SREF] = b.sref
-    cd_rows, body_cdt = [], []
+    cd_rows: list = []
+    body_cdt: list = []
     for b in bodies:
         body_cdt.append((len(cd_rows), len(b.cd_mach)))
         cd_rows.extend(zip(b.cd_mach, b.cd_values, strict=False))

@@ -43,11 +43,15 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 from posttraj import __version__
 from posttraj.deck.spec import DeckSpec, DispersionSpec, MonteCarloSpec
 from posttraj.montecarlo import dispersions as mcd
 from posttraj.montecarlo.scheduler import Scheduler
+
+if TYPE_CHECKING:
+    from posttraj.io.campaign import CampaignLock
 from posttraj.montecarlo.worker import (  # noqa: F401  (re-exported)
     OutputPolicy,
     Plan,
@@ -206,7 +210,7 @@ class Campaign:
         self.outdir = outdir
         self.manifest = manifest
         self.base_text = base_text
-        self.lock = None
+        self.lock: CampaignLock | None = None
         self.done: set[int] = set()
         self.repaired: dict[int, str] = {}
         self.damaged_files: list[str] = []
@@ -242,7 +246,7 @@ class Campaign:
         if seed is None:
             import numpy as np
 
-            seed = int(np.random.SeedSequence().entropy % 2**63)
+            seed = int(cast(int, np.random.SeedSequence().entropy) % 2**63)
         seed = int(seed)
         if outdir is None:
             stem = (

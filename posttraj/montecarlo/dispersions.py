@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from typing import cast
 
 import numpy as np
 
@@ -56,24 +57,28 @@ def lhs_design(n_dims: int, n: int, root_seed: int) -> np.ndarray:
 def value_from_uniform(d: DispersionSpec, u: float):
     """Inverse CDF of ``d``'s distribution at ``u`` in (0, 1) (a Python float or str)."""
     dist = d.distribution
+    # DispersionSpec's validation guarantees the fields each distribution needs are set;
+    # the casts below only tell the type checker so.
+    low, high = cast(float, d.low), cast(float, d.high)
+    mean, sigma = cast(float, d.mean), cast(float, d.sigma)
     if dist == "uniform":
-        return float(d.low + u * (d.high - d.low))
+        return float(low + u * (high - low))
     if dist == "normal":
         from scipy.special import ndtri
 
-        return float(d.mean + d.sigma * float(ndtri(u)))
+        return float(mean + sigma * float(ndtri(u)))
     if dist == "lognormal":
         from scipy.special import ndtri
 
-        return float(d.median * math.exp(d.sigma_log * float(ndtri(u))))
+        return float(cast(float, d.median) * math.exp(cast(float, d.sigma_log) * float(ndtri(u))))
     if dist == "truncated_normal":
-        if d.sigma == 0:
-            return float(d.mean)
+        if sigma == 0:
+            return float(mean)
         from scipy.stats import truncnorm
 
-        a, b = (d.low - d.mean) / d.sigma, (d.high - d.mean) / d.sigma
-        x = float(d.mean + d.sigma * float(truncnorm.ppf(u, a, b)))
-        return min(max(x, d.low), d.high)  # guard the last ulp
+        a, b = (low - mean) / sigma, (high - mean) / sigma
+        x = float(mean + sigma * float(truncnorm.ppf(u, a, b)))
+        return min(max(x, low), high)  # guard the last ulp
     if dist == "choice":
         k = len(d.choices)
         w = np.asarray(d.weights if d.weights else [1.0] * k, dtype=float)
@@ -98,7 +103,7 @@ def sample_inputs(
     """
     ids = list(range(n)) if ids is None else [int(i) for i in ids]
     lhs_idx = [j for j, d in enumerate(dispersions) if d.lhs]
-    design = None
+    design = np.empty((0, 0))
     if lhs_idx:
         if any(not 0 <= i < n for i in ids):
             raise ValueError(f"LHS sampling: run ids must lie in [0, {n})")

@@ -194,7 +194,7 @@ def render(ctx: dict) -> str:
     d = ctx["data"]
     man = d.manifest
     title = d.title
-    counts = {}
+    counts: dict[str, int] = {}
     for s in d.status:
         counts[s] = counts.get(s, 0) + 1
     count_txt = ", ".join(f"{v} {esc(k)}" for k, v in sorted(counts.items()))

@@ -98,7 +98,7 @@ def print_percentiles(rows: list[dict], stream=None, title: str = "") -> None:
         ("p99", "right"),
         ("max", "right"),
     ):
-        table.add_column(name, justify=just)
+        table.add_column(name, justify=just)  # type: ignore[arg-type]  # 'left'/'right'
     for r in rows:
         if r["count"] == 0:
             continue

@@ -14,6 +14,7 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from posttraj.executive.result import Trajectory
 from posttraj.model.spec import RunSpec
 from posttraj.montecarlo.campaign import CampaignError, dispersion_from_record
 from posttraj.montecarlo.worker import OutputPolicy, Plan, coarse_columns, run_one
@@ -48,7 +49,7 @@ def load_plan(outdir) -> Plan:
     )
 
 
-def replay(outdir, run_id: int) -> tuple[dict, object, RunSpec]:
+def replay(outdir, run_id: int) -> tuple[dict, Trajectory | None, RunSpec]:
     """Rerun ``run_id`` of a campaign alone: ``(row, trajectory or None, RunSpec)``."""
     plan = load_plan(outdir)
     if not 0 <= run_id < plan.n:
@@ -148,7 +149,7 @@ def compare(outdir, run_id: int, row: dict, traj, plan: Plan | None = None) -> C
     out.differences += row_differences(mine, stored)
     out.matched.append("row")
     out.file_problems += fio.verify_run_files(outdir, stored)
-    checks = []
+    checks: list[tuple[str, float | None, str]] = []
     if stored.get("trajectory.sha256") or (
         plan.outputs.coarse and stored.get("status") != "exception"
     ):

@@ -263,6 +263,7 @@ def run_one(
     if coarse is not None:
         from posttraj.io.results import file_meta
 
+        assert traj is not None  # coarse columns come from a trajectory
         out["coarse"], out["units"] = coarse, traj.units
         out["meta"] = file_meta(traj, plan.deck_sha256, plan.seed)
     if keep:
@@ -277,7 +278,7 @@ def run_batch(plan: Plan, ids: Sequence[int]) -> dict:
     try:
         all_draws = mcd.sample_inputs(plan.dispersions, plan.n, plan.seed, ids=ids)
     except Exception:  # noqa: BLE001 - let each run report its own sampling error
-        all_draws = [None] * len(ids)
+        all_draws = [None] * len(ids)  # type: ignore[list-item]  # run_one(draws=None) reports it
     runs = [run_one(plan, i, d) for i, d in zip(ids, all_draws, strict=True)]
     data = encode_coarse_batch(plan, runs)
     for r in runs:
