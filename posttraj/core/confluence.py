@@ -27,12 +27,18 @@ Equilibrium points.  For each massless confluence point p, solve
 by Newton's method with the analytic Jacobian
 ``dF/dp = -sum_i [T_i' u u^T + (T_i / L_i)(I - u u^T)]`` and a line search
 that brackets the zero of the directional derivative d . F(p + alpha d).  Several equilibrium points joined by lines are solved
-together (3 n_ep unknowns).  Lines whose other end is a known point use, for
-L_dot, the paper's backward difference against the last accepted step,
-L_dot = (L - max(L_prev, L0)) / (t - t_prev): a line that was slack then starts
-from its free length, because while all lines are slack the point's position
-(and so L_prev) is a selection rule, not motion (using it made the damping of a
-line that just came taut arbitrary, and stiff enough to stall Newton).
+together (3 n_ep unknowns).
+
+Line rate at an equilibrium point (``P.damping_rate``, docs/PHYSICS.md derives both).
+``DAMP_BDF2`` (default, second order in dt): L_dot = u . (v_end - v_p), the known end's
+velocity exact from the stage state and the point's velocity by a variable-step BDF2
+difference of its position (backward Euler after a short or first interval).
+``DAMP_BACKWARD_DIFFERENCE`` (the paper's scheme, first order): the line length's own
+backward difference against the last accepted step, L_dot = (L - max(L_prev, L0)) /
+(t - t_prev).  In both, a line that was slack starts from its free length: while all
+lines are slack the point's position (and so its history) is a selection rule, not
+motion (using it made the damping of a line that just came taut arbitrary, and stiff
+enough to stall Newton).
 
 All lines slack.  Every point of the intersection of the balls
 |p - a_i| <= L0_i is then an equilibrium (F = 0) and p is not unique.  Rule: the
