@@ -72,6 +72,8 @@ def armed(system: System, state, t_run0: float, marked: frozenset) -> list[Armed
         stage = can.stages[nxt - 1]
         if stage.delay is not None:
             out.append(Armed(can.body, nxt, started[1][0] + float(stage.delay)))
+        elif stage.event is None:  # checks.py: a later stage has a delay or an event
+            raise ValueError(f"stage {stage.name!r} of canopy {can.body!r} has no delay or event")
         elif stage.event.kind == "time":
             out.append(Armed(can.body, nxt, float(stage.event.value)))
         else:

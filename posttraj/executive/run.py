@@ -105,7 +105,7 @@ def _events(pm: PhaseModel, phase: Phase, ground_altitude: float = 0.0, triggers
     system = pm.system
     body_names = [b.name for b in system.bodies]
     line_names = [ln.name for ln in system.lines]
-    rows = []
+    rows: list[tuple] = []
     end = phase.end
     if end.kind in _KIND_CODES:
         code = _KIND_CODES[end.kind]

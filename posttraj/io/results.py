@@ -111,7 +111,7 @@ def canopy_summary(traj) -> dict:
             if name in (ln["end_a"].partition(".")[0], ln["end_b"].partition(".")[0])
         ]
         loads[name] = sum((cols[f"{ln}.tension"] for ln in lines), np.zeros(len(t)))
-    total = sum(loads.values())
+    total: np.ndarray = sum(loads.values(), np.zeros(len(t)))
     i_peak = int(np.argmax(total))
 
     def share(name, i):

@@ -275,8 +275,8 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
             out.append((pre + ".cds_initial", f"cds_initial must be >= 0, not {can.cds_initial!r}"))
         if not can.stages:
             out.append((pre, f"canopy '{can.body}' has no stages"))
-        if can.line_stretch is not None and event_problem(can.line_stretch):
-            out.append((pre + ".line_stretch", event_problem(can.line_stretch)))
+        if can.line_stretch is not None and (msg := event_problem(can.line_stretch)):
+            out.append((pre + ".line_stretch", msg))
         names = set()
         for k, st in enumerate(can.stages):
             sp = f"{pre}.{st.name}"
@@ -293,8 +293,8 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                 out.append((sp, f"stage '{st.name}' needs exactly one of a disreef delay or event"))
             if st.delay is not None and not (_finite(st.delay) and st.delay >= 0):
                 out.append((sp + ".delay", f"disreef delay must be >= 0 s, not {st.delay!r}"))
-            if st.event is not None and event_problem(st.event):
-                out.append((sp + ".event", event_problem(st.event)))
+            if st.event is not None and (msg := event_problem(st.event)):
+                out.append((sp + ".event", msg))
             inf = st.inflation
             if inf.law not in _LAWS:
                 out.append((sp + ".law", f"inflation law must be one of {', '.join(_LAWS)}"))

@@ -487,7 +487,8 @@ def _canopy_arrays(system: System, state):
     """canopy_f (rows, CF_WIDTH), canopy_table (rows, 2) and (start, rows) per body."""
     names = [b.name for b in system.bodies]
     body_can = [(0, 0)] * len(names)
-    rows, table = [], []
+    rows: list = []
+    table: list = []
     for can in system.canopies:
         start = len(rows)
         c0 = float(can.cds_initial)
