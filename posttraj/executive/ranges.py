@@ -7,9 +7,10 @@ as its value, and a warning in the summary.  ``RunSpec.strict`` (``$run strict =
 .true.``, ``posttraj run --strict``) makes an exit a failure (``TABLE_RANGE``).
 
 Tables checked: a tabulated or standard atmosphere (geodetic altitude of each
-body), a wind table with more than one row (altitude of each body), and each
-body's CD(Mach) table (its Mach number, when the atmosphere gives a speed of
-sound).
+body), a wind table with more than one row (altitude of each body), each body's
+CD(Mach) table (its Mach number, when the atmosphere gives a speed of sound), and
+each body's CA/CN/Cm coefficient table (``<body>.coefficients_range``: its total
+angle of attack, 6DOF bodies, and its Mach number when the table has a Mach axis).
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ from posttraj.model.spec import StandardAtmosphere, System, TabulatedAtmosphere
 class TableRange:
     """The valid range [low, high] of one table for one body's ``quantity`` column."""
 
-    table: str  # 'atmosphere' | 'wind' | 'aero'
+    table: str  # 'atmosphere' | 'wind' | 'aero' | 'coefficients'
     body: str
-    quantity: str  # column suffix: 'altitude' | 'mach'
+    quantity: str  # column suffix: 'altitude' | 'mach' | 'alpha_total'
     low: float
     high: float
 
@@ -48,7 +49,9 @@ class RangeExit:
         return f"{self.body}.{self.table}_range"
 
     def message(self) -> str:
-        unit = " m" if self.quantity == "altitude" else ""
+        unit = {"altitude": " m", "alpha_total": " rad"}.get(self.quantity, "")
+        if self.quantity == "alpha_total":
+            unit += f" ({np.degrees(self.bound):.6g} deg)"
         return (
             f"{self.body} left the {self.table} table's {self.quantity} range at "
             f"t = {self.time:.6f} s, across its end {self.quantity} = {self.bound:.6g}{unit} "
@@ -75,7 +78,15 @@ def table_ranges(system: System) -> list[TableRange]:
             out.append(TableRange("atmosphere", b.name, "altitude", *atm_range))
         if wind_range is not None:
             out.append(TableRange("wind", b.name, "altitude", *wind_range))
-        if len(b.cd_mach) > 1:
+        if b.has_coefficient_table:  # replaces the CD(Mach) table
+            alpha, mach = b.aero_alpha, b.aero_mach
+            if b.dof == 6 and len(alpha) > 1:
+                lo, hi = float(alpha[0]), float(alpha[-1])
+                out.append(TableRange("coefficients", b.name, "alpha_total", lo, hi))
+            if len(mach) > 1:
+                lo, hi = float(mach[0]), float(mach[-1])
+                out.append(TableRange("coefficients", b.name, "mach", lo, hi))
+        elif len(b.cd_mach) > 1:
             out.append(
                 TableRange("aero", b.name, "mach", float(b.cd_mach[0]), float(b.cd_mach[-1]))
             )
