@@ -44,6 +44,7 @@ import numpy as np
 from posttraj.core._jit import jit
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, speed_of_sound
+from posttraj.core.guard import guard_step
 from posttraj.core.params import (
     ATM_CONSTANT,
     BI_DOF,
@@ -124,6 +125,7 @@ LOOP_EP_FAILED = 4
 LOOP_NONFINITE = 5
 LOOP_MAX_STEPS = 6
 LOOP_STEP_TOO_SMALL = 7
+LOOP_UNSTABLE = 8  # the instability guard flagged a quantity (core.guard)
 
 
 # ---- compiled-loop data: every argument and result is named ---------------------
@@ -652,7 +654,7 @@ def _finish(code, t, y, mem, n_rows, n_ev, side, stats, failure):
 
 
 @jit
-def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, peaks):
+def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, peaks, guard):
     """Integrate one phase until ``ctl.t_stop``, a terminal event, a failure or full
     buffers -> PhaseResult.
 
@@ -668,6 +670,9 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     peaks : ndarray (n_lines + 2 n_bodies, 2), raised in place at t0 and at every
         accepted point (each located event is one), never at interpolated output
         rows, so the peaks do not depend on ``out_dt`` (see :func:`_track_peaks`)
+    guard : ndarray (n_lines + 2 n_bodies, core.guard.GC_WIDTH), the instability
+        guard's state, updated in place at every accepted step
+        (``core.guard.guard_step``); a flag ends the phase with ``LOOP_UNSTABLE``
     """
     tab = _tableau(ctl.method)
     n_stages = tab.b.shape[0]
@@ -805,6 +810,9 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         stats[_ST_EP_RES_MAX] = max(stats[_ST_EP_RES_MAX], cur.ep_residual)
         stats[_ST_H_LAST] = hh
         _track_peaks(peaks, t, y, cur, P)
+        if guard_step(guard, t, hh, y, cur, P, fixed) >= 0:
+            n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
+            return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail)
         if dense:
             n_rows, k_out = _emit_dense_rows(
                 buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats

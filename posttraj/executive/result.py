@@ -19,6 +19,7 @@ class RunStatus(IntEnum):
     ERROR = 7  # anything else (bad input found late)
     LANDED = 8  # a body reached the ground, touchdown expected: an ordinary ending
     TABLE_RANGE = 9  # a table's range was left in a strict run (RunSpec.strict)
+    NUMERICAL_INSTABILITY = 10  # a quantity grew geometrically at the step (core.guard)
 
     @property
     def ok(self) -> bool:

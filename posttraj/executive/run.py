@@ -16,6 +16,7 @@ import time as _time
 
 import numpy as np
 
+from posttraj.core import guard as cg
 from posttraj.core import integrate as ci
 from posttraj.core.confluence import DAMP_BDF2, EP_STATUS_NAMES
 from posttraj.core.kinematics import dcm_NB
@@ -280,6 +281,7 @@ def simulate(
     integrator = run.integrator
     output_dt = run.output_dt
     y_start = y.copy()
+    guard = _guard_array(run, pm, y)
     carried_sides: dict[tuple[str, str], int] = {}  # (role, target) -> sign of g
     for iphase, phase in enumerate(phases):
         record_start = True  # a row at every phase start: the state after its set/release
@@ -300,6 +302,7 @@ def simulate(
                 mem = Memory(mem.t, mem.lengths, points, mem.peaks)
             pm = new_pm
             P = build_params(pm)
+            cg.restart_energy(guard)
         dt = phase.dt or dt
         integrator = phase.integrator or integrator
         output_dt = phase.output_dt or output_dt
@@ -362,6 +365,7 @@ def simulate(
                 buffers,
                 row_layout.offsets,
                 phase_peaks,
+                guard,
             )
             code, t, y, mem, side, st, fail = (
                 res.code,
@@ -456,6 +460,9 @@ def simulate(
             events.append(EventRecord(t, "phase_end", phase.name, "", float(phase.end.value)))
         else:
             status, reason = _failure(code, fail, phase, P, pm)
+            unstable = _instability(guard, system, code, phase, peaks)
+            if unstable:
+                status, reason = RunStatus.NUMERICAL_INSTABILITY, unstable
             break
         log.info("phase %s ends at t = %.6f s", phase.name, t)
     if status is RunStatus.COMPLETED:
@@ -477,6 +484,8 @@ def simulate(
         if run.strict and status.ok:
             status = RunStatus.TABLE_RANGE
             reason = f"strict run: {exits[0].message()}"
+    excess = float(guard[-1, cg.EC_MAX_RATIO])
+    stats["energy_excess_max"] = excess if math.isfinite(excess) else float("nan")
     stats["wall_time_s"] = _time.perf_counter() - wall0
     return Trajectory(
         columns,
@@ -614,6 +623,93 @@ def _check_phases(run: RunSpec) -> None:
                     f"phase {phase.name!r}: point-mass confluence {conf.name!r} needs mass > 0, "
                     f"not {conf.mass!r} kg (set it with ('{conf.name}.mass', value))"
                 )
+
+
+def _guard_array(run: RunSpec, pm: PhaseModel, y) -> np.ndarray:
+    """The instability guard's state (``core.guard``): its floors are the system's weight
+    [N] and the gravity [m/s^2] at body 0's start (mu / r^2)."""
+    system = run.system
+    o = pm.layout.slice(f"{system.bodies[0].name}.r_BN_N")
+    r = float(np.linalg.norm(y[o]))
+    g = float(system.planet.mu) / r**2 if r > 0 else 9.80665
+    if not (math.isfinite(g) and g > 0):
+        g = 9.80665
+    mass = sum(float(b.mass) for b in system.bodies)
+    return cg.guard_array(len(system.lines), len(system.bodies), mass * g, g)
+
+
+def _guard_quantity(system, j: int) -> tuple[str, str]:
+    """Name and unit of the guard's row j: a line tension, a body's specific force or
+    angular speed."""
+    nl, nb = len(system.lines), len(system.bodies)
+    if j < nl:
+        return f"line {system.lines[j].name!r} tension", "N"
+    if j < nl + nb:
+        return f"body {system.bodies[j - nl].name!r} specific force", "m/s^2"
+    return f"body {system.bodies[j - nl - nb].name!r} angular speed", "rad/s"
+
+
+def _instability(guard, system, code, phase, peaks) -> str:
+    """The reason of a run the guard stopped (``LOOP_UNSTABLE``), or of a solver
+    failure or non-finite state that a geometric blow-up caused (a quantity whose rate
+    grew x >= ``core.guard.FAILURE_GROWTH`` over >= 2 consecutive steps just before);
+    '' otherwise."""
+    if code == ci.LOOP_UNSTABLE:
+        j = int(np.argmax(guard[:, cg.GC_FLAG] > 0))
+        if j == guard.shape[0] - 1:  # the energy test
+            e = guard[j]
+            nl = len(system.lines)
+            worst = ""
+            if nl:  # the line that carried the largest load so far
+                i = max(range(nl), key=lambda i: peaks[i][0])
+                if math.isfinite(peaks[i][0]):
+                    worst = (
+                        f"; largest line tension {peaks[i][0]:.4g} N in {system.lines[i].name!r}"
+                        f" at t = {peaks[i][1]:.6f} s (the system weighs "
+                        f"{guard[0, cg.GC_FLOOR]:.4g} N)"
+                    )
+            return (
+                f"numerically unstable at t = {e[cg.GC_FLAG_T]:.6f} s in phase "
+                f"{phase.name!r}: energy from nowhere: the bodies' kinetic and the lines' "
+                f"elastic energy ({e[cg.GC_FLAG_Q]:.4g} J of it) is {e[cg.EC_LAST]:.4g} J, "
+                f"{e[cg.EC_LAST] - e[cg.EC_BUDGET]:.4g} J more than the start, gravity and "
+                f"the aerodynamic forces can have left ({e[cg.EC_BUDGET]:.4g} J; "
+                f"{e[cg.EC_SCALE]:.4g} J flowed){worst} (the step is outside the "
+                f"integrator's stability region for a mode of the model: reduce dt; "
+                f"posttraj check estimates the largest stable dt)"
+            )
+        what, unit = _guard_quantity(system, j)
+        t, q, growth = guard[j, cg.GC_FLAG_T], guard[j, cg.GC_FLAG_Q], guard[j, cg.GC_FLAG_R]
+        if guard[j, cg.GC_FLAG] == 1:
+            how = (
+                f"its rate of change grew x {growth:.3g} over {int(guard[j, cg.GC_STREAK])} "
+                f"consecutive steps since t = {guard[j, cg.GC_T0]:.6f} s"
+            )
+        else:
+            how = (
+                f"it oscillates faster than the step resolves, its amplitude grown "
+                f"x {growth:.3g} since t = {guard[j, cg.GC_WIN_T0]:.6f} s"
+            )
+        return (
+            f"numerically unstable at t = {t:.6f} s in phase {phase.name!r}: {what} "
+            f"{q:.4g} {unit}, {how} (the step is outside the integrator's stability region "
+            f"for a mode of the model: reduce dt; posttraj check estimates the largest stable dt)"
+        )
+    if code not in (ci.LOOP_EP_FAILED, ci.LOOP_NONFINITE):
+        return ""
+    growing = (guard[:-1, cg.GC_STREAK] >= 2) & (guard[:-1, cg.GC_GROWTH] >= cg.FAILURE_GROWTH)
+    if not growing.any():
+        return ""
+    j = int(np.argmax(np.where(growing, guard[:-1, cg.GC_GROWTH], 0.0)))
+    what, unit = _guard_quantity(system, j)
+    return (
+        f"numerically unstable in phase {phase.name!r}: {what} reached "
+        f"{guard[j, cg.GC_LAST]:.4g} {unit}, its rate of change grown "
+        f"x {guard[j, cg.GC_GROWTH]:.3g} over {int(guard[j, cg.GC_STREAK])} consecutive steps "
+        f"since t = {guard[j, cg.GC_T0]:.6f} s, then the step failed "
+        f"({'non-finite state' if code == ci.LOOP_NONFINITE else 'equilibrium-point solve'}) "
+        f"(reduce dt; posttraj check estimates the largest stable dt)"
+    )
 
 
 def _failure(code, fail, phase, P, pm):

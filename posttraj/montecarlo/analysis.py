@@ -66,6 +66,8 @@ _SOLVER = {
     "ep_iterations_max": "Newton iterations of the equilibrium point, most in one solve",
     "ep_iterations_mean": "Newton iterations of the equilibrium point per step",
     "ep_residual_max": "largest equilibrium-point force residual",
+    "energy_excess_max": "instability guard: largest energy created, over the energy that "
+    "flowed (<= 0 physically; 0.5 stops the run)",
 }
 
 

@@ -1,0 +1,347 @@
+"""Runtime instability guard of fixed-step runs (issue 10, item 3).
+
+``posttraj check`` refuses a phase whose RK4 step lies outside the stability region of
+its stiffest linear line mode (``model.checks.stability_problems``).  A run can still
+become unstable: a nonlinear line stiffens, a dispersed sample or a phase's ``set``
+moves a mode out, a point-mass confluence or an aerodynamic mode was not estimated.
+An explicit method outside its stability region amplifies a mode by |R(h lambda)| > 1
+*every step* (RK4: R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24), so the signature is
+geometric growth at the step scale, which physics sampled by the same steps does not
+produce.  This guard watches, at every accepted step, the rate of change
+
+    r_n = (q_n - q_{n-1}) / h_n
+
+of each monitored quantity q: every line's tension [N], every body's specific-force
+magnitude [m/s^2] and angular speed [rad/s].  Two tests, both on r (so a kink, where
+r jumps once, or a step shortened onto an event, counts at most once):
+
+* **fast growth**: |r| grows by at least ``FAST_RATIO`` (4) at each of ``FAST_STEPS``
+  (4) consecutive steps (x 256 in 4 steps) while |q| exceeds its floor (the system's
+  weight for a tension, 1 g for a specific force, 1 rad/s for an angular speed).  A
+  resolved physical transient does not: a line coming taut or a power-law canopy fill
+  (t/t_f)^p raises r by ((n+1)/n)^(p-1), >= 4 for at most 3 steps up to p = 6.  An
+  RK4 mode at |omega h| = 7 grows x 100 a step.
+* **a growing oscillation the step does not resolve**: in consecutive windows of
+  ``WINDOW`` (16) steps, the mean of |r_n - r_(n-1)| / (|r_n| + |r_(n-1)|) is >=
+  ``SLOW_HF`` (0.65): a signal turning by theta a step gives 0.5 at 45 degrees (8 steps
+  a period), 0.60 at 60, 0.78 at 90, 0.72-0.84 at 100-110 degrees, where RK4's unstable
+  modes near its boundary on the imaginary axis turn (R(2.9 i) = 1.19 at -103 degrees,
+  R(3.2 i) = 2.27 at -84), growing or not; and the window's largest |r| h grows by >=
+  ``SLOW_RATIO`` (1.5) over ``SLOW_WINDOWS`` (3) windows in a row, above a floor of
+  1e-6 of the fast floor (rounding noise does not grow).  This catches a mode just
+  outside the region (|R| = 1.05 .. 4), which the fast test does not; a physical
+  oscillation the step resolves (>= 6 steps a period), growing or not, stays below.
+  (A mode leaving the region on the negative real axis grows without turning,
+  R(-3) = +1.375: the energy test below sees it.)
+
+* **energy from nowhere**: the lines' elastic energy plus the bodies' (and point-mass
+  confluences') translational kinetic energy E, planet frame, against the budget B
+  physics allows: the kinetic and elastic energy at the start, plus the
+  gravitational energy released since (the drop of sum -mu m / r, when positive) and the
+  work of every other force on the bodies, the integral of (m a_sf - F_lines) . v
+  (a_sf the specific force, F_lines the line forces at the body's attach points, v
+  planet-relative: what remains is aerodynamics, and with added mass what the air's
+  apparent mass takes; supplied where positive, less what it dissipated where
+  negative), plus a floor of the system's weight times 0.1 m.  In the planet's frame
+  gravity is conservative, Coriolis does no work, the line damping and hysteresis
+  dissipate: a physical run has E <= B.  The test flags E - B > ``ENERGY_FRACTION``
+  (1/2) of the energy that has flowed, S = B + 2 x (dissipated) (what it omits, the
+  bodies' rotation and the centrifugal potential, and the quadrature of the work are
+  far below that: the bundled decks stay below 1e-3 S).  An unstable step creates
+  energy each time it acts: a stiff line that comes taut for less than a step
+  returns more than it took, and the excess, even where drag dissipates it again at
+  once, accumulates in E - B.  A line's energy is the work done on its elastic law
+  (``core.confluence.line_energy``: stored, plus what a hysteretic one dissipated).
+
+The budget restarts at every phase boundary (:func:`restart_energy`).  The guard array ``G`` (n_lines + 2 n_bodies, ``GC_WIDTH``) carries the test state across
+``run_phase`` calls (the executive owns it, like the peaks); ``guard_array`` builds it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from posttraj.core._jit import jit
+from posttraj.core.confluence import line_energy, line_peak
+from posttraj.core.params import (
+    BF_MASS,
+    BI_DOF,
+    BI_OFFSET,
+    CI_MODEL,
+    CI_OFFSET,
+    CONF_POINT_MASS,
+    LF_K,
+    LF_L0,
+    LT_A,
+    LT_B,
+    PI_INDEX,
+    PI_KIND,
+    POINT_BODY,
+    S_OMEGA,
+    S_R,
+    S_V,
+)
+
+FAST_RATIO = 4.0
+FAST_STEPS = 4
+WINDOW = 16
+SLOW_HF = 0.65  # window mean of |r_n - r_(n-1)| / (|r_n| + |r_(n-1)|): < 5 steps a period
+SLOW_RATIO = 1.5
+SLOW_WINDOWS = 3
+SLOW_FLOOR = 1e-6  # the slow test's floor on |r| h, relative to the fast test's floor on |q|
+# at a solver failure or a non-finite state, a quantity whose |r| grew x >= this over >= 2
+# consecutive steps names the cause (the blow-up outran the fast test)
+FAILURE_GROWTH = 16.0
+
+# columns of G
+(
+    GC_LAST,  # q at the last accepted step (nan: none yet)
+    GC_RATE,  # r at the last accepted step
+    GC_STREAK,  # consecutive fast-growth steps
+    GC_GROWTH,  # product of the |r| ratios over the streak
+    GC_FLOOR,  # the fast test's floor on |q| (SI of q)
+    GC_T0,  # time the current fast-growth streak started [s]
+    GC_WIN_N,  # steps in the current window
+    GC_WIN_DIFF,  # sum of |r_n - r_(n-1)| / (|r_n| + |r_(n-1)|) in the current window
+    GC_WIN_MAX,  # largest |r| h in the current window
+    GC_WIN_PREV,  # largest |r| h of the previous window (0: none / not oscillating)
+    GC_WIN_STREAK,  # consecutive growing oscillating windows
+    GC_FLAG,  # 0 none, 1 fast growth, 2 growing unresolved oscillation, 3 energy
+    GC_FLAG_T,  # time of the flag [s]
+    GC_FLAG_Q,  # q at the flag
+    GC_FLAG_R,  # the growth factor of |r| (fast) or of the windows' amplitude (slow)
+    GC_WIN_GROWTH,  # product of the windows' amplitude ratios over the window streak
+    GC_WIN_T0,  # start of the first window of the window streak [s]
+    GC_WIN_START,  # start of the current window [s]
+    GC_WIN_SUM,  # number of terms of GC_WIN_DIFF
+) = range(19)
+GC_WIDTH = 19
+# the last row of G holds the energy test: budget at the start (kinetic + elastic) [J],
+# the positive work [J], the floor [J], the last energy [J], the last budget [J], the last
+# power [W], the largest excess / scale so far, sum -mu m / r at the start [J], the
+# negative work (dissipated) [J], the last scale [J] (columns EC_*; GC_FLAG* its flag)
+(
+    EC_START,
+    EC_WORK,
+    EC_FLOOR,
+    EC_LAST,
+    EC_BUDGET,
+    EC_POWER,
+    EC_MAX_RATIO,
+    EC_PE0,
+    EC_WNEG,
+    EC_SCALE,
+) = range(10)
+ENERGY_FRACTION = 0.5
+
+
+def guard_array(n_lines: int, n_bodies: int, weight: float, gravity: float) -> np.ndarray:
+    """A fresh guard array: rows lines, then body specific forces, then body angular
+    speeds; ``weight`` [N] and ``gravity`` [m/s^2] set the fast test's floors."""
+    G = np.zeros((n_lines + 2 * n_bodies + 1, GC_WIDTH))
+    G[:-1, GC_LAST] = np.nan
+    G[:-1, GC_GROWTH] = 1.0
+    G[:n_lines, GC_FLOOR] = weight
+    G[n_lines : n_lines + n_bodies, GC_FLOOR] = gravity
+    G[n_lines + n_bodies : -1, GC_FLOOR] = 1.0
+    G[-1, EC_START] = np.nan  # set at the first accepted point
+    G[-1, EC_FLOOR] = 0.1 * weight
+    G[-1, EC_MAX_RATIO] = -np.inf
+    return G
+
+
+def restart_energy(G: np.ndarray) -> None:
+    """Restart the energy test's budget at the next accepted point (in place): a phase
+    boundary may change the model (a line's length or stiffness, a mass), and with it
+    the energy, by a ``set``."""
+    G[-1, EC_START] = np.nan
+    G[-1, EC_WORK] = 0.0
+    G[-1, EC_WNEG] = 0.0
+
+
+@jit
+def _guard_one(G, j, t, hh, q):
+    """Update row j with the value q at the accepted step ending at t (length hh);
+    returns True if it flags."""
+    last = G[j, GC_LAST]
+    G[j, GC_LAST] = q
+    if np.isnan(last) or hh <= 0.0:
+        return False
+    r = (q - last) / hh
+    r_prev = G[j, GC_RATE]
+    G[j, GC_RATE] = r
+    a, a_prev = abs(r), abs(r_prev)
+    floor = G[j, GC_FLOOR]
+    # fast growth
+    if a_prev > 0.0 and a >= FAST_RATIO * a_prev:
+        if G[j, GC_STREAK] == 0.0:
+            G[j, GC_T0] = t - hh
+        G[j, GC_STREAK] += 1.0
+        G[j, GC_GROWTH] *= a / a_prev
+    else:
+        G[j, GC_STREAK] = 0.0
+        G[j, GC_GROWTH] = 1.0
+    if G[j, GC_STREAK] >= FAST_STEPS and abs(q) > floor:
+        G[j, GC_FLAG] = 1.0
+        G[j, GC_FLAG_T] = t
+        G[j, GC_FLAG_Q] = q
+        G[j, GC_FLAG_R] = G[j, GC_GROWTH]
+        return True
+    # a growing oscillation the step does not resolve: windows of WINDOW steps
+    if G[j, GC_WIN_N] == 0.0:
+        G[j, GC_WIN_START] = t - hh
+    elif a + a_prev > 0.0:
+        G[j, GC_WIN_DIFF] += abs(r - r_prev) / (a + a_prev)
+        G[j, GC_WIN_SUM] += 1.0
+    G[j, GC_WIN_N] += 1.0
+    G[j, GC_WIN_MAX] = max(G[j, GC_WIN_MAX], a * hh)
+    if G[j, GC_WIN_N] >= WINDOW:
+        amp = G[j, GC_WIN_MAX]
+        prev = G[j, GC_WIN_PREV]
+        n_terms = G[j, GC_WIN_SUM]
+        oscillating = (
+            n_terms > 0.0 and G[j, GC_WIN_DIFF] >= SLOW_HF * n_terms and amp > SLOW_FLOOR * floor
+        )
+        if oscillating and prev > 0.0 and amp >= SLOW_RATIO * prev:
+            if G[j, GC_WIN_STREAK] == 0.0:
+                G[j, GC_WIN_GROWTH] = 1.0
+            G[j, GC_WIN_STREAK] += 1.0
+            G[j, GC_WIN_GROWTH] *= amp / prev
+        else:
+            G[j, GC_WIN_STREAK] = 0.0
+            G[j, GC_WIN_T0] = G[j, GC_WIN_START]
+        G[j, GC_WIN_PREV] = amp if oscillating else 0.0
+        G[j, GC_WIN_N] = 0.0
+        G[j, GC_WIN_DIFF] = 0.0
+        G[j, GC_WIN_SUM] = 0.0
+        G[j, GC_WIN_MAX] = 0.0
+        if G[j, GC_WIN_STREAK] >= SLOW_WINDOWS:
+            G[j, GC_FLAG] = 2.0
+            G[j, GC_FLAG_T] = t
+            G[j, GC_FLAG_Q] = q
+            G[j, GC_FLAG_R] = G[j, GC_WIN_GROWTH]
+            return True
+    return False
+
+
+@jit
+def _energies(y, f, P):
+    """(elastic energy of the lines [J], translational kinetic energy of the bodies and
+    point-mass confluences in the planet frame [J], their sum of -mu m / r [J], the power
+    of the forces on the bodies other than gravity and the lines, sum (m a_sf - F_lines)
+    . v [W], v planet-relative)."""
+    nl = f.tensions.shape[0]
+    nb = P.body_i.shape[0]
+    elastic = 0.0
+    for i in range(nl):
+        x = f.lengths[i] - P.line_f[i, LF_L0]
+        if x > 0.0 and f.tensions[i] > 0.0:  # released lines carry no tension
+            lf = P.line_f[i]
+            elastic += line_energy(x, lf[LF_L0], lf[LF_K], lf, line_peak(f.peaks, i, P.line_f))
+    w = P.omega_planet
+    kinetic = 0.0
+    potential = 0.0
+    power = 0.0
+    for c in range(P.conf_i.shape[0]):
+        if P.conf_i[c, CI_MODEL] == CONF_POINT_MASS:
+            o = P.conf_i[c, CI_OFFSET]
+            m = P.conf_mass[c]
+            r0, r1, r2 = y[o + S_R], y[o + S_R + 1], y[o + S_R + 2]
+            v0 = y[o + S_V] + w * r1
+            v1 = y[o + S_V + 1] - w * r0
+            v2 = y[o + S_V + 2]
+            kinetic += 0.5 * m * (v0 * v0 + v1 * v1 + v2 * v2)
+            potential -= P.mu * m / np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    for b in range(nb):
+        o = P.body_i[b, BI_OFFSET]
+        m = P.body_f[b, BF_MASS]
+        r0, r1, r2 = y[o + S_R], y[o + S_R + 1], y[o + S_R + 2]
+        v0 = y[o + S_V] + w * r1
+        v1 = y[o + S_V + 1] - w * r0
+        v2 = y[o + S_V + 2]
+        v2sum = v0 * v0 + v1 * v1 + v2 * v2
+        kinetic += 0.5 * m * v2sum
+        potential -= P.mu * m / np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        fx = m * f.specific_force_N[b, 0]
+        fy = m * f.specific_force_N[b, 1]
+        fz = m * f.specific_force_N[b, 2]
+        for i in range(nl):  # less the line forces at the body's attach points
+            if f.tensions[i] <= 0.0:
+                continue
+            pa, pb = P.line_topo[i, LT_A], P.line_topo[i, LT_B]
+            for p, q in ((pa, pb), (pb, pa)):
+                if P.pt_i[p, PI_KIND] == POINT_BODY and P.pt_i[p, PI_INDEX] == b:
+                    d0 = f.points_rel_N[q, 0] - f.points_rel_N[p, 0]
+                    d1 = f.points_rel_N[q, 1] - f.points_rel_N[p, 1]
+                    d2 = f.points_rel_N[q, 2] - f.points_rel_N[p, 2]
+                    n = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    if n > 0.0:
+                        fx -= f.tensions[i] * d0 / n
+                        fy -= f.tensions[i] * d1 / n
+                        fz -= f.tensions[i] * d2 / n
+        power += fx * v0 + fy * v1 + fz * v2
+    return elastic, kinetic, potential, power
+
+
+@jit
+def _guard_energy(G, t, hh, y, f, P):
+    """The energy test (module docstring) at an accepted point; True if it flags."""
+    e = G.shape[0] - 1
+    elastic, kinetic, potential, power = _energies(y, f, P)
+    if np.isnan(G[e, EC_START]):
+        G[e, EC_START] = elastic + kinetic
+        G[e, EC_PE0] = potential
+        G[e, EC_POWER] = power
+        return False
+    # the work over the step, trapezoidal, supplied (> 0) or dissipated
+    work = 0.5 * (G[e, EC_POWER] + power) * hh
+    G[e, EC_POWER] = power
+    if work > 0.0:
+        G[e, EC_WORK] += work
+    else:
+        G[e, EC_WNEG] -= work
+    supplied = G[e, EC_START] + max(G[e, EC_PE0] - potential, 0.0) + G[e, EC_WORK]
+    budget = supplied - G[e, EC_WNEG] + G[e, EC_FLOOR]
+    scale = supplied + G[e, EC_WNEG] + G[e, EC_FLOOR]
+    energy = elastic + kinetic
+    G[e, EC_LAST] = energy
+    G[e, EC_BUDGET] = budget
+    G[e, EC_SCALE] = scale
+    G[e, EC_MAX_RATIO] = max(G[e, EC_MAX_RATIO], (energy - budget) / scale)
+    if energy - budget > ENERGY_FRACTION * scale:
+        G[e, GC_FLAG] = 3.0
+        G[e, GC_FLAG_T] = t
+        G[e, GC_FLAG_Q] = elastic
+        return True
+    return False
+
+
+@jit
+def guard_step(G, t, hh, y, f, P, fixed):
+    """Update the guard ``G`` with the accepted point (t, y), evaluation ``f`` (a
+    ``core.rhs.RHSOut``), step length hh [s].  Returns the index of the first row that
+    flags (see the module docstring), -1 if none.  The rate tests watch fixed steps
+    only (``fixed``; an adaptive step is cut by its error control instead), the energy
+    test every step."""
+    nl = f.tensions.shape[0]
+    nb = P.body_i.shape[0]
+    hit = -1
+    if not fixed:
+        return G.shape[0] - 1 if _guard_energy(G, t, hh, y, f, P) else -1
+    for i in range(nl):
+        if _guard_one(G, i, t, hh, f.tensions[i]) and hit < 0:
+            hit = i
+    for b in range(nb):
+        sf = f.specific_force_N[b]
+        acc = np.sqrt(sf[0] * sf[0] + sf[1] * sf[1] + sf[2] * sf[2])
+        if _guard_one(G, nl + b, t, hh, acc) and hit < 0:
+            hit = nl + b
+        w = 0.0
+        if P.body_i[b, BI_DOF] == 6:
+            o = P.body_i[b, BI_OFFSET] + S_OMEGA
+            w = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2)
+        if _guard_one(G, nl + nb + b, t, hh, w) and hit < 0:
+            hit = nl + nb + b
+    if _guard_energy(G, t, hh, y, f, P) and hit < 0:
+        hit = G.shape[0] - 1
+    return hit

@@ -1,0 +1,156 @@
+"""The runtime instability guard (issue 10, item 3, second half): a run that becomes
+numerically unstable stops with NUMERICAL_INSTABILITY, its time and the quantity, and
+never ends COMPLETED; physical runs are not flagged.
+
+References: RK4's amplification on y' = lambda y is R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24,
+z = h lambda; the undamped oscillator x'' = -omega^2 x has lambda = +-i omega, so RK4 is
+stable for omega h <= 2 sqrt(2) (Hairer & Wanner, *Solving ODEs II*, Sec. IV.2).  The
+energy test is the work-energy theorem in the planet's frame (module core.guard).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from posttraj.core import guard as cg
+from posttraj.core import integrate as ci
+from posttraj.deck.load import load_deck
+from posttraj.executive.result import RunStatus
+from posttraj.executive.run import _instability, simulate
+from posttraj.model.paths import set_system_value
+
+DECKS = Path(__file__).resolve().parents[2] / "decks"
+STIFF = {"single_riser": 6e6, "riser_1": 4.7e6, "riser_2": 4.7e6, "riser_3": 4.7e6}
+
+
+def _until(run, t_end):
+    phases = tuple(
+        dataclasses.replace(p, end=dataclasses.replace(p.end, value=t_end)) for p in run.phases
+    )
+    return dataclasses.replace(run, phases=phases, t_max=t_end)
+
+
+@pytest.fixture(scope="module")
+def stiff_case3():
+    """Paper case 3 with every line stiffness x 100 (issue 10): `check` refuses its
+    dt = 0.01 s (largest stable 0.00395 s, tests/deck/test_stability_check.py); the
+    RunSpec is changed directly, so the engine runs it anyway."""
+    run = load_deck(DECKS / "case3_equilibrium.deck").run
+    system = run.system
+    for name, k in STIFF.items():
+        system = set_system_value(system, f"{name}.k", k)
+    return dataclasses.replace(run, system=system)
+
+
+def test_stiff_risers_forced_through_stop_numerically_unstable(stiff_case3):
+    """Unguarded, this run chattered (one-step snatches of 2.6-17.7 kN against 630 N
+    converged) and blew up to 1.7e8 N, ending in an equilibrium-point MAX_ITER failure
+    at t = 7.66 s (before the second-order damping: COMPLETED with 8297 N)."""
+    traj = simulate(stiff_case3)
+    assert traj.status is RunStatus.NUMERICAL_INSTABILITY and not traj.status.ok
+    assert traj.reason.startswith("numerically unstable at t = "), traj.reason
+    t_flag = float(traj.reason.split("t = ")[1].split(" s")[0])
+    assert 1.0 < t_flag < 7.66  # before the solve failure (after the first snatch at 1.4 s)
+    assert traj.time[-1] == pytest.approx(t_flag, abs=1e-6)  # the flagged point is a row
+    assert "energy from nowhere" in traj.reason and "reduce dt" in traj.reason
+    assert "largest line tension" in traj.reason and "'single_riser'" in traj.reason
+    assert traj.events[-1].event == "run_failed"
+    assert traj.stats["energy_excess_max"] > cg.ENERGY_FRACTION
+
+
+def test_stiff_risers_at_a_stable_step_are_not_flagged(stiff_case3):
+    """The same model at 0.9 x the largest stable dt runs through 8 s (past the time the
+    dt = 0.01 run blew up) and conserves energy: created energy <= 1e-4 of what flowed."""
+    run = dataclasses.replace(_until(stiff_case3, 8.0), dt=0.0035, output_dt=0.0035)
+    traj = simulate(run)
+    assert traj.status is RunStatus.COMPLETED, traj.reason
+    assert traj.stats["energy_excess_max"] <= 1e-4
+
+
+def test_paper_case_conserves_energy_in_the_guards_budget():
+    """Case 2 (equilibrium point, dt 0.01, the snatch at 0.7 s) for 10 s: the guard's
+    energy E and budget B agree (E - B <= 1e-4 of the energy that flowed, and the
+    dissipation of the line dampers keeps it above -1e-2): the test watches physics."""
+    run = _until(load_deck(DECKS / "case2_equilibrium.deck").run, 10.0)
+    traj = simulate(run)
+    assert traj.status is RunStatus.COMPLETED
+    assert -1e-2 < traj.stats["energy_excess_max"] <= 1e-4
+
+
+def _rk4_oscillator(omega_h, n, x0=1e-3):
+    """RK4 steps of x'' = -omega^2 x at omega h = ``omega_h`` (omega = 1): x (n,)."""
+    h = omega_h
+    a = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    y = np.array([x0, 0.0])
+    out = np.empty(n)
+    for i in range(n):
+        k1 = a @ y
+        k2 = a @ (y + h / 2 * k1)
+        k3 = a @ (y + h / 2 * k2)
+        k4 = a @ (y + h * k3)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[i] = y[0]
+    return out
+
+
+def _first_flag(series, h, floor=1.0):
+    """Feed a line tension history [N] (one value per step of h) to the guard's rate
+    tests: (step index of the first flag, flag kind) or (None, 0)."""
+    G = cg.guard_array(1, 0, floor, 1.0)
+    for i, q in enumerate(series):
+        if cg._guard_one(G, 0, (i + 1) * h, h, float(q)):
+            return i, int(G[0, cg.GC_FLAG])
+    return None, 0
+
+
+@pytest.mark.parametrize(
+    ("omega_h", "kind", "within"),
+    [(7.3, 1, 8), (3.2, 2, 80), (2.9, 2, 80)],
+    ids=["x109-per-step", "x2.3-per-step", "x1.19-per-step"],
+)
+def test_rate_tests_flag_rk4_outside_its_region(omega_h, kind, within):
+    """A 1e-3 m oscillation of a 1e5 N/m line about 100 N: |R| = 109 at omega h = 7.3
+    (the x 100 case: fast test); 2.27 at 3.2 and 1.19 at 2.9, just outside 2.83 (the
+    unresolved-oscillation test, after its 3 growing windows of 16 steps)."""
+    x = _rk4_oscillator(omega_h, within + 5)  # (109^300 would overflow)
+    step, flag = _first_flag(100.0 + 1e5 * x, 0.01)
+    assert step is not None and step < within and flag == kind
+
+
+@pytest.mark.parametrize("omega_h", [0.05, 0.6, 2.0, 2.8])
+def test_rate_tests_quiet_inside_the_region(omega_h):
+    """Resolved (0.05, 0.6) and unresolved-but-stable (2.0, 2.8 < 2 sqrt 2) RK4 modes."""
+    x = _rk4_oscillator(omega_h, 3000, x0=0.3)
+    assert _first_flag(100.0 + 1e5 * x, 0.01) == (None, 0)
+
+
+def test_rate_tests_quiet_on_snatches_and_fast_fills():
+    """Physical transients sampled coarsely: a canopy fill (t / t_f)^6 over 5 steps to
+    20 x the weight, a 3-step half-sine snatch to 50 x the weight from slack, repeated
+    slack/taut bounces, and a constant load with rounding noise."""
+    w = 1000.0  # the floor: the system's weight [N]
+    n = np.arange(1, 6)
+    fill = np.concatenate([np.zeros(3), 20 * w * (n / 5.0) ** 6, np.full(20, 20 * w)])
+    snatch = np.concatenate([np.zeros(5), 50 * w * np.sin(np.pi * np.arange(1, 4) / 4), [0.0]])
+    bounces = np.tile(snatch, 10)
+    rng = np.random.default_rng(1)
+    noise = w + 1e-12 * w * rng.standard_normal(3000)
+    for series in (fill, snatch, bounces, noise):
+        assert _first_flag(series, 0.01, floor=w) == (None, 0)
+
+
+def test_a_blow_up_that_outran_the_guard_names_its_cause(stiff_case3):
+    """A solver failure right after a quantity's rate grew x >= 16 over >= 2 steps is
+    reported as the instability, with the quantity, not as the solver's status."""
+    system = stiff_case3.system
+    phase = stiff_case3.phases[0]
+    G = cg.guard_array(len(system.lines), len(system.bodies), 2875.0, 3.7)
+    assert _instability(G, system, ci.LOOP_EP_FAILED, phase, []) == ""
+    G[1, cg.GC_LAST], G[1, cg.GC_STREAK], G[1, cg.GC_GROWTH], G[1, cg.GC_T0] = 3e6, 2, 50, 7.6
+    reason = _instability(G, system, ci.LOOP_EP_FAILED, phase, [])
+    assert "numerically unstable" in reason and "'riser_1' tension reached 3e+06 N" in reason
+    assert "x 50" in reason and "t = 7.600000 s" in reason
