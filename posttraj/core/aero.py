@@ -35,6 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from posttraj.core._jit import jit
+from posttraj.core.canopy import canopy_fill_fraction
 from posttraj.core.environment import density
 from posttraj.core.params import (
     ADDED_GIVEN,
@@ -82,6 +83,18 @@ def fill_area_fraction(P, i, t):
 
 
 @jit
+def size_fraction(P, i, t):
+    """Inflated fraction of body ``i``'s full drag area at ``t`` [-] and its rate [1/s]:
+    the phase fill (:func:`fill_area_fraction`) times the canopy stages' fraction
+    (``core.canopy.canopy_fill_fraction``: CdS(t) / CdS_full, reefed stages and their
+    inflations included; a deck gives a body one or the other).  What follows the
+    inflated size (added mass, a coefficient table's reference area) reads this."""
+    af, af_dot = fill_area_fraction(P, i, t)
+    cf, cf_dot = canopy_fill_fraction(t, P, i)
+    return af * cf, af_dot * cf + af * cf_dot
+
+
+@jit
 def canopy_added_mass(k_ax, k_lat, rho, rho_dot, diameter, diameter_dot):
     """Added mass of a canopy of inflated diameter ``diameter`` [m] in air of density
     ``rho`` [kg/m^3]: (m_ax, m_lat) [kg] and their rates [kg/s].
@@ -108,13 +121,14 @@ def density_rate(alt, alt_dot, P):
 def body_added_mass(P, i, t, rho, rho_dot):
     """Added mass of body ``i``: (m_ax, m_lat, m_ax_dot, m_lat_dot) [kg, kg/s].
 
-    Given masses are the fully inflated values; both models follow the fill, the
-    inflated diameter scaling as sqrt(area fraction) (volume as its 3/2 power).
+    Given masses are the fully inflated values; both models follow the inflated size
+    (:func:`size_fraction`: a phase fill or the canopy's stages), the inflated diameter
+    scaling as sqrt(area fraction) (volume as its 3/2 power).
     """
     model = P.aero_f[i, AF_MODEL]
     if model == ADDED_NONE:
         return 0.0, 0.0, 0.0, 0.0
-    af, af_dot = fill_area_fraction(P, i, t)
+    af, af_dot = size_fraction(P, i, t)
     if model == ADDED_GIVEN:
         s = af * np.sqrt(af)
         s_dot = 1.5 * np.sqrt(af) * af_dot

@@ -22,7 +22,13 @@ from typing import NamedTuple
 import numpy as np
 
 from posttraj.core._jit import jit
-from posttraj.core.aero import body_added_mass, density_rate, fill_area_fraction, table_aero
+from posttraj.core.aero import (
+    body_added_mass,
+    density_rate,
+    fill_area_fraction,
+    size_fraction,
+    table_aero,
+)
 from posttraj.core.canopy import canopy_cds
 from posttraj.core.confluence import (
     DAMP_BDF2,
@@ -216,7 +222,7 @@ def table_aero_state(t, y, P, i, D, still_air):
         v_air, alt = air_velocity_N(pos, vel, t, P)
         rho = density(alt, P)
         sound = speed_of_sound(alt, P)
-    af, _ = fill_area_fraction(P, i, t)
+    af, _ = size_fraction(P, i, t)  # a phase fill or the canopy stages
     area = P.body_f[i, BF_SREF] * af
     s = P.aero_f[i, AF_AXIS]
     va_B = np.zeros(3)

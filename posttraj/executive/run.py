@@ -76,6 +76,7 @@ def _apply_phase(pm: PhaseModel, phase: Phase, t_start: float) -> PhaseModel:
         conf_models=tuple(sorted(conf_models.items())),
         fills=tuple((b, *v) for b, v in sorted(fills.items())),
         canopy_state=pm.canopy_state,  # run state: carried over phase boundaries
+        canopy_done=pm.canopy_done,
     )
 
 
@@ -600,6 +601,9 @@ def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events):
         events.extend(recs)
         if a.marker:
             marked = marked | {(a.body, a.stage)}
+            # the fill is over: from now on its right limit (d(CdS)/dt = 0), which the
+            # added mass's rate needs for the step that starts here
+            pm = dataclasses.replace(pm, canopy_done=pm.canopy_done | {(a.body, a.stage)})
         P = build_params(pm)
 
 

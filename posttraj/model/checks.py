@@ -299,6 +299,14 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
             if inf.law not in _LAWS:
                 out.append((sp + ".law", f"inflation law must be one of {', '.join(_LAWS)}"))
                 continue
+            if inf.law == "instant" and b.added_mass_model != "none":
+                out.append(
+                    (
+                        sp + ".law",
+                        f"an instant stage would change the added mass of '{can.body}' at "
+                        "once (an impulse); give the stage a fill time or fill distance",
+                    )
+                )
             if inf.law != "instant":
                 if (inf.fill_time > 0) == (inf.fill_distance > 0):
                     out.append(

@@ -275,6 +275,10 @@ class PhaseModel:
     # started canopy stages: (body, stage 1.., start time [s], fill time [s], CdS from [m^2]);
     # run state, kept unchanged across phase boundaries (executive.canopy)
     canopy_state: tuple[tuple[str, int, float, float, float], ...] = ()
+    # started stages whose fill is over, (body, stage): from then on the stage's drag area
+    # with rate 0 (the right limit; at the end instant itself the kernels give the left
+    # limit, for the step that ends there)
+    canopy_done: frozenset[tuple[str, int]] = frozenset()
 
     def conf_model(self, name: str) -> str:
         for key, model in self.conf_models:
@@ -410,7 +414,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         cd_rows.extend(zip(b.cd_mach, b.cd_values, strict=False))
     cd_table = np.array(cd_rows or [(0.0, 0.0)], dtype=np.float64).reshape(-1, 2)
     aero_i, aero_f, aero_grid, aero_tab = _aero_arrays(bodies)
-    canopy_f, canopy_table, body_can = _canopy_arrays(system, pm.canopy_state)
+    canopy_f, canopy_table, body_can = _canopy_arrays(system, pm.canopy_state, pm.canopy_done)
     atm = _atmosphere_arrays(system.atmosphere)
     atm_table = np.ascontiguousarray(
         np.column_stack([atm.pop("atm_alt"), atm.pop("atm_log_rho"), atm.pop("atm_a")])
@@ -483,8 +487,9 @@ def stage_cds(system: System, body_name: str, stage) -> float:
     return float(body.cd * body.sref)
 
 
-def _canopy_arrays(system: System, state):
-    """canopy_f (rows, CF_WIDTH), canopy_table (rows, 2) and (start, rows) per body."""
+def _canopy_arrays(system: System, state, done=frozenset()):
+    """canopy_f (rows, CF_WIDTH), canopy_table (rows, 2) and (start, rows) per body; a
+    stage in ``done`` (its fill is over) is written as an instant stage."""
     names = [b.name for b in system.bodies]
     body_can = [(0, 0)] * len(names)
     rows: list = []
@@ -504,7 +509,7 @@ def _canopy_arrays(system: System, state):
                     inf.n,
                     frm,
                     stage_cds(system, can.body, stage),
-                    _LAWS[inf.law],
+                    cp.LAW_INSTANT if (can.body, k) in done else _LAWS[inf.law],
                     len(table),
                     len(inf.tau),
                 ]

@@ -294,3 +294,104 @@ def test_fill_fraction_rate_is_the_derivative(inflation):
         1.0,
         pytest.approx(canopy_fill_fraction(0.9 - 1e-12, P, 0)[1], rel=1e-6),
     )
+
+
+# --- added mass following the canopy stages (issue 13 item 1) -------------------------
+MA_FULL = 80.0  # kg, given added mass of the full open canopy (3DOF: every direction)
+
+
+def _reefed_added_mass_run(model="given", dt=1e-3):
+    """Gravity-free horizontal deceleration of a 20 kg canopy with added mass through a
+    reefed stage (n = 2 to 15 m^2 over 0.4 s), a disreef 1.0 s after the start (n = 1,
+    to the full 50 m^2 over 0.5 s) and the full canopy."""
+    stages = (
+        CanopyStage("reef", cds=15.0, inflation=Inflation(n=2, fill_time=0.4)),
+        CanopyStage("full", delay=1.0, inflation=Inflation(n=1, fill_time=0.5)),
+    )
+    kw = {"added_mass": MA_FULL} if model == "given" else {"inflated_diameter": 6.0}
+    body = Body("chute", mass=20.0, dof=3, cd=1.0, sref=CDS, **kw)
+    can = Canopy("chute", stages, cds_initial=0.5)
+    system = System(VACUUM_SMALL, ConstantAtmosphere(RHO), (body,), canopies=(can,))
+    init = InitialState(bodies=(BodyInitial("chute", altitude=1000.0, velocity_enu=(V_LS, 0, 0)),))
+    phases = (Phase("decel", end=Event("time", 3.0)),)
+    return RunSpec(system, init, phases, t_max=4.0, dt=dt, output_dt=0.01)
+
+
+def _stage_cds(t):
+    """The reference drag-area history CdS(t) [m^2] of the run above, written out."""
+    if t <= 0.4:
+        return 0.5 + (15.0 - 0.5) * (t / 0.4) ** 2
+    if t <= 1.0:
+        return 15.0
+    if t <= 1.5:
+        return 15.0 + (CDS - 15.0) * (t - 1.0) / 0.5
+    return CDS
+
+
+@pytest.mark.validation
+def test_added_mass_follows_the_reefed_stages():
+    """m_a(t) = m_a_full (CdS(t)/CdS_full)^(3/2) (inflated volume ~ projected area^1.5)
+    through line stretch, reefed inflation, disreef and full open; the velocity obeys the
+    momentum form d((m + m_a) V)/dt = -1/2 rho V^2 CdS, whose solution is the quadrature
+    1/p(t) = 1/p(0) + int_0^t 1/2 rho CdS / (m + m_a)^2 dt' (p = (m + m_a) V), evaluated
+    with scipy's quad at its kinks (independent of the engine's expanded form)."""
+    from scipy.integrate import quad
+
+    traj = simulate(_reefed_added_mass_run())
+    assert traj.status.ok, traj.reason
+    t = traj.time
+    cds = np.array([_stage_cds(x) for x in t])
+    np.testing.assert_allclose(traj["chute.cds"], cds, rtol=1e-12, atol=1e-12)
+    m_a = MA_FULL * (cds / CDS) ** 1.5
+    np.testing.assert_allclose(traj["chute.added_mass_axial"], m_a, rtol=1e-12, atol=1e-12)
+    m = 20.0
+
+    def integrand(x):
+        c = _stage_cds(x)
+        return 0.5 * RHO * c / (m + MA_FULL * (c / CDS) ** 1.5) ** 2
+
+    p0 = (m + MA_FULL * (0.5 / CDS) ** 1.5) * V_LS
+    kinks = [0.4, 1.0, 1.5]
+    inv_p = np.empty_like(t)
+    for j, x in enumerate(t):
+        pts = [k for k in kinks if k < x]
+        inv_p[j] = 1.0 / p0 + quad(integrand, 0.0, x, points=pts or None, epsabs=0, epsrel=1e-13)[0]
+    v_ref = 1.0 / (inv_p * (m + m_a))
+    # measured 6.3e-11 at dt = 1 ms; with the left-limit rate of d(m_a)/dt kept into the
+    # step after each end of fill (the kinks), the error was 4.6e-4 (first order in dt)
+    np.testing.assert_allclose(traj["chute.speed"], v_ref, rtol=1e-8)
+    # the added mass matters here: without it the velocity would differ by far more
+    inv_v0 = np.array(
+        [
+            1.0 / V_LS
+            + quad(
+                lambda x: 0.5 * RHO * _stage_cds(x) / m,
+                0,
+                x,
+                points=[k for k in kinks if k < x] or None,
+            )[0]
+            for x in t[::50]
+        ]
+    )
+    assert np.max(np.abs(traj["chute.speed"][::50] * inv_v0 - 1.0)) > 0.1
+
+
+@pytest.mark.validation
+def test_geometry_added_mass_follows_the_stages():
+    """From geometry, m_a = k rho (pi/6) D^3 with D = D_full sqrt(CdS/CdS_full) at every row."""
+    traj = simulate(_reefed_added_mass_run("geometry"))
+    assert traj.status.ok, traj.reason
+    frac = np.array([_stage_cds(x) for x in traj.time]) / CDS
+    want = 2.0 / np.pi * RHO * np.pi / 6.0 * (6.0 * np.sqrt(frac)) ** 3
+    np.testing.assert_allclose(traj["chute.added_mass_axial"], want, rtol=1e-12)
+
+
+def test_instant_stage_with_added_mass_is_refused():
+    import dataclasses as dc
+
+    run = _reefed_added_mass_run()
+    can = run.system.canopies[0]
+    st = dc.replace(can.stages[1], inflation=Inflation(law="instant"))
+    system = dc.replace(run.system, canopies=(dc.replace(can, stages=(can.stages[0], st)),))
+    with pytest.raises(ValueError, match="instant stage would change the added mass"):
+        simulate(dc.replace(run, system=system))
