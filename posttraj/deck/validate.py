@@ -1195,6 +1195,8 @@ def _unit_path(run: RunSpec, path: str):
 
 def _set_path_message(run: RunSpec, path: str) -> str:
     head = path.split(".")[0]
+    if paths.is_run_canopy_path(run, path):
+        return "'set' path " + paths.RUN_CANOPY_MESSAGE.format(path=path)
     if head in paths.RESERVED and head not in paths.PHASE_ROOTS and paths.is_path(run, path):
         return (
             f"'set' path '{path}' is not a model value a phase can change "

@@ -30,7 +30,18 @@ the end; values are SI:
 ``initial.<confluence>.<field>``    ``offset_enu[i]``, ``velocity_enu[i]``
 ``phase.<name>.<field>``            ``dt``, ``output_dt``, ``value`` (end event),
                                     ``fill_time``, ``fill_initial_fraction``
+``<body>.canopy.<field>``           ``cds_initial``, ``stretch_time`` (a canopy's
+                                    line stretch at a time)
+``<body>.canopy.<stage>.<field>``   ``cds``, ``cds_ratio`` (virtual: ``cds`` over the
+                                    body's full ``cd * sref``), ``n``, ``fill_time``,
+                                    ``fill_distance``, ``disreef_delay``,
+                                    ``disreef_value`` (a disreef event's value),
+                                    ``tau[i]``, ``cds_fraction[i]`` (a table curve)
+``<bag>.deploy.<field>``            ``speed``, ``direction[i]`` (vehicle B frame)
 ==================================  ===========================================
+
+Canopy and deployment values hold for the whole run (a canopy's stages belong to the
+run, not to a phase): ``--set`` and dispersions change them, ``$phase set`` does not.
 
 Paths are not a table built per run: each one is resolved on demand by walking the
 frozen dataclasses of ``model.spec`` (one lookup per name), so a table of 10^6 rows is
@@ -156,7 +167,17 @@ _HIDDEN: dict[str, frozenset[str]] = {
 }
 #: tuple fields of fixed size (their elements are listed); other tuples are tables
 _VECTOR_FIELDS = frozenset(
-    {"cp", "inertia", "offset_enu", "velocity_enu", "euler", "omega_B", "amplitude_enu", "attach"}
+    {
+        "cp",
+        "inertia",
+        "offset_enu",
+        "velocity_enu",
+        "euler",
+        "omega_B",
+        "amplitude_enu",
+        "attach",
+        "direction_B",
+    }
 )
 _INERTIA_INDEX = {
     "ixx": (0,),
@@ -411,7 +432,130 @@ def _resolve_run(run: RunSpec, path: str) -> Ref:
         if names[-1] in ("dt", "output_dt"):
             ref = replace(ref, kind="float", optional=True)
         return ref
+    if names[1] in ("canopy", "deploy") and _named(run.system.bodies, head) is not None:
+        return _canopy_ref(path, run.system, names, index)
     return _system_ref(path, ("system",), run.system, names, index)
+
+
+# -- canopies and deployments (run values: not phase-settable) -----------------------
+#: <body>.canopy.<stage>.<name> -> (steps inside the CanopyStage, dimension)
+_STAGE_FIELDS = {
+    "cds": (("cds",), "area"),
+    "cds_ratio": (("cds",), None),  # virtual: cds / (cd * sref) of the body
+    "n": (("inflation", "n"), None),
+    "fill_time": (("inflation", "fill_time"), "time"),
+    "fill_distance": (("inflation", "fill_distance"), "length"),
+    "disreef_delay": (("delay",), "time"),
+    "disreef_value": (("event", "value"), None),  # its dimension depends on the event kind
+    "tau": (("inflation", "tau"), None),
+    "cds_fraction": (("inflation", "cds_fraction"), None),
+}
+
+
+def _stage_unused(can, k: int, name: str, body) -> str | None:
+    """Why field ``name`` of stage ``k`` of canopy ``can`` does not act (None if it does)."""
+    st = can.stages[k]
+    inf = st.inflation
+    what = f"stage '{st.name}' of canopy '{can.body}'"
+    if name in ("cds", "cds_ratio") and st.cds is None:
+        return f"{what} inflates to the body's cd * sref: change '{body.name}.sref' instead"
+    if name == "n" and inf.law != "exponent":
+        return f"{what} uses law '{inf.law}': n is not used"
+    if name in ("tau", "cds_fraction") and inf.law != "table":
+        return f"{what} uses law '{inf.law}': it has no table curve"
+    if name in ("fill_time", "fill_distance"):
+        if inf.law == "instant":
+            return f"{what} is instant: it has no fill"
+        other = "fill_distance" if name == "fill_time" else "fill_time"
+        if not getattr(inf, name) > 0:
+            return f"{what} gives {other}: {name} is not used (change '{other}')"
+    if name == "disreef_delay" and st.delay is None:
+        return (
+            f"{what} starts at line stretch"
+            if k == 0
+            else f"{what} starts at an event: change 'disreef_value'"
+        )
+    if name == "disreef_value" and st.event is None:
+        return (
+            f"{what} starts at line stretch"
+            if k == 0
+            else f"{what} starts on a timer: change 'disreef_delay'"
+        )
+    return None
+
+
+def _canopy_ref(path, system: System, names, index) -> Ref:
+    body = system.bodies[_named(system.bodies, names[0])]
+    if names[1] == "deploy":
+        j = next((i for i, d in enumerate(system.deployments) if d.bag == body.name), None)
+        if j is None or len(names) != 3 or names[2] not in ("speed", "direction"):
+            raise _unknown(path)
+        field_name = "speed" if names[2] == "speed" else "direction_B"
+        value = getattr(system.deployments[j], field_name)
+        steps = ("system", "deployments", j, field_name)
+        ref = _leaf(path, steps, value, None, field_name, index)
+        return replace(ref, dim="speed" if names[2] == "speed" else None)
+    j = next((i for i, c in enumerate(system.canopies) if c.body == body.name), None)
+    if j is None:
+        raise _unknown(path)
+    can = system.canopies[j]
+    steps = ("system", "canopies", j)
+    if len(names) == 3 and names[2] == "cds_initial":
+        return replace(
+            _leaf(path, (*steps, "cds_initial"), can.cds_initial, None, "", index), dim="area"
+        )
+    if len(names) == 3 and names[2] == "stretch_time":
+        ev = can.line_stretch
+        if ev is None or ev.kind != "time":
+            raise PathError(
+                f"'{path}': canopy '{can.body}' has no line stretch at a time "
+                "(it is an event or the run's start)"
+            )
+        return replace(
+            _leaf(path, (*steps, "line_stretch", "value"), ev.value, None, "", index), dim="time"
+        )
+    if len(names) != 4 or names[3] not in _STAGE_FIELDS:
+        raise _unknown(path)
+    k = _named(can.stages, names[2])
+    if k is None:
+        raise _unknown(path)
+    why = _stage_unused(can, k, names[3], body)
+    if why is not None:
+        raise PathError(f"'{path}': {why}")
+    inner, dim = _STAGE_FIELDS[names[3]]
+    st_steps = (*steps, "stages", k, *inner)
+    value = _get(system, st_steps[1:])
+    ref = _leaf(path, st_steps, value, None, "", index)
+    if names[3] == "cds_ratio":
+        return replace(ref, virtual="cds_ratio", dim=None)
+    return replace(ref, dim=dim)
+
+
+def _full_cds(run: RunSpec, ref: Ref) -> float:
+    """cd * sref [m^2] of the body whose canopy stage ``ref`` names (a ``cds_ratio``)."""
+    can = run.system.canopies[ref.steps[2]]
+    body = next(b for b in run.system.bodies if b.name == can.body)
+    return float(body.cd * body.sref)
+
+
+def _canopy_paths(system: System) -> list[str]:
+    out = []
+    bodies = {b.name: b for b in system.bodies}
+    for can in system.canopies:
+        pre = f"{can.body}.canopy."
+        out.append(pre + "cds_initial")
+        if can.line_stretch is not None and can.line_stretch.kind == "time":
+            out.append(pre + "stretch_time")
+        for k, st in enumerate(can.stages):
+            for name in _STAGE_FIELDS:
+                if _stage_unused(can, k, name, bodies[can.body]) is None:
+                    out.append(f"{pre}{st.name}.{name}")
+    for dep in system.deployments:
+        pre = f"{dep.bag}.deploy."
+        out.append(pre + "speed")
+        out.append(pre + "direction")
+        out.extend(f"{pre}direction[{i}]" for i in range(len(dep.direction_B)))
+    return out
 
 
 class _Unknown(PathError):
@@ -439,6 +583,8 @@ def unknown_path_message(path: str, candidates) -> str:
 # -- values -----------------------------------------------------------------------
 def _read(root, ref: Ref):
     value = _get(root, ref.steps)
+    if ref.virtual == "cds_ratio":
+        return value / _full_cds(root, ref)
     if ref.virtual in _INERTIA_INDEX:
         return value[_INERTIA_INDEX[ref.virtual][0]]
     if ref.virtual in _POLAR:
@@ -478,6 +624,9 @@ def _coerce(ref: Ref, value, old):
 
 def _write(root, ref: Ref, value):
     old = _get(root, ref.steps)
+    if ref.virtual == "cds_ratio":
+        v = _coerce_number(ref.path, "float", value)
+        return _put(root, ref.steps, v * _full_cds(root, ref))
     if ref.virtual in _INERTIA_INDEX:
         v = _coerce_number(ref.path, "float", value)
         tensor = list(old)
@@ -539,12 +688,29 @@ def set_values(run: RunSpec, items) -> RunSpec:
     return run
 
 
+RUN_CANOPY_MESSAGE = (
+    "'{path}' is not a model value a phase can change (a canopy's stages and a "
+    "deployment hold for the whole run; use --set {path}=...)"
+)
+
+
+def is_run_canopy_path(run: RunSpec, path: str) -> bool:
+    """True if ``path`` is a canopy or deployment value (run-wide, not phase-settable)."""
+    try:
+        names, _ = _split(path)
+    except PathError:
+        return False
+    return len(names) > 2 and names[1] in ("canopy", "deploy") and is_path(run, path)
+
+
 def is_phase_path(run: RunSpec, path: str) -> bool:
     """True if ``path`` names a model value a ``$phase set`` may change."""
     try:
         names, _ = _split(path)
         resolve(run, path)
     except PathError:
+        return False
+    if is_run_canopy_path(run, path):
         return False
     return names[0] in PHASE_ROOTS or names[0] not in RESERVED
 
@@ -558,6 +724,8 @@ def set_system_value(system: System, path: str, value) -> System:
     names, index = _split(path)
     if names[0] in RESERVED and names[0] not in PHASE_ROOTS:
         raise PathError(f"'{path}' is not a model value a phase can change")
+    if len(names) > 1 and names[1] in ("canopy", "deploy"):
+        raise PathError(RUN_CANOPY_MESSAGE.format(path=path))
     try:
         if len(names) < 2:
             raise _unknown(path)
@@ -626,6 +794,7 @@ def list_paths(run: RunSpec, numeric_only: bool = False, phase: bool = False) ->
             out.extend(pre + k for k in _POLAR)
         for ci in run.initial.confluences:
             _list_obj(f"initial.{ci.name}.", ci, out)
+        out.extend(_canopy_paths(run.system))
         for ph in run.phases:
             pre = f"phase.{ph.name}."
             out.extend(pre + k for k in ("dt", "output_dt", "value"))

@@ -323,3 +323,137 @@ def test_set_system_value_is_the_run_setter():
         assert paths.set_system_value(run.system, path, v) == paths.set_value(run, path, v).system
     with pytest.raises(paths.PathError, match="not a model value"):
         paths.set_system_value(run.system, "run.dt", 0.1)
+
+
+# --- canopy and deployment values: run-wide (--set, dispersions), not phase-settable ---
+_CANOPY_DECK = """
+$run t_max = 1.0, dt = 1.0d-3, output_dt = 0.01 $end
+$planet mu = 3.986004418e14, r_equator = 6378137.0, r_polar = 6378137.0 $end
+$atmosphere model = 'us1976' $end
+$body name = 'main', dof = 3, mass = 5.0, cd = 0.8, sref = 60.0, attach = 'riser', 0.0, 0.0, 0.0 $end
+$body name = 'drogue', dof = 3, mass = 1.0, cd = 0.6, sref = 4.0, attach = 'top', 0.0, 0.0, 0.0 $end
+$body name = 'vehicle', dof = 6, mass = 100.0, inertia = 20.0, 30.0, 30.0, cd = 1.0, sref = 0.5
+  attach = 'top', 0.5, 0.0, 0.0 $end
+$line name = 'riser', from = 'main.riser', to = 'vehicle.top', l0 = 6.0, k = 20000.0, c = 200.0 $end
+$line name = 'tether', from = 'drogue.top', to = 'vehicle.top', l0 = 4.0, k = 5000.0, c = 50.0 $end
+$canopy body = 'main', stretch_line = 'riser', cds_initial = 0.1 $end
+$stage canopy = 'main', name = 'reef', cds = 6.0, n = 2, fill_time = 0.05 $end
+$stage canopy = 'main', name = 'mid', cds = 20.0, disreef_delay = 0.1, law = 'table',
+  tau = 0, 0.5, 1.0, cds_fraction = 0, 0.7, 1.0, fill_distance = 1.5 $end
+$stage canopy = 'main', name = 'full', disreef = 'speed', target = 'main', value = 30.0,
+  direction = 'falling', n = 1, fill_time = 0.1 $end
+$canopy body = 'drogue', stretch_time = 0.02, cds_initial = 0.05 $end
+$stage canopy = 'drogue', name = 'open', n = 1, fill_time = 0.05 $end
+$deploy bag = 'main', vehicle = 'vehicle', speed = 25.0, direction = 1.0, 0.0, 0.0 $end
+$initial body = 'vehicle', altitude = 3000.0, latitude_deg = 10.0, longitude_deg = 20.0
+  velocity_enu = 30.0, 0.0, -40.0 $end
+$initial body = 'main', relative_to = 'vehicle', offset_enu = 0.0, 0.0, 1.0 $end
+$initial body = 'drogue', relative_to = 'vehicle', offset_enu = 0.0, 0.0, -3.9 $end
+$phase name = 'a', end = 'time', value = 0.6 $end
+"""
+
+
+def _canopy_paths(run):
+    return [
+        p
+        for p in paths.list_paths(run)
+        if (".canopy." in p or ".deploy." in p) and paths.path_kind(run, p) in ("float", "int")
+    ]
+
+
+@pytest.fixture(scope="module")
+def canopy_nominal():
+    run = loads_deck(_CANOPY_DECK, source="canopy.deck").run
+    traj = simulate(run)
+    assert traj.status.ok, traj.reason
+    names = {e.event for e in traj.events}
+    # every stage and trigger kind acts within the run (so each value can change it)
+    assert {"main.line_stretch", "main.disreef", "drogue.line_stretch"} <= names
+    assert sum(e.event == "main.disreef" for e in traj.events) == 2
+    return run, traj
+
+
+def test_canopy_paths_are_listed_and_documented(canopy_nominal):
+    run, _ = canopy_nominal
+    got = set(_canopy_paths(run))
+    want = {
+        "main.canopy.cds_initial",
+        "drogue.canopy.stretch_time",
+        "main.canopy.reef.cds",
+        "main.canopy.reef.cds_ratio",
+        "main.canopy.reef.n",
+        "main.canopy.reef.fill_time",
+        "main.canopy.mid.fill_distance",
+        "main.canopy.mid.disreef_delay",
+        "main.canopy.full.disreef_value",
+        "main.deploy.speed",
+        "main.deploy.direction[0]",
+    }
+    assert want <= got
+    assert "main.canopy.mid.n" not in got and "main.canopy.full.cds" not in got
+    section = (DECKS / "README.md").read_text()
+    section = section[section.index("## Value paths") : section.index("## Errors")]
+    for p in got:
+        field = re.sub(r"\[\d+\]$", "", p).split(".")[-1]
+        assert re.search(rf"[.`]{re.escape(field)}\b", section), p
+
+
+def _canopy_value(run, path):
+    old = paths.get_value(run, path)
+    if ".direction[" in path:  # a direction is normalised: tilt it, or turn it around
+        return -old if old else 0.3
+    return old * 1.2 if old else 0.2
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        *_canopy_paths(loads_deck(_CANOPY_DECK, source="canopy.deck").run),
+        "main.canopy.mid.tau[1]",  # a table curve's elements (valid, not listed)
+        "main.canopy.mid.cds_fraction[1]",
+    ],
+)
+def test_canopy_value_reaches_the_physics(canopy_nominal, path):
+    """--set PATH=VALUE (through the deck loader) gives, bit for bit, the run of
+    ``set_values`` (the setter Monte Carlo uses), and it differs from the nominal run."""
+    run0, nominal = canopy_nominal
+    value = _canopy_value(run0, path)
+    expected = simulate(paths.set_values(run0, [(path, value)]))
+    assert expected.status.ok, expected.reason
+    assert not _same(expected, nominal), f"{path} = {value!r} changes nothing"
+    got = simulate(loads_deck(_CANOPY_DECK, source="c.deck", overrides=[f"{path}={value!r}"]).run)
+    assert _same(got, expected), path
+
+
+def test_canopy_values_are_not_phase_settable_and_disperse(canopy_nominal):
+    text = _CANOPY_DECK.replace(
+        "$phase name = 'a', end = 'time', value = 0.6 $end",
+        "$phase name = 'a', end = 'time', value = 0.3 $end\n"
+        "$phase name = 'b', end = 'time', value = 0.6, set = 'main.canopy.reef.cds', 5.0 $end",
+    )
+    with pytest.raises(DeckError, match="hold for the whole run; use --set") as err:
+        loads_deck(text, source="canopy.deck")
+    assert (
+        err.value.problems[0].line
+        == text.split("\n").index(next(ln for ln in text.split("\n") if "set = 'main.canopy" in ln))
+        + 1
+    )
+    with pytest.raises(DeckError, match="inflates to the body's cd \\* sref"):
+        loads_deck(_CANOPY_DECK, source="c.deck", overrides=["main.canopy.full.cds=9"])
+    with pytest.raises(DeckError, match="unit 'km' does not fit"):
+        loads_deck(_CANOPY_DECK, source="c.deck", overrides=["main.canopy.reef.fill_time_km=1"])
+    # a dispersion on a canopy value (and a unit suffix): drawn, typed and applied
+    from posttraj.montecarlo.dispersions import apply, sample_inputs
+
+    disp = _CANOPY_DECK + (
+        "$dispersion target = 'main.canopy.mid.disreef_delay', distribution = 'uniform',"
+        " low_ms = 80.0, high_ms = 120.0 $end\n"
+        "$dispersion target = 'main.canopy.reef.cds_ratio', distribution = 'normal',"
+        " sigma_percent = 5.0 $end\n"
+    )
+    deck = loads_deck(disp, source="d.deck")
+    for d in sample_inputs(deck.dispersions, 4, 7):
+        r = apply(deck.run, d)
+        assert 0.08 <= r.system.canopies[0].stages[1].delay <= 0.12
+        ratio = r.system.canopies[0].stages[0].cds / (0.8 * 60.0)
+        assert ratio == pytest.approx(d["main.canopy.reef.cds_ratio"], rel=1e-15)
