@@ -891,7 +891,8 @@ def rhs(t, y, P, mem):
 # columns of body_aero_rows
 AR_ALPHA_T, AR_ROLL, AR_ALPHA, AR_BETA, AR_SWING = 0, 1, 2, 3, 4
 AR_FORCE, AR_MOMENT, AR_MA_AX, AR_MA_LAT = 5, 8, 11, 12
-AR_WIDTH = 13
+AR_MACH_REF = 13  # Mach at the moment reference point (coefficient tables' Mach)
+AR_WIDTH = 14
 
 
 @jit
@@ -910,7 +911,8 @@ def body_aero_rows(Y, t, P):
         at the moment reference point with coefficient tables, else at the CG), swing
         angle of +x_B from the local up [rad] (6DOF), aerodynamic force (3) [N, B]
         and moment about the CG (3) [N m, B] (N axes for 3DOF bodies), added mass
-        axial and lateral [kg]
+        axial and lateral [kg], Mach number the coefficient tables see (at the moment
+        reference point; 0 without tables)
     """
     n = Y.shape[0]
     nb = P.body_i.shape[0]
@@ -936,6 +938,7 @@ def body_aero_rows(Y, t, P):
                 m0, m1, m2 = st[3], st[4], st[5]
                 # flow angles from the reference point's velocity: recover V_A from alpha_t, phi
                 at, ph = st[6], st[7]
+                row[AR_MACH_REF] = st[8]
                 ua, va, wa = np.cos(at), np.sin(at) * np.sin(ph), np.sin(at) * np.cos(ph)
             else:
                 f0 = f1 = f2 = 0.0

@@ -138,6 +138,11 @@ def _aero_columns(cols, units, body, a) -> None:
         units[f"{name}.aero_force_B[{i}]"] = _u("N", frame, "aerodynamic force")
         cols[f"{name}.aero_moment_B[{i}]"] = np.ascontiguousarray(a[:, cr.AR_MOMENT + i])
         units[f"{name}.aero_moment_B[{i}]"] = _u("N m", frame, "aerodynamic moment about the CG")
+    if body.has_coefficient_table and len(body.aero_mach) > 1:
+        cols[f"{name}.aero_mach"] = np.ascontiguousarray(a[:, cr.AR_MACH_REF])
+        units[f"{name}.aero_mach"] = _u(
+            "1", "", "Mach number at the moment reference point (the coefficient tables')"
+        )
     if body.added_mass_model != "none":
         cols[f"{name}.added_mass_axial"] = np.ascontiguousarray(a[:, cr.AR_MA_AX])
         units[f"{name}.added_mass_axial"] = _u("kg", "B", "added mass along x_B")

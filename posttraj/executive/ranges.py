@@ -9,8 +9,10 @@ as its value, and a warning in the summary.  ``RunSpec.strict`` (``$run strict =
 Tables checked: a tabulated or standard atmosphere (geodetic altitude of each
 body), a wind table with more than one row (altitude of each body), each body's
 CD(Mach) table (its Mach number, when the atmosphere gives a speed of sound), and
-each body's CA/CN/Cm coefficient table (``<body>.coefficients_range``: its total
-angle of attack, 6DOF bodies, and its Mach number when the table has a Mach axis).
+each body's CA/CN/Cm coefficient table (``<body>.coefficients_range``): its total
+angle of attack (``<body>.alpha_total``, at the moment reference point; a 3DOF body
+flies at 0) and, when the table has a Mach axis, the Mach number it is read at
+(``<body>.aero_mach``, the moment reference point's).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ class TableRange:
 
     table: str  # 'atmosphere' | 'wind' | 'aero' | 'coefficients'
     body: str
-    quantity: str  # column suffix: 'altitude' | 'mach' | 'alpha_total'
+    quantity: str  # column suffix: 'altitude' | 'mach' | 'alpha_total' | 'aero_mach'
     low: float
     high: float
 
@@ -80,12 +82,12 @@ def table_ranges(system: System) -> list[TableRange]:
             out.append(TableRange("wind", b.name, "altitude", *wind_range))
         if b.has_coefficient_table:  # replaces the CD(Mach) table
             alpha, mach = b.aero_alpha, b.aero_mach
-            if b.dof == 6 and len(alpha) > 1:
+            if len(alpha) > 1:  # a 3DOF body flies at alpha_t = 0 (range_exits)
                 lo, hi = float(alpha[0]), float(alpha[-1])
                 out.append(TableRange("coefficients", b.name, "alpha_total", lo, hi))
-            if len(mach) > 1:
+            if len(mach) > 1:  # read at the moment reference point
                 lo, hi = float(mach[0]), float(mach[-1])
-                out.append(TableRange("coefficients", b.name, "mach", lo, hi))
+                out.append(TableRange("coefficients", b.name, "aero_mach", lo, hi))
         elif len(b.cd_mach) > 1:
             out.append(
                 TableRange("aero", b.name, "mach", float(b.cd_mach[0]), float(b.cd_mach[-1]))
@@ -103,11 +105,15 @@ def range_exits(system: System, columns: dict) -> list[RangeExit]:
     exits: list[RangeExit] = []
     if not len(t):
         return exits
+    dof = {b.name: b.dof for b in system.bodies}
     for rng in table_ranges(system):
         key = f"{rng.body}.{rng.quantity}"
-        if key not in columns:  # no Mach number without a speed of sound
+        if rng.quantity == "alpha_total" and dof[rng.body] == 3:
+            x = np.zeros(len(t))  # a point mass flies at zero angle of attack
+        elif key not in columns:  # no Mach number without a speed of sound
             continue
-        x = np.asarray(columns[key], dtype=float)
+        else:
+            x = np.asarray(columns[key], dtype=float)
         inside = (x >= rng.low) & (x <= rng.high)
         if not inside[0]:
             bound = rng.low if x[0] < rng.low else rng.high

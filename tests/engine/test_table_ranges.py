@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from posttraj.executive.result import RunStatus
@@ -140,3 +141,69 @@ def test_coefficient_table_mach_range_and_strict():
     assert [(e.time, e.value) for e in exits] == [(0.0, 0.2)]
     strict = simulate(dataclasses.replace(run, strict=True))
     assert strict.status is RunStatus.TABLE_RANGE and "coefficients table" in strict.reason
+
+
+# --- coefficient tables (issue 12 item 1: range events as for the other tables) --------
+def _aero_body(name, dof, alpha, mach, **kw):
+    n = len(alpha) * len(mach)
+    return Body(
+        name,
+        mass=10.0,
+        dof=dof,
+        sref=1.0,
+        lref=1.0,
+        aero_alpha=tuple(alpha),
+        aero_mach=tuple(mach),
+        ca=(1.0,) * n,
+        cn=(0.0,) * n,
+        cm=(0.0,) * n,
+        **({"inertia": (4.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 5.0)} if dof == 6 else {}),
+        **kw,
+    )
+
+
+def test_leaving_the_coefficient_tables_alpha_range():
+    """A torque-free body spinning at w = 0.1 rad/s about y_B while it coasts along its
+    initial +x_B (no gravity, no air load) has alpha_t = w t exactly, so it leaves a
+    0..0.5 rad table at t = 5 s (linear between rows: exact for a linear alpha_t)."""
+    from posttraj.model.spec import ConstantAtmosphere
+
+    from .helpers import VACUUM_SMALL
+
+    body = _aero_body("cap", 6, (0.0, 0.25, 0.5), (0.0,))
+    system = System(VACUUM_SMALL, ConstantAtmosphere(0.0, speed_of_sound=300.0), (body,))
+    init = BodyInitial("cap", altitude=1000.0, velocity_enu=(0.0, 0.0, 50.0), omega_B=(0, 0.1, 0))
+    traj = simulate(time_run(system, [init], 8.0, 0.01, output_dt=0.1))
+    assert traj.status is RunStatus.COMPLETED, traj.reason
+    (ex,) = [e for e in traj.events if e.event == "cap.coefficients_range"]
+    assert ex.time == pytest.approx(5.0, abs=1e-9) and ex.value == 0.5
+    (w,) = traj.warnings
+    assert "coefficients table's alpha_total range" in w and "28.6479 deg" in w
+    strict = simulate(dataclasses.replace(time_run(system, [init], 8.0, 0.01), strict=True))
+    assert strict.status is RunStatus.TABLE_RANGE and "alpha_total" in strict.reason
+
+
+def test_leaving_the_coefficient_tables_mach_range_and_a_point_mass_alpha():
+    """Free fall from rest (no air load, speed of sound 10 m/s): Mach = g t / 10 starts
+    below a 0.5..2 table (an exit at the start) and leaves it at t = 20 / g; a 3DOF body
+    flies at alpha_t = 0, outside a table from 0.1 rad (an exit at the start)."""
+    from posttraj.model.spec import ConstantAtmosphere
+
+    fast = _aero_body("fast", 3, (0.0, 0.2), (0.5, 1.0, 2.0))
+    tilted = _aero_body("tilted", 3, (0.1, 0.3), (0.0,))
+    system = System(FLAT, ConstantAtmosphere(0.0, speed_of_sound=10.0), (fast, tilted))
+    inits = [BodyInitial("fast", altitude=1000.0), BodyInitial("tilted", altitude=1000.0)]
+    traj = simulate(time_run(system, inits, 8.0, 0.01, output_dt=0.1))
+    assert traj.status is RunStatus.COMPLETED, traj.reason
+    # g at the start altitude (inverse square: 2e-7 below G at 1000 m); over the 54 m of
+    # fall g changes by a further 1e-8 relative, so the speed is g0 t to ~1e-8
+    g0 = G * (1e10 / (1e10 + 1000.0)) ** 2
+    np.testing.assert_allclose(traj["fast.aero_mach"], g0 * traj.time / 10.0, rtol=3e-8)
+    np.testing.assert_array_equal(traj["fast.aero_mach"], traj["fast.speed"] / 10.0)
+    got = [
+        (e.target, e.time, e.value) for e in traj.events if e.event.endswith(".coefficients_range")
+    ]
+    assert got[0] == ("fast", 0.0, 0.5) and got[1] == ("tilted", 0.0, 0.1)
+    assert got[2][0] == "fast" and got[2][2] == 2.0
+    assert got[2][1] == pytest.approx(20.0 / g0, rel=3e-8)
+    assert len(got) == 3
