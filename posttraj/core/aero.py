@@ -44,7 +44,9 @@ from posttraj.core.params import (
     AF_CLP,
     AF_CMQ,
     AF_DIAM,
+    AF_IA,
     AF_K_AX,
+    AF_K_IA,
     AF_K_LAT,
     AF_LREF,
     AF_MA_AX,
@@ -141,6 +143,30 @@ def body_added_mass(P, i, t, rho, rho_dot):
     return canopy_added_mass(
         P.aero_f[i, AF_K_AX], P.aero_f[i, AF_K_LAT], rho, rho_dot, d_full * root, d_dot
     )
+
+
+@jit
+def body_added_inertia(P, i, t, rho, rho_dot):
+    """Lateral apparent moment of inertia of body ``i`` about y_B and z_B at the CG
+    [kg m^2] and its rate [kg m^2/s] (0 without one; the roll axis has none).
+
+    Given: the fully inflated value times (area fraction)^(5/2); from geometry:
+    ``k rho D^5`` with D = D_full sqrt(area fraction) (the disk about a diameter,
+    (16/45) rho a^5 = rho D^5 / 90, Lamb Sec. 108), dI/dt = k (rho_dot D^5 + 5 rho D^4 D_dot).
+    """
+    model = P.aero_f[i, AF_MODEL]
+    if model == ADDED_NONE:
+        return 0.0, 0.0
+    af, af_dot = size_fraction(P, i, t)
+    root = np.sqrt(af)
+    if model == ADDED_GIVEN:
+        i_full = P.aero_f[i, AF_IA]
+        return i_full * af * af * root, i_full * 2.5 * af * root * af_dot
+    k = P.aero_f[i, AF_K_IA]
+    d = P.aero_f[i, AF_DIAM] * root
+    d_dot = P.aero_f[i, AF_DIAM] * 0.5 * af_dot / root if root > 0.0 else 0.0
+    d4 = d * d * d * d
+    return k * rho * d4 * d, k * (rho_dot * d4 * d + 5.0 * rho * d4 * d_dot)
 
 
 @jit

@@ -51,7 +51,8 @@ BF_WIDTH = 9
 AI_TABLE, AI_GRID, AI_NA, AI_NM, AI_TAB = 0, 1, 2, 3, 4
 AI_WIDTH = 5
 # aero_f columns: Lref [m], Cmq, Clp, aero axis sign, given added mass axial/lateral [kg],
-# inflated diameter [m], coefficients k_ax, k_lat, added-mass model (0 none, 1 given, 2 geometry)
+# inflated diameter [m], coefficients k_ax, k_lat, added-mass model (0 none, 1 given, 2 geometry),
+# given lateral apparent inertia [kg m^2] and its geometry coefficient (I_a = k rho D^5)
 (AF_LREF, AF_CMQ, AF_CLP, AF_AXIS, AF_MA_AX, AF_MA_LAT, AF_DIAM, AF_K_AX, AF_K_LAT, AF_MODEL) = (
     0,
     1,
@@ -64,7 +65,8 @@ AI_WIDTH = 5
     8,
     9,
 )
-AF_WIDTH = 10
+AF_IA, AF_K_IA = 10, 11
+AF_WIDTH = 12
 ADDED_NONE, ADDED_GIVEN, ADDED_GEOMETRY = 0, 1, 2
 
 # canopy_f columns, one row per canopy stage (row 0 of a canopy: before line stretch):

@@ -23,6 +23,7 @@ import numpy as np
 
 from posttraj.core._jit import jit
 from posttraj.core.aero import (
+    body_added_inertia,
     body_added_mass,
     density_rate,
     fill_area_fraction,
@@ -268,7 +269,8 @@ def added_mass_state(t, y, P, i, D):
         m_ax, m_lat [kg]; the extra force (3) [N, B]
         -(dM_a/dt u + omega x (M_a u) - M_a (omega x u)) + M_a C_BN (Omega x v),
         the air's acceleration along the path being Omega x v (rotating atmosphere;
-        wind gradients neglected); density at the CG [kg/m^3]
+        wind gradients neglected); density at the CG [kg/m^3]; and (14,) the lateral
+        apparent moment of inertia [kg m^2] and its rate [kg m^2/s] (6DOF)
     """
     o = P.body_i[i, BI_OFFSET]
     six = P.body_i[i, BI_DOF] == 6
@@ -291,7 +293,8 @@ def added_mass_state(t, y, P, i, D):
     wp = _cross(w0, w1, w2, p0, p1, p2)
     wu = _cross(w0, w1, w2, u[0], u[1], u[2])
     ab = _mtv(D, -W * v[1], W * v[0], 0.0)
-    out = np.empty(12)
+    out = np.empty(14)
+    out[12], out[13] = body_added_inertia(P, i, t, rho, rho_dot) if six else (0.0, 0.0)
     out[0], out[1], out[2] = u[0], u[1], u[2]
     out[3], out[4], out[5] = p0, p1, p2
     out[6], out[7] = m_ax, m_lat
@@ -300,6 +303,49 @@ def added_mass_state(t, y, P, i, D):
     out[10] = -(m_lat_dot * u[2] + wp[2] - m_lat * wu[2]) + m_lat * ab[2]
     out[11] = rho
     return out
+
+
+@jit
+def added_inertia_rate(w0, w1, w2, mx, my, mz, Iw, inertia, ma, D, omega_planet):
+    """Angular acceleration (3,) [rad/s^2, B] of a body with a lateral apparent inertia.
+
+    The fluid's angular impulse is h = I_a w_r, I_a = diag(0, i_a, i_a) in B, w_r the
+    body's rate relative to the air (the air turns with the planet, Omega along z_N); with
+    d/dt|_B (C^T Omega) = -w x C^T Omega (Kirchhoff, Lamb Sec. 124):
+
+        (I + I_a) w_dot = M - w x (I w + h) - dI_a/dt w_r - I_a (w x C^T Omega)
+
+    ``M`` (mx, my, mz) [N m, B] includes the Munk moment; ``Iw`` = I w; ``inertia`` the
+    body's (3, 3) tensor [kg m^2, B]; ``ma`` from :func:`added_mass_state`.
+    """
+    ia, ia_dot = ma[12], ma[13]
+    W = omega_planet
+    o0, o1, o2 = W * D[2, 0], W * D[2, 1], W * D[2, 2]  # C^T Omega [rad/s, B]
+    r1, r2 = w1 - o1, w2 - o2  # the lateral rates relative to the air
+    h1, h2 = ia * r1, ia * r2
+    g = _cross(w0, w1, w2, Iw[0], Iw[1] + h1, Iw[2] + h2)
+    wo = _cross(w0, w1, w2, o0, o1, o2)
+    b0 = mx - g[0]
+    b1 = my - g[1] - ia_dot * r1 - ia * wo[1]
+    b2 = mz - g[2] - ia_dot * r2 - ia * wo[2]
+    a = inertia.copy()
+    a[1, 1] += ia
+    a[2, 2] += ia
+    # Cramer's rule on the symmetric positive definite 3 x 3
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    x0 = (
+        b0 * c00 + a[0, 1] * (a[1, 2] * b2 - b1 * a[2, 2]) + a[0, 2] * (b1 * a[2, 1] - a[1, 1] * b2)
+    ) / det
+    x1 = (
+        a[0, 0] * (b1 * a[2, 2] - a[1, 2] * b2) + b0 * c01 + a[0, 2] * (a[1, 0] * b2 - b1 * a[2, 0])
+    ) / det
+    x2 = (
+        a[0, 0] * (a[1, 1] * b2 - b1 * a[2, 1]) + a[0, 1] * (b1 * a[2, 0] - a[1, 0] * b2) + b0 * c02
+    ) / det
+    return x0, x1, x2
 
 
 @jit
@@ -816,8 +862,13 @@ def rhs(t, y, P, mem):
                     mz += c[2]
             w0, w1, w2 = y[o + S_OMEGA], y[o + S_OMEGA + 1], y[o + S_OMEGA + 2]
             Iw = _mv(P.body_inertia[i, 0], w0, w1, w2)
-            gyro = _cross(w0, w1, w2, Iw[0], Iw[1], Iw[2])
-            wd = _mv(P.body_inertia[i, 1], mx - gyro[0], my - gyro[1], mz - gyro[2])
+            if added and (ma[12] != 0.0 or ma[13] != 0.0):  # apparent inertia
+                wd = added_inertia_rate(
+                    w0, w1, w2, mx, my, mz, Iw, P.body_inertia[i, 0], ma, D, P.omega_planet
+                )
+            else:
+                gyro = _cross(w0, w1, w2, Iw[0], Iw[1], Iw[2])
+                wd = _mv(P.body_inertia[i, 1], mx - gyro[0], my - gyro[1], mz - gyro[2])
             quat_dot_into(
                 y[o + S_Q],
                 y[o + S_Q + 1],
@@ -892,7 +943,8 @@ def rhs(t, y, P, mem):
 AR_ALPHA_T, AR_ROLL, AR_ALPHA, AR_BETA, AR_SWING = 0, 1, 2, 3, 4
 AR_FORCE, AR_MOMENT, AR_MA_AX, AR_MA_LAT = 5, 8, 11, 12
 AR_MACH_REF = 13  # Mach at the moment reference point (coefficient tables' Mach)
-AR_WIDTH = 14
+AR_IA = 14  # lateral apparent moment of inertia [kg m^2]
+AR_WIDTH = 15
 
 
 @jit
@@ -912,7 +964,7 @@ def body_aero_rows(Y, t, P):
         angle of +x_B from the local up [rad] (6DOF), aerodynamic force (3) [N, B]
         and moment about the CG (3) [N m, B] (N axes for 3DOF bodies), added mass
         axial and lateral [kg], Mach number the coefficient tables see (at the moment
-        reference point; 0 without tables)
+        reference point; 0 without tables), lateral apparent inertia [kg m^2]
     """
     n = Y.shape[0]
     nb = P.body_i.shape[0]
@@ -973,4 +1025,5 @@ def body_aero_rows(Y, t, P):
                 ma = added_mass_state(tk, y, P, i, D)
                 row[AR_MA_AX] = ma[6]
                 row[AR_MA_LAT] = ma[7]
+                row[AR_IA] = ma[12]
     return out

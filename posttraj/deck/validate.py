@@ -476,6 +476,8 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
         "inflated_diameter": "length",
         "added_mass_coefficient": None,
         "added_mass_coefficient_lateral": None,
+        "added_inertia": "inertia",
+        "added_inertia_coefficient": None,
     }
     name = peek_text(group, "name") or "?"
     r = GroupReader(ctx, group, allowed, multi=("attach",), prefix=name + ".")
@@ -589,7 +591,12 @@ def _read_coefficients(ctx, r: GroupReader, read_table) -> dict:
         v = r.number(key)
         if v is not None:
             out[key] = v
-    for key in ("added_mass_coefficient", "added_mass_coefficient_lateral"):
+    for key in (
+        "added_mass_coefficient",
+        "added_mass_coefficient_lateral",
+        "added_inertia",
+        "added_inertia_coefficient",
+    ):
         v = r.number(key)
         if v is not None:
             out[key] = v

@@ -174,11 +174,14 @@ def runspec_to_deck(
             items.append(("added_mass", b.added_mass))
             if b.added_mass_lateral is not None:
                 items.append(("added_mass_lateral", b.added_mass_lateral))
+            if b.added_inertia:
+                items.append(("added_inertia", b.added_inertia))
         elif b.added_mass_model == "geometry":
             items += [
                 ("inflated_diameter", b.inflated_diameter),
                 ("added_mass_coefficient", b.added_mass_coefficient),
                 ("added_mass_coefficient_lateral", b.added_mass_coefficient_lateral),
+                ("added_inertia_coefficient", b.added_inertia_coefficient),
             ]
         items += [("attach", (p,) + tuple(r)) for p, r in b.attach]
         parts.append(_group("body", items))

@@ -148,6 +148,12 @@ def _aero_columns(cols, units, body, a) -> None:
         units[f"{name}.added_mass_axial"] = _u("kg", "B", "added mass along x_B")
         cols[f"{name}.added_mass_lateral"] = np.ascontiguousarray(a[:, cr.AR_MA_LAT])
         units[f"{name}.added_mass_lateral"] = _u("kg", "B", "added mass across x_B")
+        geometric = body.added_mass_model == "geometry" and body.added_inertia_coefficient > 0
+        if body.dof == 6 and (body.added_inertia > 0 or geometric):
+            cols[f"{name}.added_inertia"] = np.ascontiguousarray(a[:, cr.AR_IA])
+            units[f"{name}.added_inertia"] = _u(
+                "kg m^2", "B", "apparent moment of inertia about y_B and z_B"
+            )
 
 
 def _canopy_columns(cols, units, b, i, t, P, qbar, mach):

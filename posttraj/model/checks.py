@@ -409,7 +409,12 @@ def _check_aero(b, has_sound, add) -> None:
             add(f"{n}.{key}", f"{key} of '{n}' must be >= 0, not {getattr(b, key)!r}")
     if b.added_mass_lateral is not None and not b.added_mass_lateral >= 0:
         add(f"{n}.added_mass_lateral", f"added_mass_lateral of '{n}' must be >= 0")
-    for key in ("added_mass_coefficient", "added_mass_coefficient_lateral"):
+    for key in (
+        "added_mass_coefficient",
+        "added_mass_coefficient_lateral",
+        "added_inertia",
+        "added_inertia_coefficient",
+    ):
         if not getattr(b, key) >= 0:
             add(f"{n}.{key}", f"{key} of '{n}' must be >= 0, not {getattr(b, key)!r}")
     if not b.has_coefficient_table:

@@ -150,6 +150,8 @@ FIELD_DIMENSION: dict[str, str | None] = {
     "added_mass": "mass",
     "added_mass_lateral": "mass",
     "inflated_diameter": "length",
+    "added_inertia": "inertia",
+    "added_inertia_coefficient": None,
     "value": None,  # an event value: its dimension depends on the event kind
 }
 
@@ -267,6 +269,12 @@ def _unused_aero(obj, name: str) -> str | None:
     if name == "added_mass_lateral" and (obj.dof == 3 or model == "none"):
         return f"'{obj.name}' uses the axial added mass in every direction (set added_mass)"
     if name.startswith("added_mass_coefficient") and model != "geometry":
+        return f"'{obj.name}' has no inflated_diameter: {name} is not used"
+    if name.startswith("added_inertia") and obj.dof == 3:
+        return f"'{obj.name}' is a point mass (dof = 3): it has no {name}"
+    if name == "added_inertia" and model == "geometry":
+        return f"'{obj.name}' takes its added inertia from inflated_diameter: {name} is not used"
+    if name == "added_inertia_coefficient" and model != "geometry":
         return f"'{obj.name}' has no inflated_diameter: {name} is not used"
     return None
 

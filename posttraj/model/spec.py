@@ -198,6 +198,14 @@ class Body:
         k rho (pi/6) D^3 with ``added_mass_coefficient`` (axial, default 2/pi: the disk
         broadside, Lamb Sec. 108) and ``added_mass_coefficient_lateral`` (default 1/2:
         the sphere, Lamb Sec. 92), rho the local density.  Both models follow the fill.
+    added_inertia : float
+        Given apparent (added) moment of inertia about the lateral axes y_B, z_B at the CG
+        [kg m^2] (fully inflated; 6DOF bodies).  With ``inflated_diameter`` it comes from
+        geometry instead: ``added_inertia_coefficient`` rho D^5; 1/90 is the potential-flow
+        disk rotating about a diameter, (16/45) rho a^5 (Lamb Sec. 108); the default 0
+        leaves it out (it is opt-in: for a 25 m canopy at sea level rho D^5 / 90 is
+        1.3e5 kg m^2).  The roll axis has none (a body of revolution turning about its
+        axis moves no ideal fluid).
     """
 
     name: str
@@ -225,6 +233,8 @@ class Body:
     inflated_diameter: float = 0.0
     added_mass_coefficient: float = 2.0 / np.pi
     added_mass_coefficient_lateral: float = 0.5
+    added_inertia: float = 0.0
+    added_inertia_coefficient: float = 0.0  # opt-in; 1/90: the disk (Lamb Sec. 108)
 
     @property
     def flight_axis(self) -> int:
@@ -242,7 +252,7 @@ class Body:
         """'geometry', 'given' or 'none'."""
         if self.inflated_diameter > 0:
             return "geometry"
-        if self.added_mass > 0 or (self.added_mass_lateral or 0.0) > 0:
+        if self.added_mass > 0 or (self.added_mass_lateral or 0.0) > 0 or self.added_inertia > 0:
             return "given"
         return "none"
 

@@ -317,6 +317,8 @@ def _aero_arrays(bodies):
         f[cp.AF_K_AX] = b.added_mass_coefficient
         f[cp.AF_K_LAT] = b.added_mass_coefficient_lateral
         f[cp.AF_MODEL] = _ADDED_CODES[b.added_mass_model]
+        f[cp.AF_IA] = b.added_inertia if b.dof == 6 else 0.0
+        f[cp.AF_K_IA] = b.added_inertia_coefficient if b.dof == 6 else 0.0
     return (
         aero_i,
         aero_f,

@@ -229,3 +229,102 @@ def test_given_added_mass_scales_with_the_fill():
     af = 0.25 + 0.75 * np.minimum(1.0, traj["time"] / 2.0)
     np.testing.assert_allclose(traj["c.added_mass_axial"], 64.0 * af**1.5, rtol=1e-12)
     assert dataclasses.replace(body, added_mass=0.0).added_mass_model == "none"
+
+
+# --- apparent (added) moment of inertia (issue 12 leftover) -----------------------------
+VACUUM = Planet(mu=1e-20, r_equator=1.0, r_polar=1.0, name="vacuum")
+
+
+def _spin_run(body, omega_B, t_end, dt=1e-3, canopies=(), velocity=(0.0, 0.0, 0.0)):
+    from posttraj.model.spec import System as _System
+
+    system = _System(VACUUM, ConstantAtmosphere(1.2), (body,), canopies=canopies)
+    init = BodyInitial("b", altitude=1000.0, velocity_enu=velocity, omega_B=omega_B)
+    run = RunSpec(
+        system,
+        InitialState(bodies=(init,)),
+        (Phase("spin", end=Event("time", t_end)),),
+        t_max=t_end + 1,
+        dt=dt,
+        output_dt=0.05,
+    )
+    traj = simulate(run)
+    assert traj.status.ok, traj.reason
+    return traj
+
+
+@pytest.mark.validation
+def test_apparent_inertia_torque_free_precession():
+    """A symmetric body spinning at w_x about its axis with a small transverse rate, at
+    rest in still air: Euler's equations with the lateral inertia I_t + I_a give
+    w_y = A cos(lambda t), w_z = -A sin(lambda t), lambda = w_x (I_t + I_a - I_x) / (I_t + I_a)
+    (closed form; without I_a lambda would be w_x (I_t - I_x) / I_t, 1.2 instead of 1.5)."""
+    ix, it, ia, wx, amp = 2.0, 5.0, 3.0, 2.0, 0.01
+    body = Body("b", mass=10.0, added_inertia=ia, inertia=inertia_tensor((ix, it, it)))
+    traj = _spin_run(body, (wx, amp, 0.0), 6.0)
+    lam = wx * (it + ia - ix) / (it + ia)
+    t = traj.time
+    np.testing.assert_allclose(traj["b.omega_BN_B[0]"], wx, rtol=1e-13)
+    np.testing.assert_allclose(traj["b.omega_BN_B[1]"], amp * np.cos(lam * t), atol=1e-12)
+    np.testing.assert_allclose(traj["b.omega_BN_B[2]"], -amp * np.sin(lam * t), atol=1e-12)
+    np.testing.assert_array_equal(traj["b.added_inertia"], ia)
+
+
+@pytest.mark.validation
+def test_apparent_inertia_follows_the_canopy_fill():
+    """Pitching at rest while the canopy inflates (n = 2 over 1 s): the angular impulse
+    (I_t + I_a(t)) w is conserved (no moment), I_a = I_full (CdS/CdS_full)^(5/2) (the
+    diameter ~ sqrt(area), I_a ~ D^5), so w(t) = w0 (I_t + I_a(0)) / (I_t + I_a(t))."""
+    from posttraj.model.spec import Canopy, CanopyStage, Inflation
+
+    it, i_full, w0 = 50.0, 200.0, 0.4
+    body = Body(
+        "b",
+        mass=10.0,
+        cd=0.8,
+        sref=10.0,
+        added_inertia=i_full,
+        inertia=inertia_tensor((20, it, it)),
+    )
+    can = Canopy(
+        "b", (CanopyStage("full", inflation=Inflation(n=2, fill_time=1.0)),), cds_initial=0.4
+    )
+    traj = _spin_run(body, (0.0, w0, 0.0), 1.5, canopies=(can,))
+    t = traj.time
+    frac = (0.4 + (8.0 - 0.4) * np.minimum(t, 1.0) ** 2) / 8.0
+    i_a = i_full * frac**2.5
+    np.testing.assert_allclose(traj["b.added_inertia"], i_a, rtol=1e-12)
+    want = w0 * (it + i_a[0]) / (it + i_a)
+    # measured ~1e-11 at dt = 1 ms (the rate's kink at the fill's end is a step end)
+    np.testing.assert_allclose(traj["b.omega_BN_B[1]"], want, rtol=1e-9)
+    assert want[-1] < 0.3 * w0  # the apparent inertia matters here
+
+
+@pytest.mark.validation
+def test_kirchhoff_energy_with_apparent_inertia_is_conserved():
+    """Tumbling body with added masses and a lateral apparent inertia, in an ideal fluid:
+    1/2 m v.v + 1/2 u.M_a u + 1/2 w.(I + I_a) w is constant (Kirchhoff)."""
+    inertia = inertia_tensor((40.0, 90.0, 120.0))
+    body = Body(
+        "b", mass=10.0, added_mass=5.0, added_mass_lateral=40.0, added_inertia=30.0, inertia=inertia
+    )
+    traj = _spin_run(body, (0.3, -0.2, 0.5), 10.0, velocity=(3.0, 1.0, -2.0))
+    from posttraj.core.kinematics import dcm_NB
+
+    v = np.column_stack([traj[f"b.v_BN_N[{a}]"] for a in range(3)])
+    w = np.column_stack([traj[f"b.omega_BN_B[{a}]"] for a in range(3)])
+    q = np.column_stack([traj[f"b.q_NB[{a}]"] for a in range(4)])
+    i_tot = np.diag([40.0, 90.0 + 30.0, 120.0 + 30.0])
+    energy = []
+    for vi, wi, qi in zip(v, w, q, strict=True):
+        u = dcm_NB(np.ascontiguousarray(qi)).T @ vi
+        energy.append(
+            0.5 * 10.0 * vi @ vi
+            + 0.5 * wi @ i_tot @ wi
+            + 0.5 * (5.0 * u[0] ** 2 + 40.0 * (u[1] ** 2 + u[2] ** 2))
+        )
+    energy = np.array(energy)
+    assert np.max(np.abs(energy / energy[0] - 1)) < 1e-9
+    # without the apparent inertia in the energy the sum would not be constant
+    bare = energy - np.array([0.5 * 30.0 * (wi[1] ** 2 + wi[2] ** 2) for wi in w])
+    assert np.ptp(bare) > 1e-4 * energy[0]
