@@ -493,15 +493,17 @@ def _stage_unused(can, k: int, name: str, body) -> str | None:
 
 
 def _canopy_ref(path, system: System, names, index) -> Ref:
-    body = system.bodies[_named(system.bodies, names[0])]
+    ib = _named(system.bodies, names[0])
+    if ib is None:
+        raise _unknown(path)
+    body = system.bodies[ib]
     if names[1] == "deploy":
         j = next((i for i, d in enumerate(system.deployments) if d.bag == body.name), None)
         if j is None or len(names) != 3 or names[2] not in ("speed", "direction"):
             raise _unknown(path)
         field_name = "speed" if names[2] == "speed" else "direction_B"
         value = getattr(system.deployments[j], field_name)
-        steps = ("system", "deployments", j, field_name)
-        ref = _leaf(path, steps, value, None, field_name, index)
+        ref = _leaf(path, ("system", "deployments", j, field_name), value, None, field_name, index)
         return replace(ref, dim="speed" if names[2] == "speed" else None)
     j = next((i for i, c in enumerate(system.canopies) if c.body == body.name), None)
     if j is None:
