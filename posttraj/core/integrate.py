@@ -53,6 +53,9 @@ from posttraj.core.params import (
     LT_A,
     LT_B,
     MP_KINK,
+    PI_INDEX,
+    PI_KIND,
+    POINT_BODY,
     S_Q,
     S_R,
     S_V,
@@ -615,10 +618,12 @@ def _dynamic_pressure(b, t, y, P):
 def _track_peaks(peaks, t, y, f, P):
     """Raise the running peaks (in place) with the accepted point (t, y), evaluation f.
 
-    ``peaks`` (n_lines + 2 n_bodies, 2): rows ``[0, n_lines)`` line tension [N],
-    then per body |specific force| [m/s^2], then per body dynamic pressure [Pa];
-    column 0 the value, column 1 its time [s].  Strictly greater replaces, so a
-    tie keeps the earliest time.
+    ``peaks`` (n_lines + 3 n_bodies, 2): rows ``[0, n_lines)`` line tension [N],
+    then per body |specific force| [m/s^2], then per body dynamic pressure [Pa],
+    then per body its line load [N], the sum of the tensions of the lines with an end
+    on it (a canopy's load; a cluster's canopies share the total); column 0 the value,
+    column 1 its time [s].  Strictly greater replaces, so a tie keeps the earliest
+    time.
     """
     nl = f.tensions.shape[0]
     nb = P.body_i.shape[0]
@@ -638,6 +643,17 @@ def _track_peaks(peaks, t, y, f, P):
         if q > peaks[nl + nb + b, 0]:
             peaks[nl + nb + b, 0] = q
             peaks[nl + nb + b, 1] = t
+    for b in range(nb):
+        load = 0.0
+        for li in range(nl):
+            pa, pb = P.line_topo[li, LT_A], P.line_topo[li, LT_B]
+            on_a = P.pt_i[pa, PI_KIND] == POINT_BODY and P.pt_i[pa, PI_INDEX] == b
+            on_b = P.pt_i[pb, PI_KIND] == POINT_BODY and P.pt_i[pb, PI_INDEX] == b
+            if on_a or on_b:
+                load += f.tensions[li]
+        if load > peaks[nl + 2 * nb + b, 0]:
+            peaks[nl + 2 * nb + b, 0] = load
+            peaks[nl + 2 * nb + b, 1] = t
 
 
 @jit
@@ -667,7 +683,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     record_start : bool, write a row at t0
     buf : Buffers: rows on the absolute ``ctl.out_dt`` grid and at events, and
         every event crossing;  ro : RowOffsets of a row
-    peaks : ndarray (n_lines + 2 n_bodies, 2), raised in place at t0 and at every
+    peaks : ndarray (n_lines + 3 n_bodies, 2), raised in place at t0 and at every
         accepted point (each located event is one), never at interpolated output
         rows, so the peaks do not depend on ``out_dt`` (see :func:`_track_peaks`)
     guard : ndarray (n_lines + 2 n_bodies, core.guard.GC_WIDTH), the instability

@@ -56,13 +56,15 @@ class Peaks:
     ``tension`` [N] per line; ``acceleration`` [m/s^2] per body, the magnitude of
     the non-gravitational specific force (aerodynamics + lines: what an
     accelerometer at the CG reads); ``dynamic_pressure`` [Pa] per body, 1/2 rho V^2
-    with the air-relative speed.  ``g_load(body)`` is the acceleration in units of
+    with the air-relative speed; ``line_load`` [N] per body, the sum of the tensions
+    of the lines with an end on it (a canopy's load).  ``g_load(body)`` is the acceleration in units of
     standard gravity ``G0``.
     """
 
     tension: dict[str, Peak] = field(default_factory=dict)
     acceleration: dict[str, Peak] = field(default_factory=dict)
     dynamic_pressure: dict[str, Peak] = field(default_factory=dict)
+    line_load: dict[str, Peak] = field(default_factory=dict)
 
     def g_load(self, body: str) -> float:
         return self.acceleration[body].value / G0

@@ -277,7 +277,7 @@ def simulate(
     t_start = t
     # running peaks: value, time, phase of every line tension, then per body
     # |specific force| and dynamic pressure (the rows of core.integrate._track_peaks)
-    n_peaks = len(system.lines) + 2 * len(system.bodies)
+    n_peaks = len(system.lines) + 3 * len(system.bodies)
     peaks = [(-math.inf, math.nan, "")] * n_peaks
     integrator = run.integrator
     output_dt = run.output_dt
@@ -563,6 +563,7 @@ def _peaks_of(system, peaks: list) -> Peaks:
         tension=pick(0, [ln.name for ln in system.lines]),
         acceleration=pick(nl, bodies),
         dynamic_pressure=pick(nl + nb, bodies),
+        line_load=pick(nl + 2 * nb, bodies),
     )
 
 

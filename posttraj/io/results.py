@@ -94,9 +94,10 @@ TOUCHDOWN_KEYS = (
 
 def canopy_summary(traj) -> dict:
     """Per canopy body (shape 'canopy' or a canopy model): its load, the sum of the
-    tensions of the lines attached to it [N] (peak, time, final), its share of the total
-    load of all canopies at the total's peak and at the last row (steady descent), the
-    peak drag force [N] and its canopy events (line stretch, disreefs) [s]."""
+    tensions of the lines attached to it [N] (peak and its time from every step, as the
+    line peaks; final), its share of the total load of all canopies at the total's peak
+    and at the last row (steady descent; output rows), the peak drag force [N] (output
+    rows) and its canopy events (line stretch, disreefs) [s]."""
     cols = traj.columns
     t = traj.time
     bodies = traj.meta.get("bodies", [])
@@ -118,12 +119,15 @@ def canopy_summary(traj) -> dict:
         return float(loads[name][i] / total[i]) if total[i] > 0 else None
 
     out = {}
+    true_peak = getattr(getattr(traj, "peaks", None), "line_load", {})
     for name in names:
         load = loads[name]
         i = int(np.argmax(load))
+        # every accepted step and event (Peaks.line_load); the rows only bound it from below
+        p = true_peak.get(name)
         rec = {
-            "peak_load": float(load[i]),
-            "peak_load_time": float(t[i]),
+            "peak_load": float(p.value) if p else float(load[i]),
+            "peak_load_time": float(p.time) if p else float(t[i]),
             "final_load": float(load[-1]),
             "load_share_at_total_peak": share(name, i_peak),
             "load_share_final": share(name, -1),

@@ -130,6 +130,22 @@ def test_peaks_do_not_depend_on_output_dt():
     for tr in trajs[:2]:
         for name in ref["lines"]:
             assert tr.peaks.tension[name].value >= np.max(tr[f"{name}.tension"])
+    # a canopy's load (the sum of its lines' tensions) is a true peak too: the parachute
+    # hangs on the single riser alone, so its load peak is that line's, bit for bit
+    for s in sums:
+        chute = s["canopies"]["parachute"]
+        riser = s["lines"]["single_riser"]
+        assert (chute["peak_load"], chute["peak_load_time"]) == (
+            riser["peak_tension"],
+            riser["peak_tension_time"],
+        )
+    # the lander's line load (three risers) is independent of the rows and bounds them
+    loads = [tr.peaks.line_load["lander"] for tr in trajs]
+    for p in loads[1:]:
+        assert p.value == pytest.approx(loads[0].value, rel=1e-9)
+    for tr in trajs:
+        rows = sum(tr[f"riser_{i}.tension"] for i in (1, 2, 3))
+        assert tr.peaks.line_load["lander"].value >= np.max(rows)
 
 
 def test_peak_dynamic_pressure_and_acceleration_of_a_drag_drop():
