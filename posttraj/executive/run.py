@@ -702,7 +702,14 @@ def _instability(guard, system, code, phase, peaks) -> str:
         )
     if code not in (ci.LOOP_EP_FAILED, ci.LOOP_NONFINITE):
         return ""
-    growing = (guard[:-1, cg.GC_STREAK] >= 2) & (guard[:-1, cg.GC_GROWTH] >= cg.FAILURE_GROWTH)
+    # a blow-up is a large quantity growing: a rate grown from ~0 (a line just coming
+    # taut, carrying mN) is no instability, so the quantity must reach the guard's floor
+    # (the system's weight for a tension, gravity for a specific force, 1 rad/s)
+    growing = (
+        (guard[:-1, cg.GC_STREAK] >= 2)
+        & (guard[:-1, cg.GC_GROWTH] >= cg.FAILURE_GROWTH)
+        & (np.abs(guard[:-1, cg.GC_LAST]) >= guard[:-1, cg.GC_FLOOR])
+    )
     if not growing.any():
         return ""
     j = int(np.argmax(np.where(growing, guard[:-1, cg.GC_GROWTH], 0.0)))

@@ -154,3 +154,22 @@ def test_a_blow_up_that_outran_the_guard_names_its_cause(stiff_case3):
     reason = _instability(G, system, ci.LOOP_EP_FAILED, phase, [])
     assert "numerically unstable" in reason and "'riser_1' tension reached 3e+06 N" in reason
     assert "x 50" in reason and "t = 7.600000 s" in reason
+
+
+def test_a_solver_failure_at_millinewtons_is_not_called_an_instability():
+    """Run 241 of a 1000-run case-3 campaign (lander released at ~2.8 m/s): a line just
+    coming taut carries 3 mN when the equilibrium-point solve stalls.  Its tension's rate
+    grew x 1e13 from ~0 over two steps, which is not a blow-up: the run must report the
+    solver's own failure (or complete), never NUMERICAL_INSTABILITY with 'reduce dt'.
+    (The stall itself is the open finding of issue 10 #7, test_robustness's xfail.)"""
+    from pathlib import Path
+
+    from posttraj.deck.load import load_deck
+    from posttraj.executive.result import RunStatus
+    from posttraj.executive.run import simulate
+
+    deck = load_deck(Path(__file__).parent / "data" / "case3_mc_run241.deck")
+    run = dataclasses.replace(deck.run, t_max=0.5)
+    traj = simulate(run)
+    assert traj.status is not RunStatus.NUMERICAL_INSTABILITY, traj.reason
+    assert traj.status.ok or "equilibrium-point solve failed" in traj.reason
