@@ -442,8 +442,9 @@ def _norm(v):
 
 
 @jit
-def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
-    """Newton solve for all equilibrium points at once (see :func:`solve_ep`)."""
+def solve_ep_params(pts, guess, P, len_prev, inv_dt, clip, peaks):
+    """:func:`solve_ep` with the lines, the solver settings and the damping onset of the
+    parameters ``P`` (``RHSParams``); the other arguments as there."""
     return solve_ep(
         pts,
         guess,
@@ -457,9 +458,16 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
         P.ep_max_iter,
         len_prev,
         inv_dt,
-        1,
-        np.zeros(P.line_f.shape[0]),
+        clip,
+        peaks,
     )
+
+
+@jit
+def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
+    """Newton solve for all equilibrium points at once, the paper's backward-difference
+    rate and no hysteresis memory (see :func:`solve_ep`)."""
+    return solve_ep_params(pts, guess, P, len_prev, inv_dt, 1, np.zeros(P.line_f.shape[0]))
 
 
 @jit

@@ -36,7 +36,7 @@ from posttraj.core.confluence import (
     EP_ALL_SLACK,
     EP_CONVERGED,
     line_peak,
-    solve_ep,
+    solve_ep_params,
     tension_law,
 )
 from posttraj.core.environment import density, drag_coefficient, speed_of_sound, wind_enu
@@ -712,42 +712,16 @@ def rhs(t, y, P, mem):
         ref_len = np.zeros(nl)
         damped = kinematic_ref_len(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
     if P.n_ep > 0:
-        x_ep, ep_iter, ep_res, status = solve_ep(
-            pos,
-            guess,
-            P.line_topo,
-            P.line_f,
-            P.n_ep,
-            P.damping_onset,
-            P.ep_f_tol,
-            P.ep_f_rel,
-            P.ep_x_tol,
-            P.ep_max_iter,
-            ref_len,
-            inv_dt,
-            0 if kinematic else 1,
-            mem.peaks,
+        x_ep, ep_iter, ep_res, status = solve_ep_params(
+            pos, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks
         )
         if kinematic and damped and status == EP_CONVERGED:
             # once more with the directions at the solution: the rate is then exact to
             # second order in the change of direction between the two solves
             guess[:, :] = x_ep
             kinematic_ref_len(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
-            x_ep, it2, ep_res, status = solve_ep(
-                pos,
-                guess,
-                P.line_topo,
-                P.line_f,
-                P.n_ep,
-                P.damping_onset,
-                P.ep_f_tol,
-                P.ep_f_rel,
-                P.ep_x_tol,
-                P.ep_max_iter,
-                ref_len,
-                inv_dt,
-                0,
-                mem.peaks,
+            x_ep, it2, ep_res, status = solve_ep_params(
+                pos, guess, P, ref_len, inv_dt, 0, mem.peaks
             )
             ep_iter += it2
         for c in range(nc):
