@@ -62,3 +62,44 @@ def cache_is_warm() -> bool:
         return any(name.endswith(".nbi") for _, _, files in os.walk(cache_dir()) for name in files)
     except OSError:
         return False
+
+
+def _borrow_value(context, builder, ty, val):
+    from llvmlite import ir
+    from numba.core import types
+
+    if isinstance(ty, types.Array):
+        ary = context.make_array(ty)(context, builder, value=val)
+        ary.meminfo = ir.Constant(ary.meminfo.type, None)
+        return ary._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        items = [
+            _borrow_value(context, builder, t, builder.extract_value(val, i))
+            for i, t in enumerate(ty.types)
+        ]
+        return context.make_tuple(builder, ty, items)
+    return val
+
+
+def _borrowed_typer(typingctx, value):
+    from numba.core import types
+
+    def codegen(context, builder, signature, args):
+        return _borrow_value(context, builder, signature.args[0], args[0])
+
+    if isinstance(value, types.Array | types.BaseTuple):
+        return value(value), codegen
+    return None
+
+
+borrowed = numba.extending.intrinsic(_borrowed_typer)
+borrowed.__doc__ = """``borrowed(x)``: x (an array, or a tuple / NamedTuple of arrays and scalars)
+with every array's reference-count pointer (meminfo) set to null, inside a kernel.
+
+numba updates an array's reference count, an atomic add, each time the array is bound
+to a variable: every call of a function taking a NamedTuple of 15 arrays costs 30
+atomic operations (~200 ns; most of a right-hand-side evaluation's time went there).
+A borrowed array skips them (numba tests the pointer for null first).  Valid only while
+the caller keeps the original alive: use it on a kernel's arguments (the caller holds
+them for the whole call), never on an array made inside the kernel or returned from it.
+"""

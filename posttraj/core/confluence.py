@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import borrowed, jit
 from posttraj.core.params import LF_LOSS, LF_MODEL, LF_NLOAD, LF_NODES, LF_NUNLOAD, MAT_LINEAR
 
 EP_CONVERGED = 0
@@ -509,16 +509,21 @@ def solve_ep(
     """
     n = 3 * n_ep
     # one allocation for all scratch arrays (views below)
+    # the caller holds the arguments for the whole call, and x (returned) holds work:
+    # the rest only borrow them (core._jit.borrowed)
+    pts, guess, line_topo, line_f = borrowed((pts, guess, line_topo, line_f))
+    len_prev, peaks = borrowed((len_prev, peaks))
     work = np.empty(6 * n + 3 * n * n)
     x = work[0:n].reshape((n_ep, 3))
-    x_try = work[n : 2 * n].reshape((n_ep, 3))
-    F = work[2 * n : 3 * n]
-    F_t = work[3 * n : 4 * n]
-    b = work[4 * n : 5 * n]
-    dx_flat = work[5 * n : 6 * n]
-    J = work[6 * n : 6 * n + n * n].reshape((n, n))
-    J_t = work[6 * n + n * n : 6 * n + 2 * n * n].reshape((n, n))
-    H = work[6 * n + 2 * n * n : 6 * n + 3 * n * n].reshape((n, n))
+    scratch = borrowed(work)
+    x_try = scratch[n : 2 * n].reshape((n_ep, 3))
+    F = scratch[2 * n : 3 * n]
+    F_t = scratch[3 * n : 4 * n]
+    b = scratch[4 * n : 5 * n]
+    dx_flat = scratch[5 * n : 6 * n]
+    J = scratch[6 * n : 6 * n + n * n].reshape((n, n))
+    J_t = scratch[6 * n + n * n : 6 * n + 2 * n * n].reshape((n, n))
+    H = scratch[6 * n + 2 * n * n : 6 * n + 3 * n * n].reshape((n, n))
     x[:, :] = guess
     n_taut, t_sum, s_max = ep_forces_into(
         x, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks

@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import borrowed, jit
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, speed_of_sound
 from posttraj.core.guard import guard_step
@@ -273,6 +273,7 @@ def _tableau(method):
 @jit
 def normalize_quaternions(y, P):
     """Project the 6DOF attitude blocks of y back onto |q| = 1 (in place)."""
+    y, P = borrowed((y, P))
     for i in range(P.body_i.shape[0]):
         if P.body_i[i, BI_DOF] == 6:
             o = P.body_i[i, BI_OFFSET] + S_Q
@@ -284,6 +285,7 @@ def normalize_quaternions(y, P):
 @jit
 def rk_step(t, y, h, k1, P, mem, tab, atol, rtol):
     """One explicit RK step of length h from (t, y), first stage k1 given -> StepTry."""
+    y, k1, P, mem, tab = borrowed((y, k1, P, mem, tab))
     A, B, C, E = tab.a, tab.b, tab.c, tab.e
     s = B.shape[0]
     n = y.shape[0]
@@ -322,6 +324,7 @@ def rk_step(t, y, h, k1, P, mem, tab, atol, rtol):
 @jit
 def _air_event_value(kind, target, value, t, y, P):
     """g of a speed or dynamic-pressure event of body ``target``."""
+    y, P = borrowed((y, P))
     o = P.body_i[target, BI_OFFSET]
     v_air, alt = air_velocity_N(y[o + S_R : o + S_R + 3], y[o + S_V : o + S_V + 3], t, P)
     speed = np.sqrt(np.sum(v_air * v_air))
@@ -335,6 +338,7 @@ def _all_events(ev, t, t_phase0, y, P, tensions, lengths):
     """g = quantity - value of every event (n_events,), zero at the event.  The cheap
     kinds are evaluated here, so that the parameter tuple is passed on to a function
     only for speed and dynamic pressure."""
+    ev, y, P, tensions, lengths = borrowed((ev, y, P, tensions, lengths))
     n = ev.value.shape[0]
     g = np.empty(n)
     for i in range(n):
@@ -423,6 +427,7 @@ def _step_memory(P, t, y, cur, mem):
     """Memory for the evaluations inside the step that starts at (t, y) (evaluation
     ``cur``): the paper's backward difference keeps the last accepted step's (``mem``);
     the kinematic rate advances it to t (``core.rhs.step_memory``)."""
+    P, y, cur = borrowed((P, y, cur))
     if P.damping_rate == DAMP_BDF2 and P.n_ep > 0:
         return step_memory(t, y, cur.y_dot, cur.lengths, cur.conf_rel_N, cur.peaks, P, mem)
     return mem
@@ -443,6 +448,7 @@ def _hermite(t0, y0, f0, t1, y1, f1, t):
 @jit
 def _record(rows, n_rows, ro, t, y, f, P):
     """Write the output row of (t, y) and its evaluation ``f``; returns n_rows + 1."""
+    rows, y, f, P = borrowed((rows, y, f, P))
     r = rows[n_rows]
     r[ro.time] = t
     for i in range(ro.n_state):
@@ -480,6 +486,7 @@ def _evaluate(t_new, y_new, hh, h, P, mem, mem_next, ev, t_phase0):
 @jit
 def _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0):
     """A real step of length hm from (t, y), projected and evaluated -> (StepTry, Point)."""
+    y, cur, P, tab, ev = borrowed((y, cur, P, tab, ev))
     st = rk_step(t, y, hm, cur.y_dot, P, mem, tab, ctl.atol, ctl.rtol)
     normalize_quaternions(st.y, P)
     return st, _evaluate(t + hm, st.y, hm, h, P, mem, mem_next, ev, t_phase0)
@@ -493,6 +500,7 @@ def _find_active(side, new, ev, last_fire, h_nominal, locate):
     one nominal step of its previous change (a grazing bounce; they accumulate
     without end) is only logged at the end of the step that contains it.
     Returns True if any is marked."""
+    side, new, ev, last_fire, locate = borrowed((side, new, ev, last_fire, locate))
     any_cross = False
     for i in range(side.shape[0]):
         kind = ev.i[i, EVC_KIND]
@@ -520,6 +528,9 @@ def _locate_earliest(
     Illinois method on the step length: each trial is a real step from t, so the
     run then lands exactly on the event.  Returns the bracket's upper end.
     """
+    y, cur, g, new, side, locate, P, mem, mem_next, tab, ev, stats = borrowed(
+        (y, cur, g, new, side, locate, P, mem, mem_next, tab, ev, stats)
+    )
     n_events = side.shape[0]
     lo, hi = 0.0, hh
     w_lo = g.copy()  # Illinois-weighted g at the bracket ends
@@ -561,6 +572,7 @@ def _log_crossings(side, last_fire, new, ev, buf, n_ev):
     """Log every sign change of g over the accepted step ending at ``new`` and
     update ``side`` (scipy ``handle_events``).  A line's slack/taut change is
     logged in either direction; other events only in their direction."""
+    side, last_fire, new, ev, buf = borrowed((side, last_fire, new, ev, buf))
     logged = False
     terminal = False
     kink = False
@@ -586,6 +598,7 @@ def _log_crossings(side, last_fire, new, ev, buf, n_ev):
 def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats):
     """Rows at the output times strictly inside the accepted step (prev -> new):
     cubic Hermite state, the diagnostics re-evaluated there.  Returns (n_rows, k_out)."""
+    buf, prev_y, prev_f, new, P, stats = borrowed((buf, prev_y, prev_f, new, P, stats))
     while k_out * out_dt < new.t - 1e-9 * h:
         t_o = k_out * out_dt
         if t_o > prev_t:
@@ -604,6 +617,7 @@ def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, 
 def _dynamic_pressure(b, t, y, P):
     """1/2 rho V^2 [Pa] of body b; in still air (constant density, no wind) without
     the geodetic altitude, which the density does not need."""
+    y, P = borrowed((y, P))
     o = P.body_i[b, BI_OFFSET]
     if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
         w = P.omega_planet
@@ -625,6 +639,7 @@ def _track_peaks(peaks, t, y, f, P):
     column 1 its time [s].  Strictly greater replaces, so a tie keeps the earliest
     time.
     """
+    peaks, y, f, P = borrowed((peaks, y, f, P))
     nl = f.tensions.shape[0]
     nb = P.body_i.shape[0]
     for i in range(nl):
@@ -690,6 +705,8 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         guard's state, updated in place at every accepted step
         (``core.guard.guard_step``); a flag ends the phase with ``LOOP_UNSTABLE``
     """
+    # the caller holds the parameters, events, buffers and peaks for the whole call
+    P, ev, buf, peaks = borrowed((P, ev, buf, peaks))
     tab = _tableau(ctl.method)
     n_stages = tab.b.shape[0]
     h_nominal = ctl.h

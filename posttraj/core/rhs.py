@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import borrowed, jit
 from posttraj.core.aero import (
     body_added_inertia,
     body_added_mass,
@@ -96,6 +96,7 @@ def body_dcms(y, body_i):
 @jit
 def body_dcms_into(y, body_i, out):
     """:func:`body_dcms` written into ``out`` (n_bodies, 3, 3), which must be zeroed."""
+    y, body_i, out = borrowed((y, body_i, out))
     nb = body_i.shape[0]
     for i in range(nb):
         if body_i[i, BI_DOF] == 6:
@@ -151,6 +152,7 @@ def cd_drag(t, y, P, i, still_air):
     """Drag (3,) [N, N] of a body with the CD model, -1/2 rho |V| V CD Sref (times the
     fill fraction), V the air-relative velocity of the CG (CD from its Mach table if any),
     and the dynamic pressure 1/2 rho V^2 [Pa]."""
+    y, P = borrowed((y, P))
     o = P.body_i[i, BI_OFFSET]
     cds = P.body_f[i, BF_CDS]
     has_table = P.body_i[i, BI_CDT_LEN] > 0
@@ -374,6 +376,9 @@ def point_positions(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin):
 @jit
 def point_positions_into(y, pt_i, pt_r_B, body_i, conf_i, dcms, origin, pos, vel):
     """:func:`point_positions` written into ``pos``, ``vel`` (n_points, 3), zeroed."""
+    y, pt_i, pt_r_B, body_i, conf_i, dcms, origin, pos, vel = borrowed(
+        (y, pt_i, pt_r_B, body_i, conf_i, dcms, origin, pos, vel)
+    )
     npt = pt_i.shape[0]
     for i in range(npt):
         j = pt_i[i, PI_INDEX]
@@ -479,6 +484,7 @@ def memory_after_step(mem, t, out):
     Lengths, confluence points and line peak strains are those of ``out``; the
     points' rates are their backward difference since ``mem``.
     """
+    mem = borrowed(mem)
     points = mem.points.copy()  # the columns beyond the paper's 6 (MP_*) carried
     prel = out.conf_rel_N
     for c in range(prel.shape[0]):
@@ -504,6 +510,7 @@ def ep_prediction(t, origin, mem_t, mem_p, P, phat):
     trapezoidal rule from A after a kink (see :func:`step_memory`); otherwise backward
     Euler from A.  c0 = 0 (no rate) if t <= t_A.
     """
+    origin, mem_p, P, phat = borrowed((origin, mem_p, P, phat))
     tau = t - mem_t
     if not (tau > 0.0) or not np.isfinite(tau):
         for c in range(P.conf_i.shape[0]):
@@ -543,6 +550,7 @@ def advance_memory(t, y, lengths, conf_rel, peaks, P, mem):
     evaluation at (t, y) that used ``mem_*``), point B the old A unless t is a kink
     (``mem_p[:, MP_KINK]``).  The rate of an equilibrium point is its velocity
     c0 (p - p_hat) relative to body 0 [m/s].  Returns a Memory, kink flag cleared."""
+    y, lengths, conf_rel, peaks, P, mem = borrowed((y, lengths, conf_rel, peaks, P, mem))
     mem_t, mem_p = mem.t, mem.points
     nc = P.conf_i.shape[0]
     new = np.zeros((nc, MP_WIDTH))
@@ -573,6 +581,7 @@ def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem):
     went slack or taut) the history before it is useless; the equilibrium points'
     right-hand velocity at t is then found by one backward-Euler solve RESTART_DT later
     (state y + RESTART_DT k1) and the step uses the trapezoidal rule (second order)."""
+    y, k1, lengths, conf_rel, peaks, P, mem = borrowed((y, k1, lengths, conf_rel, peaks, P, mem))
     s = advance_memory(t, y, lengths, conf_rel, peaks, P, mem)
     if P.n_ep == 0 or mem.points.shape[0] == 0 or mem.points[0, MP_KINK] == 0.0:
         return s
@@ -598,6 +607,9 @@ def kinematic_ref_len(x_ep, pos, vel, phat, c0, P, mem_len, ref_len):
     x - v / c0 at a known end, local frame), u the line's direction with its points at
     ``x_ep`` (n_ep, 3).  A line slack at the memory's point A starts from L0.  Returns
     True if any of these lines is damped (else the rate does not matter)."""
+    x_ep, pos, vel, phat, P, mem_len, ref_len = borrowed(
+        (x_ep, pos, vel, phat, P, mem_len, ref_len)
+    )
     damped = False
     for li in range(P.line_topo.shape[0]):
         ia = P.line_topo[li, LT_A]
@@ -652,6 +664,8 @@ def rhs(t, y, P, mem):
     -------
     RHSOut
     """
+    # the caller holds y, P and mem for the whole call (core._jit.borrowed)
+    y, P, mem = borrowed((y, P, mem))
     mem_t, mem_len, mem_p_N = mem.t, mem.lengths, mem.points
     nb = P.body_i.shape[0]
     nl = P.line_topo.shape[0]
@@ -660,23 +674,25 @@ def rhs(t, y, P, mem):
     # one zeroed buffer for every array this call makes (views below): fewer allocations
     n_ep = P.n_ep
     work = np.zeros(P.n_state + 9 * nc + 3 * n_ep + 3 * nl + 9 * npt + 13 * nb + 3)
+    # views of work that this call returns hold it; the others only borrow it
+    scratch = borrowed(work)
     y_dot = work[: P.n_state]
     w0 = P.n_state
     conf_local = work[w0 : w0 + 3 * nc].reshape((nc, 3))
     conf_r_N = work[w0 + 3 * nc : w0 + 6 * nc].reshape((nc, 3))
     w0 += 9 * nc
-    guess = work[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
+    guess = scratch[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
     w0 += 3 * n_ep
     tensions = work[w0 : w0 + nl]
     lengths = work[w0 + nl : w0 + 2 * nl]
     peaks = work[w0 + 2 * nl : w0 + 3 * nl]
     w0 += 3 * nl
-    force_on_pt = work[w0 : w0 + 3 * npt].reshape((npt, 3))
+    force_on_pt = scratch[w0 : w0 + 3 * npt].reshape((npt, 3))
     pos = work[w0 + 3 * npt : w0 + 6 * npt].reshape((npt, 3))
-    vel = work[w0 + 6 * npt : w0 + 9 * npt].reshape((npt, 3))
+    vel = scratch[w0 + 6 * npt : w0 + 9 * npt].reshape((npt, 3))
     w0 += 9 * npt
-    dcms = work[w0 : w0 + 9 * nb].reshape((nb, 3, 3))
-    origin = work[w0 + 9 * nb : w0 + 9 * nb + 3]
+    dcms = scratch[w0 : w0 + 9 * nb].reshape((nb, 3, 3))
+    origin = scratch[w0 + 9 * nb : w0 + 9 * nb + 3]
     w0 += 9 * nb + 3
     specific_force = work[w0 : w0 + 3 * nb].reshape((nb, 3))
     qbar = work[w0 + 3 * nb : w0 + 4 * nb]
