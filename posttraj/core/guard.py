@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import borrowed, jit
 from posttraj.core.confluence import line_energy, line_peak
 from posttraj.core.params import (
     BF_MASS,
@@ -323,6 +323,7 @@ def guard_step(G, t, hh, y, f, P, fixed):
     flags (see the module docstring), -1 if none.  The rate tests watch fixed steps
     only (``fixed``; an adaptive step is cut by its error control instead), the energy
     test every step."""
+    G, y, f, P = borrowed((G, y, f, P))  # the caller holds them (core._jit.borrowed)
     nl = f.tensions.shape[0]
     nb = P.body_i.shape[0]
     hit = -1

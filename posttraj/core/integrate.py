@@ -705,8 +705,8 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         guard's state, updated in place at every accepted step
         (``core.guard.guard_step``); a flag ends the phase with ``LOOP_UNSTABLE``
     """
-    # the caller holds the parameters, events, buffers and peaks for the whole call
-    P, ev, buf, peaks = borrowed((P, ev, buf, peaks))
+    # the caller holds the parameters, events, buffers, peaks and guard for the whole call
+    P, ev, buf, peaks, guard = borrowed((P, ev, buf, peaks, guard))
     tab = _tableau(ctl.method)
     n_stages = tab.b.shape[0]
     h_nominal = ctl.h

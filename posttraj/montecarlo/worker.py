@@ -40,6 +40,11 @@ from posttraj.montecarlo import dispersions as mcd
 # pressures) is stored float32: 7 significant digits, below anything a plot or an
 # ensemble statistic shows.  Full trajectories are always float64, as `posttraj run`.
 FLOAT64_COLUMNS = ("time", "r_BN_N", "r_CN_N", ".latitude", ".longitude")
+# Columns the coarse trajectories leave out: each line's end points, which follow exactly
+# from the body states, attach points and confluence positions kept in float64 (the viewer
+# draws lines from those), and in float32 would be planet-centred to only ~0.25 m.  They
+# were 16 % of a case-3 campaign's bytes.  Full trajectories keep them.
+COARSE_LEFT_OUT = (".r_end_a_N[", ".r_end_b_N[")
 
 
 @dataclass(frozen=True)
@@ -146,13 +151,16 @@ def coarse_rows(time_s: np.ndarray, dt: float) -> np.ndarray:
 
 
 def coarse_columns(columns: dict, dt: float) -> dict:
-    """The coarse trajectory: rows on the ``dt`` grid, float32 except FLOAT64_COLUMNS
-    (``dt`` <= 0: the columns unchanged, every row in float64)."""
+    """The coarse trajectory: rows on the ``dt`` grid, float32 except FLOAT64_COLUMNS,
+    without the COARSE_LEFT_OUT columns (``dt`` <= 0: the columns unchanged, every row
+    in float64)."""
     if dt <= 0:
         return dict(columns)
     idx = coarse_rows(columns["time"], dt)
     out = {}
     for name, values in columns.items():
+        if any(s in name for s in COARSE_LEFT_OUT):
+            continue
         v = np.asarray(values)[idx]
         if v.dtype == np.float64 and not any(s in name for s in FLOAT64_COLUMNS):
             v = v.astype(np.float32)
