@@ -635,8 +635,11 @@ def _guard_array(run: RunSpec, pm: PhaseModel, y) -> np.ndarray:
     [N] and the gravity [m/s^2] at body 0's start (mu / r^2)."""
     system = run.system
     o = pm.layout.slice(f"{system.bodies[0].name}.r_BN_N")
-    r = float(np.linalg.norm(y[o]))
-    g = float(system.planet.mu) / r**2 if r > 0 else 9.80665
+    r = math.hypot(*(float(v) for v in y[o]))  # no overflow warning on absurd states
+    try:
+        g = float(system.planet.mu) / r**2 if r > 0 else 9.80665
+    except OverflowError:
+        g = 9.80665
     if not (math.isfinite(g) and g > 0):
         g = 9.80665
     mass = sum(float(b.mass) for b in system.bodies)
