@@ -16,7 +16,7 @@ Stages of a canopy take the order of their ``$stage`` groups.  A stage's disreef
 
 from __future__ import annotations
 
-from posttraj.deck.reader import GroupReader, peek_text, suggest
+from posttraj.deck.reader import DIRECTIONS, EVENT_DIMENSION, GroupReader, peek_text, suggest
 from posttraj.model.spec import (
     EVENT_KINDS,
     Canopy,
@@ -29,15 +29,6 @@ from posttraj.model.spec import (
 
 GROUPS = ("canopy", "stage", "deploy", "recontact")
 LAWS = ("exponent", "table", "instant")
-_DIRECTIONS = {"falling": -1, "rising": 1, "either": 0}
-_EVENT_DIMENSION = {
-    "time": "time",
-    "phase_time": "time",
-    "altitude": "length",
-    "speed": "speed",
-    "dynamic_pressure": "pressure",
-    "tension": "force",
-}
 
 
 def read_canopy_groups(ctx, groups, names, read_table, table_source):
@@ -124,7 +115,7 @@ def _read_stage(ctx, g, names, read_table, table_source):
         "disreef_delay": "time",
         "disreef": None,
         "target": None,
-        "value": _EVENT_DIMENSION.get(kind),
+        "value": EVENT_DIMENSION.get(kind),
         "direction": None,
     }
     r = GroupReader(ctx, g, allowed, prefix=f"canopy.{body}.{sname}.")
@@ -180,8 +171,8 @@ def _read_stage(ctx, g, names, read_table, table_source):
         value = r.number("value", default=0.0, required=kind not in ("taut", "slack"))
         direction = 0
         if r.has("direction"):
-            d = r.text("direction", tuple(_DIRECTIONS))
-            direction = _DIRECTIONS.get(d, 0)
+            d = r.text("direction", tuple(DIRECTIONS))
+            direction = DIRECTIONS.get(d, 0)
         event = Event(kind, value, target, direction)
     else:
         for key in ("target", "value", "direction"):

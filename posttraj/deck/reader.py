@@ -316,3 +316,17 @@ def peek_text(group: RawGroup, key: str):
         if entry.key == key and len(entry.values) == 1 and isinstance(entry.values[0].value, str):
             return entry.values[0].value
     return None
+
+
+# event ends and triggers: direction words and the dimension of an event value
+DIRECTIONS = {"falling": -1, "rising": 1, "either": 0}
+EVENT_DIMENSION = {
+    "time": "time",
+    "phase_time": "time",
+    "altitude": "length",
+    "speed": "speed",
+    "dynamic_pressure": "pressure",
+    "tension": "force",
+    "taut": None,
+    "slack": None,
+}

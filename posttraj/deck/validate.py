@@ -22,6 +22,8 @@ from posttraj.deck.dispersions import read_dispersion, read_montecarlo
 from posttraj.deck.errors import DeckError, Loc
 from posttraj.deck.parse import RawDeck, RawGroup, parse_values
 from posttraj.deck.reader import (
+    DIRECTIONS,
+    EVENT_DIMENSION,
     Context,
     GroupReader,
     _prefixes,
@@ -66,17 +68,6 @@ INTEGRATORS = ("rk4", "dp54")
 TOUCHDOWN = ("expected", "failure")  # reaching the ground: LANDED (ok) or GROUND_IMPACT
 SHAPES = ("canopy", "capsule", "box", "sphere")
 CONFLUENCE_MODELS = ("equilibrium", "point_mass")
-DIRECTIONS = {"falling": -1, "rising": 1, "either": 0}
-EVENT_DIMENSION = {
-    "time": "time",
-    "phase_time": "time",
-    "altitude": "length",
-    "speed": "speed",
-    "dynamic_pressure": "pressure",
-    "tension": "force",
-    "taut": None,
-    "slack": None,
-}
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 #: read_table(relative path, loc of the key) -> (label, text), or a message saying why not
