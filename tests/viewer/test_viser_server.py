@@ -206,9 +206,15 @@ def test_port_probe_logs_one_line_not_a_traceback(run_dir):
             port = int(line.split("127.0.0.1:")[1].split("/")[0])
             with socket.create_connection(("127.0.0.1", port), timeout=2.0):
                 pass  # connect and close: no HTTP request, no handshake
-            with socket.create_connection(("127.0.0.1", port), timeout=2.0) as s:
+            with socket.create_connection(("127.0.0.1", port), timeout=30.0) as s:
                 s.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
-                assert s.recv(12).startswith(b"HTTP/1.1")
+                # read the whole response, up to the server's close: closing with unread
+                # bytes would reset the connection while the server still writes the page,
+                # and that reset is a second (legitimate) one-line log, not this probe's
+                reply = b""
+                while chunk := s.recv(65536):
+                    reply += chunk
+                assert reply.startswith(b"HTTP/1.1 200")
             proc.send_signal(signal.SIGINT)
             assert proc.wait(timeout=60) == 0
             err = proc.stderr.read()
