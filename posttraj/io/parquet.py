@@ -31,9 +31,16 @@ def build_table(columns: dict, units: dict | None = None, meta: dict | None = No
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
-def encode_table(columns: dict, units: dict | None = None, meta: dict | None = None) -> bytes:
+def encode_table(
+    columns: dict,
+    units: dict | None = None,
+    meta: dict | None = None,
+    compression_level: int | None = None,
+) -> bytes:
     """Parquet file bytes: zstd, no dictionary, byte-stream-split floats (LIBRARIES.md:
-    3x the write speed of the defaults and 0.64x the raw size)."""
+    3x the write speed of the defaults and 0.64x the raw size).  ``compression_level``:
+    zstd's level (None: Arrow's default, 1; the campaign's coarse trajectories use 3,
+    1.8 % smaller for ~18 % more encoding time)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -44,6 +51,7 @@ def encode_table(columns: dict, units: dict | None = None, meta: dict | None = N
         table,
         sink,
         compression="zstd",
+        compression_level=compression_level,
         use_dictionary=False,
         column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
     )

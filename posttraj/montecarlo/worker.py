@@ -35,11 +35,28 @@ from posttraj.model.spec import RunSpec
 from posttraj.montecarlo import dispersions as mcd
 
 # Float columns kept in float64 in the coarse trajectories: time and the planet-centred
-# positions/angles, where float32 (24-bit mantissa) would lose ~0.2 m at Mars' radius.
-# Every other float channel (velocities, attitudes, rates, tensions, lengths, altitude,
-# pressures) is stored float32: 7 significant digits, below anything a plot or an
-# ensemble statistic shows.  Full trajectories are always float64, as `posttraj run`.
+# positions and angles, where float32 (24-bit mantissa) would lose ~0.2 m at Mars' radius
+# (and the viewer draws lines ~0.7 m long between them).  Every other float channel
+# (velocities, attitudes, rates, tensions, lengths, altitude, pressures) is stored
+# float32: 7 significant digits, below anything a plot or an ensemble statistic shows.
+# Full trajectories are always float64, as `posttraj run` writes them.
 FLOAT64_COLUMNS = ("time", "r_BN_N", "r_CN_N", ".latitude", ".longitude")
+# ... and of those, the positions and angles are rounded to a fixed absolute grid of about
+# a micrometre (round-half-even to a multiple of the quantum, exact in float64; values of
+# 2^52 quanta or more, 4.3e9 m or 6.6e4 deg, are left as they are): 2^-20 m (0.95 um) for
+# r_BN_N and r_CN_N, 2^-36 deg (0.86 um on Mars, 1.6 um on Earth) for latitude and
+# longitude.  The dropped low mantissa bits are noise to every reader (the engine's own
+# error is far larger); without them these 13 columns of a case-3 run take ~45 % fewer
+# bytes, and its coarse trajectory 15 % fewer.  Time is kept exactly.
+COARSE_QUANTUM = (
+    ("r_BN_N", 2.0**-20),
+    ("r_CN_N", 2.0**-20),
+    (".latitude", 2.0**-36),
+    (".longitude", 2.0**-36),
+)
+# zstd level of the coarse trajectory parts (1.8 % smaller than Arrow's default level 1
+# for ~0.15 ms more encoding per case-3 run; higher levels cost several times more).
+COARSE_ZSTD_LEVEL = 3
 # Columns the coarse trajectories leave out: each line's end points, which follow exactly
 # from the body states, attach points and confluence positions kept in float64 (the viewer
 # draws lines from those), and in float32 would be planet-centred to only ~0.25 m.  They
@@ -150,10 +167,17 @@ def coarse_rows(time_s: np.ndarray, dt: float) -> np.ndarray:
     return out
 
 
+def quantize(values: np.ndarray, quantum: float) -> np.ndarray:
+    """``values`` rounded (half to even) to a multiple of ``quantum`` (a power of two, so
+    the scaling is exact); magnitudes at or above 2^52 quanta, inf and NaN unchanged."""
+    scaled = values / quantum
+    return np.where(np.abs(scaled) < 2.0**52, np.round(scaled) * quantum, values)
+
+
 def coarse_columns(columns: dict, dt: float) -> dict:
     """The coarse trajectory: rows on the ``dt`` grid, float32 except FLOAT64_COLUMNS,
-    without the COARSE_LEFT_OUT columns (``dt`` <= 0: the columns unchanged, every row
-    in float64)."""
+    those on the COARSE_QUANTUM grid but time, without the COARSE_LEFT_OUT columns
+    (``dt`` <= 0: the columns unchanged, every row in float64)."""
     if dt <= 0:
         return dict(columns)
     idx = coarse_rows(columns["time"], dt)
@@ -162,8 +186,14 @@ def coarse_columns(columns: dict, dt: float) -> dict:
         if any(s in name for s in COARSE_LEFT_OUT):
             continue
         v = np.asarray(values)[idx]
-        if v.dtype == np.float64 and not any(s in name for s in FLOAT64_COLUMNS):
-            v = v.astype(np.float32)
+        if v.dtype == np.float64:
+            if not any(s in name for s in FLOAT64_COLUMNS):
+                v = v.astype(np.float32)
+            else:
+                for key, quantum in COARSE_QUANTUM:
+                    if key in name:
+                        v = quantize(v, quantum)
+                        break
         out[name] = v
     return out
 
@@ -203,7 +233,7 @@ def encode_coarse_batch(plan: Plan, runs: list[dict]) -> bytes | None:
         "resolution": "coarse",
         "coarse_dt": plan.outputs.coarse_dt,
     }
-    return encode_table(cols, units, meta)
+    return encode_table(cols, units, meta, compression_level=COARSE_ZSTD_LEVEL)
 
 
 def run_one(
