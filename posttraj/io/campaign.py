@@ -411,18 +411,20 @@ def status_counts(table) -> dict[str, int]:
 
 
 # ----------------------------------------------------------------------------- merging
-def consolidate(outdir, leading: list[str], units: dict, meta: dict) -> int:
+def consolidate(outdir, leading: list[str], units: dict, meta: dict, table=None) -> int:
     """Write ``samples.parquet`` (one row per id, sorted by run_id) and ``timings.parquet``
     from the part files (which stay: they are the record).  Returns the number of rows.
 
     Column order: ``leading`` first, then the others sorted by name, so the file's bytes
-    depend only on the rows, not on the order in which tasks finished.
+    depend only on the rows, not on the order in which tasks finished.  ``table``: the
+    rows if the caller has just read them (``read_rows``), so the parts are read once.
     """
     import pyarrow as pa
     import pyarrow.compute as pc
 
     outdir = Path(outdir)
-    table = read_rows(outdir)
+    if table is None:
+        table = read_rows(outdir)
     if table is None:
         return 0
     names = table.column_names

@@ -189,7 +189,14 @@ def summarize(traj) -> dict:
             "final_longitude_deg": float(cols[f"{name}.longitude"][-1]),
         }
         if b.get("dof") == 6:
-            rec["max_swing_deg"] = float(np.nanmax(swing_angle_deg(traj, name)))
+            # the engine's swing_angle column [rad] (the same angle, computed with the rows)
+            # when present: swing_angle_deg re-derives it from q and latitude/longitude
+            # (~1 ms a body for 6000 rows, most of a Monte Carlo run's summary)
+            swing = cols.get(f"{name}.swing_angle")
+            if swing is not None and len(swing):
+                rec["max_swing_deg"] = float(np.degrees(np.nanmax(swing)))
+            else:
+                rec["max_swing_deg"] = float(np.nanmax(swing_angle_deg(traj, name)))
             alpha = cols.get(f"{name}.alpha_total")
             if alpha is not None and len(alpha):
                 i = int(np.nanargmax(alpha))

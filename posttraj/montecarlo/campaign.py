@@ -194,6 +194,21 @@ def batches(ids: Sequence[int], size: int) -> list[list[int]]:
     return [ids[k : k + size] for k in range(0, len(ids), max(1, int(size)))]
 
 
+def guided_batches(ids: Sequence[int], size: int, workers: int) -> list[list[int]]:
+    """Batches of ``size`` ids while plenty remain, then shrinking to ~1/(4 workers) of
+    what remains (down to 1), so the last tasks end close together: with equal batches a
+    worker idled for up to one whole task at the end (1.5 s of a 30 s 1000-run campaign).
+    The batching changes only which trajectory part holds a run, never a row's bytes."""
+    ids = list(ids)
+    size, share = max(1, int(size)), 4 * max(1, int(workers))
+    out, k = [], 0
+    while k < len(ids):
+        n = max(1, min(size, math.ceil((len(ids) - k) / share)))
+        out.append(ids[k : k + n])
+        k += n
+    return out
+
+
 # ----------------------------------------------------------------------------- the campaign
 class Campaign:
     """One campaign folder: its plan, its manifest, its rows.
@@ -495,8 +510,12 @@ class Campaign:
             if progress:
                 progress(len(self.done), self.n, dict(self.counts))
 
-        bs = int(batch_size or default_batch_size(len(todo), scheduler.workers))
-        scheduler.run(self.plan, batches(todo, bs), on_results)
+        if batch_size:
+            plan_batches = batches(todo, int(batch_size))
+        else:
+            bs = default_batch_size(len(todo), scheduler.workers)
+            plan_batches = guided_batches(todo, bs, scheduler.workers)
+        scheduler.run(self.plan, plan_batches, on_results)
         return todo
 
     def run_nominal(self) -> float:
@@ -588,7 +607,7 @@ class Campaign:
             "n": self.n,
         }
         self._write_worst(table)
-        n_rows = fio.consolidate(self.outdir, leading, units, meta)
+        n_rows = fio.consolidate(self.outdir, leading, units, meta, table)
         if n_rows != self.n:  # a bug, never expected
             raise RuntimeError(f"campaign ended with {n_rows} rows, not {self.n}")
         counts = fio.status_counts(table)

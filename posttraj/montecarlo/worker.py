@@ -20,6 +20,7 @@ Nothing here reads environment variables or files: tests inject their own runner
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import socket
@@ -174,6 +175,22 @@ def quantize(values: np.ndarray, quantum: float) -> np.ndarray:
     return np.where(np.abs(scaled) < 2.0**52, np.round(scaled) * quantum, values)
 
 
+@functools.lru_cache(maxsize=64)
+def _coarse_plan(names: tuple[str, ...]) -> tuple[tuple[str, float | None], ...]:
+    """Per kept column: ``(name, quantum)``: quantum 0.0 to store a float64 column as
+    float32, a power of two to round it to, None to keep it as it is (dtypes are
+    checked at use)."""
+    out: list[tuple[str, float | None]] = []
+    for name in names:
+        if any(s in name for s in COARSE_LEFT_OUT):
+            continue
+        if not any(s in name for s in FLOAT64_COLUMNS):
+            out.append((name, 0.0))
+            continue
+        out.append((name, next((q for key, q in COARSE_QUANTUM if key in name), None)))
+    return tuple(out)
+
+
 def coarse_columns(columns: dict, dt: float) -> dict:
     """The coarse trajectory: rows on the ``dt`` grid, float32 except FLOAT64_COLUMNS,
     those on the COARSE_QUANTUM grid but time, without the COARSE_LEFT_OUT columns
@@ -182,18 +199,13 @@ def coarse_columns(columns: dict, dt: float) -> dict:
         return dict(columns)
     idx = coarse_rows(columns["time"], dt)
     out = {}
-    for name, values in columns.items():
-        if any(s in name for s in COARSE_LEFT_OUT):
-            continue
-        v = np.asarray(values)[idx]
+    for name, quantum in _coarse_plan(tuple(columns)):
+        v = np.asarray(columns[name])[idx]
         if v.dtype == np.float64:
-            if not any(s in name for s in FLOAT64_COLUMNS):
+            if quantum == 0.0:
                 v = v.astype(np.float32)
-            else:
-                for key, quantum in COARSE_QUANTUM:
-                    if key in name:
-                        v = quantize(v, quantum)
-                        break
+            elif quantum is not None:
+                v = quantize(v, quantum)
         out[name] = v
     return out
 
@@ -367,7 +379,13 @@ def init_worker(parent_pid: int, plan: Plan | None = None) -> None:
       and everywhere a watchdog thread that exits when the parent pid goes away (an OOM
       kill of the parent must not leave ~300 MB workers behind).
     - The engine is loaded (compile cache) before the first task.
+    - The worker leaves without Python's interpreter teardown (``os._exit`` from an
+      atexit hook, after flushing stdout/stderr): unloading numba, llvmlite and pyarrow
+      took ~0.3 s a worker, 0.6 s of every campaign's wall time on 2 cores.  A worker
+      writes no files and has sent every result before it exits (the executor's result
+      queue is written synchronously), so nothing is lost.
     """
+    import atexit
     import signal
     import sys
     import threading
@@ -391,5 +409,20 @@ def init_worker(parent_pid: int, plan: Plan | None = None) -> None:
                 os._exit(1)
 
     threading.Thread(target=watchdog, name="posttraj-parent-watchdog", daemon=True).start()
+    atexit.register(_exit_now)
     if plan is not None:
         warm(plan)
+
+
+def _exit_now() -> None:
+    """End the process at once (see ``init_worker``).  atexit runs its hooks last in,
+    first out: those registered after this one (numba's, loaded by ``warm``) still run,
+    the earlier ones (logging's flush of handlers a worker does not use) are skipped."""
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(0)

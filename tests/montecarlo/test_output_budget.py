@@ -4,8 +4,6 @@ reader sees (positions to a micrometre, float32 channels the rounded float64 val
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -14,7 +12,8 @@ from conftest import MC_DECK
 
 from posttraj.io.campaign import rows_to_columns
 from posttraj.io.parquet import encode_table
-from posttraj.montecarlo.campaign import Campaign, default_batch_size
+from posttraj.io.results import summarize, swing_angle_deg
+from posttraj.montecarlo.campaign import Campaign, default_batch_size, guided_batches
 from posttraj.montecarlo.worker import encode_coarse_batch, quantize, run_one
 
 BUDGET_PER_1000 = 150e6  # bytes (issue 11, item 3)
@@ -49,7 +48,7 @@ def test_default_campaign_within_budget(default_runs):
     rows = [{**r["row"], **r["timing"]} for r in runs]
     cols = rows_to_columns(rows)
     samples = encode_table(cols)
-    tasks = math.ceil(N / default_batch_size(N, 2))
+    tasks = len(guided_batches(range(N), default_batch_size(N, 2), 2))
     per_run = {  # bytes per run: column data scale with N, footers with the tasks
         "trajectories": _column_bytes(traj) / k,
         # two rows' compressed chunks are mostly per-chunk overhead: count the raw values
@@ -105,3 +104,31 @@ def test_quantize_edges():
     out = quantize(big, 2.0**-20)
     assert out[0] == 2.0**40 and np.isposinf(out[1]) and np.isneginf(out[2])
     assert np.isnan(out[3])
+
+
+def test_summary_swing_is_the_swing_column(default_runs):
+    """summarize takes max_swing_deg from the engine's swing_angle column; an independent
+    derivation (io.results.swing_angle_deg: q_NB and latitude/longitude) agrees."""
+    _, runs = default_runs
+    for r in runs:
+        traj = r["traj"]
+        s = summarize(traj)
+        for b in ("parachute", "lander"):
+            mine = swing_angle_deg(traj, b)
+            col = np.degrees(traj.columns[f"{b}.swing_angle"])
+            assert np.max(np.abs(mine - col)) < 1e-9
+            assert s["bodies"][b]["max_swing_deg"] == float(np.max(col))
+            assert 1.0 < s["bodies"][b]["max_swing_deg"] < 60.0  # a swing happened
+
+
+def test_guided_batches():
+    """Every id once, in order; full batches while plenty remain, then shrinking to 1."""
+    for n, size, w in ((1000, 25, 2), (10, 1, 2), (100, 5, 2), (7, 3, 1), (0, 4, 2)):
+        b = guided_batches(range(n), size, w)
+        assert [i for part in b for i in part] == list(range(n))
+        sizes = [len(part) for part in b]
+        assert all(1 <= k <= size for k in sizes)
+        assert sizes == sorted(sizes, reverse=True)
+        if n:
+            assert sizes[-1] == 1 and sizes[0] == min(size, max(1, -(-n // (4 * w))))
+    assert len(guided_batches(range(1000), 25, 2)) < 1.6 * 1000 / 25  # not many more tasks
