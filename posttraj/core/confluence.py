@@ -211,7 +211,13 @@ def tension_law(L, L_dot, l0, k, c, onset, lf, peak):
     ``L`` length [m], ``L_dot`` rate [m/s]; ``lf`` the line's ``line_f`` row (material),
     ``peak`` its hysteresis memory (largest strain reached); see the module docstring.
     """
-    x = L - l0
+    return stretch_tension(L - l0, L_dot, l0, k, c, onset, lf, peak)
+
+
+@jit
+def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
+    """:func:`tension_law` for the stretch ``x = L - L0`` [m] given directly (an
+    equilibrium point's line forms it without cancellation, :func:`offset_stretch`)."""
     if x <= 0.0:
         return 0.0, 0.0, 0.0
     if x < onset:
@@ -303,12 +309,23 @@ def _add_block(J, bi, bj, sign, k00, k01, k02, k11, k12, k22):
 
 
 @jit
+def offset_stretch(e0, e1, e2, g0, g1, g2, L):
+    """``(|e + g| - |e|, |e|)`` [m] for a line of vector e + g and length ``L = |e + g|``
+    [m], the first formed without cancellation as ``(2 e.g + g.g) / (L + |e|)``."""
+    le = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    eg = 2.0 * (e0 * g0 + e1 * g1 + e2 * g2) + (g0 * g0 + g1 * g1 + g2 * g2)
+    s = L + le
+    return (eg / s if s > 0.0 else 0.0), le
+
+
+@jit
 def ep_forces(x_ep, pts, P, len_prev, inv_dt, want_jac):
     """Allocating wrapper of :func:`ep_forces_into`: returns (F, J, n_taut)."""
     n = 3 * P.n_ep
     F = np.empty(n)
     J = np.empty((n, n))
     n_taut, _, _ = ep_forces_into(
+        np.zeros_like(x_ep),
         x_ep,
         pts,
         P.line_topo,
@@ -327,19 +344,32 @@ def ep_forces(x_ep, pts, P, len_prev, inv_dt, want_jac):
 
 @jit
 def ep_forces_into(
-    x_ep, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, want_jac, F, J, peaks
+    d_ep, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, want_jac, F, J, peaks
 ):
     """Net line force on every equilibrium point, and its Jacobian.
 
     Line rate ``L_dot = inv_dt (L - L_ref)``: with ``clip`` the paper's backward
-    difference, ``L_ref = max(len_prev, L0)``; without, the kinematic rate's reference
-    length ``L_ref = len_prev`` (see :func:`posttraj.core.rhs.rhs`).  T depends on L
-    only, so F is minus the gradient of a convex energy either way.
+    difference, ``L_ref = max(len_prev, L0)``; without, the kinematic rate, for which
+    ``len_prev`` holds ``|e0| - L_ref`` (:func:`posttraj.core.rhs.kinematic_ref_stretch`).
+    T depends on L only, so F is minus the gradient of a convex energy either way.
+
+    The points are ``base + d_ep`` and the unknown is the offset ``d_ep``: with
+    e0 = the line's vector between the base points (a known end's base is itself) and
+    g = the offsets' difference, ``L - L_ref = (|e0 + g| - |e0|) + (|e0| - L_ref)``, the
+    first part formed as ``(2 e0.g + g.g) / (|e0 + g| + |e0|)`` (:func:`offset_stretch`).
+    The rate then resolves the offset to its own float64 precision, and so does the
+    stretch ``x = (|e0 + g| - |e0|) + (|e0| - L0)`` (in a damping ramp, T / x ~ 1e9 N/m).  Subtracting two
+    10 m lengths instead resolves L - L_ref only to ~2e-15 m, and after a 2e-9 s sliver
+    step (inv_dt ~ 5e8 1/s, a damping stiffness C inv_dt ~ 1e11 N/m) that is ~2e-4 N of
+    force noise that Newton cannot get below (issue 10).
 
     Parameters
     ----------
-    x_ep : ndarray, shape (n_ep, 3)
-        Trial equilibrium-point positions, local frame [m].
+    d_ep : ndarray, shape (n_ep, 3)
+        Trial offsets of the equilibrium points from ``base`` [m].
+    base : ndarray, shape (n_ep, 3)
+        Base positions of the equilibrium points, local frame [m] (the kinematic rate's
+        p_hat, or the warm start).
     line_topo, line_f : ndarray, shape (n_lines, 5) int and (n_lines, 3)
         Per line: endpoint ids, equilibrium slots (-1: known point), active flag;
         L0 [m], K [N/m], C [N s/m] (see ``core.params``).
@@ -349,7 +379,7 @@ def ep_forces_into(
         Known endpoint positions, local frame [m] (rows of equilibrium points ignored).
     len_prev : ndarray, shape (n_lines,)
         Line lengths at the last accepted step [m] (``clip``: backward difference), or
-        the kinematic reference lengths [m].
+        the kinematic rate's base stretches ``|e0| - L_ref`` [m].
     inv_dt : float
         1 / (t - t_prev) [1/s] (backward difference), or the kinematic rate's c0 [1/s].
     clip : int
@@ -379,29 +409,44 @@ def ep_forces_into(
         jb = line_topo[li, 3]
         if ja < 0 and jb < 0:
             continue
+        e0 = 0.0
+        e1 = 0.0
+        e2 = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
         if ja >= 0:
-            a0, a1, a2 = x_ep[ja, 0], x_ep[ja, 1], x_ep[ja, 2]
+            e0, e1, e2 = -base[ja, 0], -base[ja, 1], -base[ja, 2]
+            g0, g1, g2 = -d_ep[ja, 0], -d_ep[ja, 1], -d_ep[ja, 2]
         else:
-            a0, a1, a2 = pts[ia, 0], pts[ia, 1], pts[ia, 2]
+            e0, e1, e2 = -pts[ia, 0], -pts[ia, 1], -pts[ia, 2]
         if jb >= 0:
-            b0, b1, b2 = x_ep[jb, 0], x_ep[jb, 1], x_ep[jb, 2]
+            e0, e1, e2 = e0 + base[jb, 0], e1 + base[jb, 1], e2 + base[jb, 2]
+            g0, g1, g2 = g0 + d_ep[jb, 0], g1 + d_ep[jb, 1], g2 + d_ep[jb, 2]
         else:
-            b0, b1, b2 = pts[ib, 0], pts[ib, 1], pts[ib, 2]
-        d0 = b0 - a0
-        d1 = b1 - a1
-        d2 = b2 - a2
+            e0, e1, e2 = e0 + pts[ib, 0], e1 + pts[ib, 1], e2 + pts[ib, 2]
+        d0 = e0 + g0
+        d1 = e1 + g1
+        d2 = e2 + g2
         L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         if L < 1e-12:
             L = 1e-12
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
         l0 = line_f[li, 0]
         k = line_f[li, 1]
-        if clip:
-            L_dot = (L - max(len_prev[li], l0)) * inv_dt  # backward difference, from L0 if slack
-        else:
-            L_dot = (L - len_prev[li]) * inv_dt  # kinematic rate
-        T, dT_dL, dT_dLdot = tension_law(
-            L, L_dot, l0, k, line_f[li, 2], onset, line_f[li], line_peak(peaks, li, line_f)
+        # backward difference from L0 if slack (clip), or the kinematic rate
+        dl, le = offset_stretch(e0, e1, e2, g0, g1, g2, L)
+        kappa = le - max(len_prev[li], l0) if clip else len_prev[li]
+        L_dot = (dl + kappa) * inv_dt
+        T, dT_dL, dT_dLdot = stretch_tension(
+            dl + (le - l0),
+            L_dot,
+            l0,
+            k,
+            line_f[li, 2],
+            onset,
+            line_f[li],
+            line_peak(peaks, li, line_f),
         )
         if T <= 0.0:
             continue  # slack: no force, no stiffness
@@ -442,11 +487,12 @@ def _norm(v):
 
 
 @jit
-def solve_ep_params(pts, guess, P, len_prev, inv_dt, clip, peaks):
+def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks):
     """:func:`solve_ep` with the lines, the solver settings and the damping onset of the
     parameters ``P`` (``RHSParams``); the other arguments as there."""
     return solve_ep(
         pts,
+        base,
         guess,
         P.line_topo,
         P.line_f,
@@ -466,13 +512,18 @@ def solve_ep_params(pts, guess, P, len_prev, inv_dt, clip, peaks):
 @jit
 def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
     """Newton solve for all equilibrium points at once, the paper's backward-difference
-    rate and no hysteresis memory (see :func:`solve_ep`)."""
-    return solve_ep_params(pts, guess, P, len_prev, inv_dt, 1, np.zeros(P.line_f.shape[0]))
+    rate and no hysteresis memory (see :func:`solve_ep`); returns the points themselves
+    (n_ep, 3) [m], not their offsets, and the rest as there."""
+    d, it, res, status = solve_ep_params(
+        pts, guess, guess, P, len_prev, inv_dt, 1, np.zeros(P.line_f.shape[0])
+    )
+    return guess + d, it, res, status
 
 
 @jit
 def solve_ep(
     pts,
+    base,
     guess,
     line_topo,
     line_f,
@@ -493,6 +544,9 @@ def solve_ep(
     ----------
     pts : ndarray, shape (n_points, 3)
         Known endpoint positions, local frame [m].
+    base : ndarray, shape (n_ep, 3)
+        Base positions [m], local frame: the unknowns are the points' offsets from them
+        (see :func:`ep_forces_into`; the kinematic rate's p_hat, or the warm start).
     guess : ndarray, shape (n_ep, 3)
         Warm start, local frame [m] (the last accepted solution).
     f_tol, f_rel : converged when |F| <= max(f_tol, f_rel * sum of tensions) [N]
@@ -503,7 +557,8 @@ def solve_ep(
 
     Returns
     -------
-    x : ndarray (n_ep, 3) solution [m] (a view of this call's own scratch buffer);
+    d : ndarray (n_ep, 3) the solution's offsets from ``base`` [m] (a view of this call's
+        own scratch buffer; the points are ``base + d``);
         iterations : int; residual : float
         |sum of real line forces| [N]; status : int (EP_* code).  Never raises.
     """
@@ -511,7 +566,7 @@ def solve_ep(
     # one allocation for all scratch arrays (views below)
     # the caller holds the arguments for the whole call, and x (returned) holds work:
     # the rest only borrow them (core._jit.borrowed)
-    pts, guess, line_topo, line_f = borrowed((pts, guess, line_topo, line_f))
+    pts, base, guess, line_topo, line_f = borrowed((pts, base, guess, line_topo, line_f))
     len_prev, peaks = borrowed((len_prev, peaks))
     work = np.empty(6 * n + 3 * n * n)
     x = work[0:n].reshape((n_ep, 3))
@@ -524,9 +579,11 @@ def solve_ep(
     J = scratch[6 * n : 6 * n + n * n].reshape((n, n))
     J_t = scratch[6 * n + n * n : 6 * n + 2 * n * n].reshape((n, n))
     H = scratch[6 * n + 2 * n * n : 6 * n + 3 * n * n].reshape((n, n))
-    x[:, :] = guess
+    for j in range(n_ep):
+        for a in range(3):
+            x[j, a] = guess[j, a] - base[j, a]
     n_taut, t_sum, s_max = ep_forces_into(
-        x, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
+        x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
     )
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
@@ -570,7 +627,19 @@ def solve_ep(
                     x_try[j, a] = x[j, a] + alpha * dx_flat[3 * j + a]
             # trial points need F only; the Jacobian is assembled once one is accepted
             n_taut_t, t_sum_t, s_max_t = ep_forces_into(
-                x_try, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 0, F_t, J_t, peaks
+                x_try,
+                base,
+                pts,
+                line_topo,
+                line_f,
+                onset,
+                len_prev,
+                inv_dt,
+                clip,
+                0,
+                F_t,
+                J_t,
+                peaks,
             )
             h = 0.0
             for i in range(n):
@@ -617,11 +686,13 @@ def solve_ep(
             x_max = 1.0
             for j in range(n_ep):
                 for a in range(3):
-                    x_max = max(x_max, abs(x[j, a]))
+                    x_max = max(x_max, abs(base[j, a] + x[j, a]))
             if not _is_converged(f_norm, max(tol, s_max_t * 64.0 * 2.220446049250313e-16 * x_max)):
                 return x, it + 1, f_norm, EP_STALLED
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
             return x, it + 1, f_norm, status
         if not _is_converged(f_norm, tol):
-            ep_forces_into(x, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks)
+            ep_forces_into(
+                x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
+            )
     return x, max_iter, f_norm, EP_MAX_ITER

@@ -18,6 +18,9 @@ r jumps once, or a step shortened onto an event, counts at most once):
 * **fast growth**: |r| grows by at least ``FAST_RATIO`` (4) at each of ``FAST_STEPS``
   (4) consecutive steps (x 256 in 4 steps) while |q| exceeds its floor (the system's
   weight for a tension, 1 g for a specific force, 1 rad/s for an angular speed).  A
+  ratio counts only from a change above rounding (``NOISE_CHANGE``, 1e-9 of |q|): a
+  sliver step between two near-coincident events changes q by ~1e-17 of itself, and the
+  next real step's rate is then 1e19 times its rate without any instability.  A
   resolved physical transient does not: a line coming taut or a power-law canopy fill
   (t/t_f)^p raises r by ((n+1)/n)^(p-1), >= 4 for at most 3 steps up to p = 6.  An
   RK4 mode at |omega h| = 7 grows x 100 a step.
@@ -114,8 +117,13 @@ FAILURE_GROWTH = 16.0
     GC_WIN_T0,  # start of the first window of the window streak [s]
     GC_WIN_START,  # start of the current window [s]
     GC_WIN_SUM,  # number of terms of GC_WIN_DIFF
-) = range(19)
-GC_WIDTH = 19
+    GC_DQ,  # |q_n - q_(n-1)| at the last accepted step
+) = range(20)
+GC_WIDTH = 20
+# the fast test's ratios count only from a change |q_n - q_(n-1)| above this fraction of
+# max(|q|, floor): below, the change is rounding (a 1e-9 s sliver step between two
+# events, a quantity at rest) and its ratio to the next change means nothing
+NOISE_CHANGE = 1e-9
 # the last row of G holds the energy test: budget at the start (kinetic + elastic) [J],
 # the positive work [J], the floor [J], the last energy [J], the last budget [J], the last
 # power [W], the largest excess / scale so far, sum -mu m / r at the start [J], the
@@ -172,8 +180,11 @@ def _guard_one(G, j, t, hh, q):
     G[j, GC_RATE] = r
     a, a_prev = abs(r), abs(r_prev)
     floor = G[j, GC_FLOOR]
-    # fast growth
-    if a_prev > 0.0 and a >= FAST_RATIO * a_prev:
+    dq_prev = G[j, GC_DQ]
+    G[j, GC_DQ] = abs(q - last)
+    # fast growth (from a change above rounding)
+    resolved = dq_prev > NOISE_CHANGE * max(abs(last), floor)
+    if a_prev > 0.0 and resolved and a >= FAST_RATIO * a_prev:
         if G[j, GC_STREAK] == 0.0:
             G[j, GC_T0] = t - hh
         G[j, GC_STREAK] += 1.0

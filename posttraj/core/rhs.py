@@ -36,8 +36,9 @@ from posttraj.core.confluence import (
     EP_ALL_SLACK,
     EP_CONVERGED,
     line_peak,
+    offset_stretch,
     solve_ep_params,
-    tension_law,
+    stretch_tension,
 )
 from posttraj.core.environment import density, drag_coefficient, speed_of_sound, wind_enu
 from posttraj.core.kinematics import dcm_NB_into, quat_dot_into
@@ -601,15 +602,31 @@ def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem):
 
 
 @jit
-def kinematic_ref_len(x_ep, pos, vel, phat, c0, P, mem_len, ref_len):
-    """Reference lengths [m] (n_lines,) of the kinematic rate ``c0 (L - L_ref)``, written
-    into ``ref_len``: ``L_ref = u . e``, e = w_b - w_a (w = p_hat at an equilibrium point,
-    x - v / c0 at a known end, local frame), u the line's direction with its points at
-    ``x_ep`` (n_ep, 3).  A line slack at the memory's point A starts from L0.  Returns
-    True if any of these lines is damped (else the rate does not matter)."""
-    x_ep, pos, vel, phat, P, mem_len, ref_len = borrowed(
-        (x_ep, pos, vel, phat, P, mem_len, ref_len)
-    )
+def _end(x_ep, pos, j, i, a):
+    """Coordinate a [m] of a line end: equilibrium point j (if j >= 0) or point i."""
+    return x_ep[j, a] if j >= 0 else pos[i, a]
+
+
+@jit
+def _known_v(vel, j, i, a):
+    """Velocity coordinate a [m/s] of a known line end i (0 at an equilibrium point)."""
+    return vel[i, a] if j < 0 else 0.0
+
+
+@jit
+def kinematic_ref_stretch(x_ep, pos, vel, phat, c0, P, mem_len, kappa):
+    """Base stretches [m] (n_lines,) of the kinematic rate ``c0 (L - L_ref)``, written into
+    ``kappa``: ``kappa = |e0| - L_ref`` with e0 = the line's vector between its base
+    points (p_hat at an equilibrium point, the position x at a known end) and
+    ``L_ref = u . e``, e = w_b - w_a (w = p_hat at an equilibrium point, x - v / c0 at a
+    known end), u the line's direction with its points at ``x_ep`` (n_ep, 3); local
+    frame.  ``L - L_ref = (|e0 + g| - |e0|) + kappa`` (g the points' offsets from p_hat,
+    ``core.confluence.offset_stretch``), and kappa is formed without cancellation:
+    ``|e0| - u . e0 = |D x e0|^2 / (|D| (|D| |e0| + D . e0))`` (D the unnormalised
+    direction) plus ``u . (v_b - v_a) / c0`` over the known ends.  A line slack at the
+    memory's point A starts from L0 (``kappa <= |e0| - L0``).  Returns True if any of
+    these lines is damped (else the rate does not matter)."""
+    x_ep, pos, vel, phat, P, mem_len, kappa = borrowed((x_ep, pos, vel, phat, P, mem_len, kappa))
     damped = False
     for li in range(P.line_topo.shape[0]):
         ia = P.line_topo[li, LT_A]
@@ -619,22 +636,37 @@ def kinematic_ref_len(x_ep, pos, vel, phat, c0, P, mem_len, ref_len):
         if ja < 0 and jb < 0:
             continue
         damped = damped or P.line_f[li, LF_C] > 0.0
-        dd = 0.0
-        de = 0.0
-        ee = 0.0
-        for a in range(3):
-            xb = x_ep[jb, a] if jb >= 0 else pos[ib, a]
-            xa = x_ep[ja, a] if ja >= 0 else pos[ia, a]
-            wb = phat[jb, a] if jb >= 0 else pos[ib, a] - (vel[ib, a] / c0 if c0 > 0.0 else 0.0)
-            wa = phat[ja, a] if ja >= 0 else pos[ia, a] - (vel[ia, a] / c0 if c0 > 0.0 else 0.0)
-            dd += (xb - xa) ** 2
-            de += (xb - xa) * (wb - wa)
-            ee += (wb - wa) ** 2
-        ref_len[li] = de / np.sqrt(dd) if dd > 0.0 else np.sqrt(ee)
+        # D: the direction's vector at x_ep; E: the base vector e0; dv = D . (v_b - v_a)
+        D0 = _end(x_ep, pos, jb, ib, 0) - _end(x_ep, pos, ja, ia, 0)
+        D1 = _end(x_ep, pos, jb, ib, 1) - _end(x_ep, pos, ja, ia, 1)
+        D2 = _end(x_ep, pos, jb, ib, 2) - _end(x_ep, pos, ja, ia, 2)
+        E0 = _end(phat, pos, jb, ib, 0) - _end(phat, pos, ja, ia, 0)
+        E1 = _end(phat, pos, jb, ib, 1) - _end(phat, pos, ja, ia, 1)
+        E2 = _end(phat, pos, jb, ib, 2) - _end(phat, pos, ja, ia, 2)
+        V0 = _known_v(vel, jb, ib, 0) - _known_v(vel, ja, ia, 0)
+        V1 = _known_v(vel, jb, ib, 1) - _known_v(vel, ja, ia, 1)
+        V2 = _known_v(vel, jb, ib, 2) - _known_v(vel, ja, ia, 2)
+        dv = D0 * V0 + D1 * V1 + D2 * V2
+        dd = D0 * D0 + D1 * D1 + D2 * D2
+        ee = E0 * E0 + E1 * E1 + E2 * E2
+        de = D0 * E0 + D1 * E1 + D2 * E2
+        c_0 = D1 * E2 - D2 * E1
+        c_1 = D2 * E0 - D0 * E2
+        c_2 = D0 * E1 - D1 * E0
+        ld = np.sqrt(dd)
+        le = np.sqrt(ee)
+        den = ld * (ld * le + de)
+        if den > 0.0:
+            k = (c_0 * c_0 + c_1 * c_1 + c_2 * c_2) / den
+            if c0 > 0.0:
+                k += dv / (ld * c0)
+        else:
+            k = 0.0  # a line of zero length: no direction, no rate
         if mem_len[li] <= P.line_f[li, LF_L0]:
             # slack at A: while slack the point's position is a selection rule, not
             # motion, so the line's rate starts from its free length (as the paper's)
-            ref_len[li] = max(ref_len[li], P.line_f[li, LF_L0])
+            k = min(k, le - P.line_f[li, LF_L0])
+        kappa[li] = k
     return damped
 
 
@@ -673,7 +705,7 @@ def rhs(t, y, P, mem):
     npt = P.pt_i.shape[0]
     # one zeroed buffer for every array this call makes (views below): fewer allocations
     n_ep = P.n_ep
-    work = np.zeros(P.n_state + 9 * nc + 3 * n_ep + 3 * nl + 9 * npt + 13 * nb + 3)
+    work = np.zeros(P.n_state + 9 * nc + 3 * n_ep + 3 * nl + 15 * npt + 13 * nb + 3)
     # views of work that this call returns hold it; the others only borrow it
     scratch = borrowed(work)
     y_dot = work[: P.n_state]
@@ -690,7 +722,10 @@ def rhs(t, y, P, mem):
     force_on_pt = scratch[w0 : w0 + 3 * npt].reshape((npt, 3))
     pos = work[w0 + 3 * npt : w0 + 6 * npt].reshape((npt, 3))
     vel = scratch[w0 + 6 * npt : w0 + 9 * npt].reshape((npt, 3))
-    w0 += 9 * npt
+    # equilibrium points as base + offset (the solve's unknowns, core.confluence.ep_forces_into)
+    pt_base = scratch[w0 + 9 * npt : w0 + 12 * npt].reshape((npt, 3))
+    pt_off = scratch[w0 + 12 * npt : w0 + 15 * npt].reshape((npt, 3))
+    w0 += 15 * npt
     dcms = scratch[w0 : w0 + 9 * nb].reshape((nb, 3, 3))
     origin = scratch[w0 + 9 * nb : w0 + 9 * nb + 3]
     w0 += 9 * nb + 3
@@ -711,6 +746,7 @@ def rhs(t, y, P, mem):
     kinematic = P.damping_rate == DAMP_BDF2 and P.n_ep > 0
     ref_len = mem_len
     damped = False
+    ep_base = guess  # the solve's unknowns: offsets from the warm start, or from p_hat
     if P.n_ep > 0:
         for c in range(nc):
             j = P.conf_i[c, 2]
@@ -726,29 +762,59 @@ def rhs(t, y, P, mem):
         # solve keeps its convex energy): the direction at the warm start, then at the
         # first solution for a second solve.
         ref_len = np.zeros(nl)
-        damped = kinematic_ref_len(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
+        damped = kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
+        ep_base = phat
     if P.n_ep > 0:
-        x_ep, ep_iter, ep_res, status = solve_ep_params(
-            pos, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks
+        d_ep, ep_iter, ep_res, status = solve_ep_params(
+            pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks
         )
+        if status != EP_CONVERGED and status != EP_ALL_SLACK and lead != 0.0:
+            # once more from the last accepted point itself: after a short step whose point
+            # moved fast (a jump between slack and taut) the extrapolation by its rate can
+            # start Newton metres away, where a stiff line's damping ramp stalls it
+            for c in range(nc):
+                j = P.conf_i[c, 2]
+                if j >= 0:
+                    for a in range(3):
+                        guess[j, a] = mem_p_N[c, a]
+            if kinematic:
+                damped = kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
+            d_ep, it_b, ep_res, status = solve_ep_params(
+                pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks
+            )
+            ep_iter += it_b
         if kinematic and damped and status == EP_CONVERGED:
             # once more with the directions at the solution: the rate is then exact to
             # second order in the change of direction between the two solves
-            guess[:, :] = x_ep
-            kinematic_ref_len(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
-            x_ep, it2, ep_res, status = solve_ep_params(
-                pos, guess, P, ref_len, inv_dt, 0, mem.peaks
+            # (if it fails, the first solution stands: an exact equilibrium of the rate with
+            # the directions of the warm start; seen where the point's predicted velocity is
+            # ~1e2 m/s after a kink and the directions turn by ~30 deg between the solves)
+            for j in range(n_ep):
+                for a in range(3):
+                    guess[j, a] = ep_base[j, a] + d_ep[j, a]
+            kappa2 = np.empty(nl)
+            kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, kappa2)
+            d2, it2, res2, status2 = solve_ep_params(
+                pos, ep_base, guess, P, kappa2, inv_dt, 0, mem.peaks
             )
             ep_iter += it2
+            if status2 == EP_CONVERGED:
+                d_ep, ep_res, ref_len = d2, res2, kappa2
         for c in range(nc):
             j = P.conf_i[c, 2]
             if j >= 0:
-                conf_local[c] = x_ep[j]
+                for a in range(3):
+                    conf_local[c, a] = ep_base[j, a] + d_ep[j, a]
     for i in range(npt):
+        pt_base[i] = pos[i]
         if P.pt_i[i, PI_KIND] != POINT_BODY:
             c = P.pt_i[i, PI_INDEX]
             if P.conf_i[c, CI_MODEL] == CONF_EQUILIBRIUM:
                 pos[i] = conf_local[c]
+                j = P.conf_i[c, 2]
+                for a in range(3):
+                    pt_base[i, a] = ep_base[j, a]
+                    pt_off[i, a] = d_ep[j, a]
             else:
                 conf_local[c] = pos[i]
     for c in range(nc):
@@ -759,30 +825,44 @@ def rhs(t, y, P, mem):
     for li in range(nl):
         ia = P.line_topo[li, LT_A]
         ib = P.line_topo[li, LT_B]
-        d0 = pos[ib, 0] - pos[ia, 0]
-        d1 = pos[ib, 1] - pos[ia, 1]
-        d2 = pos[ib, 2] - pos[ia, 2]
+        at_ep = P.line_topo[li, LT_EPA] >= 0 or P.line_topo[li, LT_EPB] >= 0
+        # an equilibrium point's line as in its solve: base vector e plus offsets g
+        e0 = pt_base[ib, 0] - pt_base[ia, 0]
+        e1 = pt_base[ib, 1] - pt_base[ia, 1]
+        e2 = pt_base[ib, 2] - pt_base[ia, 2]
+        g0 = pt_off[ib, 0] - pt_off[ia, 0]
+        g1 = pt_off[ib, 1] - pt_off[ia, 1]
+        g2 = pt_off[ib, 2] - pt_off[ia, 2]
+        d0 = e0 + g0
+        d1 = e1 + g1
+        d2 = e2 + g2
         L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        if at_ep and L < 1e-12:
+            L = 1e-12
         lengths[li] = L
         peaks[li] = max(mem.peaks[li], (L - P.line_f[li, LF_L0]) / P.line_f[li, LF_L0], 0.0)
         if P.line_topo[li, LT_ACTIVE] == 0 or L <= 0.0:
             continue
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
-        if kinematic and (P.line_topo[li, LT_EPA] >= 0 or P.line_topo[li, LT_EPB] >= 0):
-            L_dot = (L - ref_len[li]) * inv_dt  # kinematic rate, as in the solve
-        elif P.line_topo[li, LT_EPA] >= 0 or P.line_topo[li, LT_EPB] >= 0:
-            # paper: backward difference (from L0 if the line was slack, see confluence.py)
-            L_dot = (L - max(mem_len[li], P.line_f[li, LF_L0])) * inv_dt
+        l0 = P.line_f[li, LF_L0]
+        x = L - l0
+        if at_ep:  # as in the solve: stretch and rate without cancellation
+            dl, le = offset_stretch(e0, e1, e2, g0, g1, g2, L)
+            x = dl + (le - l0)
+            if kinematic:
+                L_dot = (dl + ref_len[li]) * inv_dt
+            else:  # paper: backward difference (from L0 if the line was slack)
+                L_dot = (dl + (le - max(mem_len[li], l0))) * inv_dt
         else:
             L_dot = (
                 u0 * (vel[ib, 0] - vel[ia, 0])
                 + u1 * (vel[ib, 1] - vel[ia, 1])
                 + u2 * (vel[ib, 2] - vel[ia, 2])
             )
-        T, _, _ = tension_law(
-            L,
+        T, _, _ = stretch_tension(
+            x,
             L_dot,
-            P.line_f[li, LF_L0],
+            l0,
             P.line_f[li, LF_K],
             P.line_f[li, LF_C],
             P.damping_onset,

@@ -49,17 +49,28 @@ def stiff_case3():
 def test_stiff_risers_forced_through_stop_numerically_unstable(stiff_case3):
     """Unguarded, this run chattered (one-step snatches of 2.6-17.7 kN against 630 N
     converged) and blew up to 1.7e8 N, ending in an equilibrium-point MAX_ITER failure
-    at t = 7.66 s (before the second-order damping: COMPLETED with 8297 N)."""
+    at t = 7.66 s (before the second-order damping: COMPLETED with 8297 N).  Since the
+    solve resolves the points' offsets (no stall) it runs on: the guard must stop it,
+    not a solver failure and not the end of the phase (60 s)."""
     traj = simulate(stiff_case3)
     assert traj.status is RunStatus.NUMERICAL_INSTABILITY and not traj.status.ok
     assert traj.reason.startswith("numerically unstable at t = "), traj.reason
     t_flag = float(traj.reason.split("t = ")[1].split(" s")[0])
-    assert 1.0 < t_flag < 7.66  # before the solve failure (after the first snatch at 1.4 s)
+    assert 1.0 < t_flag < 60.0  # after the first snatch at 1.4 s, before the phase's end
     assert traj.time[-1] == pytest.approx(t_flag, abs=1e-6)  # the flagged point is a row
-    assert "energy from nowhere" in traj.reason and "reduce dt" in traj.reason
-    assert "largest line tension" in traj.reason and "'single_riser'" in traj.reason
+    assert "reduce dt" in traj.reason
+    # which of the guard's tests fires first is chaotic (an unstable run amplifies
+    # rounding: a change in the last bits moved it from the energy test at 7.62 s to the
+    # line-tension growth at 9.74 s and the lander's spin oscillation at 8.34 s); each
+    # names its quantity, and the energy test its budget
+    if "energy from nowhere" in traj.reason:
+        assert traj.stats["energy_excess_max"] > cg.ENERGY_FRACTION
+        worst = max(traj.peaks.tension, key=lambda name: traj.peaks.tension[name].value)
+        assert "largest line tension" in traj.reason and f"in '{worst}' at" in traj.reason
+    else:
+        assert "grew x" in traj.reason or "oscillates faster than the step" in traj.reason
+        assert "tension" in traj.reason or "body '" in traj.reason
     assert traj.events[-1].event == "run_failed"
-    assert traj.stats["energy_excess_max"] > cg.ENERGY_FRACTION
 
 
 def test_stiff_risers_at_a_stable_step_are_not_flagged(stiff_case3):
@@ -161,7 +172,9 @@ def test_a_solver_failure_at_millinewtons_is_not_called_an_instability():
     coming taut carries 3 mN when the equilibrium-point solve stalls.  Its tension's rate
     grew x 1e13 from ~0 over two steps, which is not a blow-up: the run must report the
     solver's own failure (or complete), never NUMERICAL_INSTABILITY with 'reduce dt'.
-    (The stall itself is the open finding of issue 10 #7, test_robustness's xfail.)"""
+    The stall itself (a sliver step's damping stiffness ~1e11 N/m against the float64
+    resolution of 10 m coordinates) is gone since the solve's unknowns are the points'
+    offsets (core.confluence.ep_forces_into): the run now completes."""
     from pathlib import Path
 
     from posttraj.deck.load import load_deck
@@ -169,7 +182,8 @@ def test_a_solver_failure_at_millinewtons_is_not_called_an_instability():
     from posttraj.executive.run import simulate
 
     deck = load_deck(Path(__file__).parent / "data" / "case3_mc_run241.deck")
-    run = dataclasses.replace(deck.run, t_max=0.5)
+    run = _until(deck.run, 0.5)
     traj = simulate(run)
     assert traj.status is not RunStatus.NUMERICAL_INSTABILITY, traj.reason
-    assert traj.status.ok or "equilibrium-point solve failed" in traj.reason
+    assert traj.status is RunStatus.COMPLETED, traj.reason
+    assert traj.stats["ep_residual_max"] <= 1e-6 * (1 + 1e-9)

@@ -12,7 +12,6 @@ import dataclasses
 import math
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -38,18 +37,6 @@ def _dispersed(slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale):
     )
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="open (issue 10 #7), cause measured: an accepted point after a sliver step "
-    "(1.9e-9 s between the symmetric risers' damping onsets; sample slack 0, v 0, c x0.5, "
-    "k x1, cd x0.5 ends at 2.07e-4 N on 33 N) has the point velocity c0 (p - p_hat) with "
-    "c0 = 1/tau = 5.3e8 1/s: a damping stiffness C c0 ~ 1e11 N/m, at which the float64 "
-    "resolution of 10 m coordinates (1.8e-15 m) leaves ~2e-4 N; Newton stalls there and the "
-    "stall rule (stiffness x 64 ulp) accepts it.  Keeping the last regular point's memory "
-    "over slivers removes it but puts the pre-kink rate into the next step's k1 (snatch peak "
-    "+3.4 % at dt 0.01): the fix is to solve for the offset from p_hat (branch "
-    "guard-sliver-attempt has the memory variant); not loosened",
-)
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     slack=st.floats(0.0, 0.3),
