@@ -483,7 +483,12 @@ def ep_forces_into(
 
 @jit
 def _norm(v):
-    return np.sqrt(np.sum(v * v))
+    """|v| of a 1-d array, summed in order as np.sum(v * v) (same bits), without its
+    temporary: an allocation per call was a tenth of an equilibrium-point solve."""
+    acc = 0.0
+    for i in range(v.shape[0]):
+        acc += v[i] * v[i]
+    return np.sqrt(acc)
 
 
 @jit

@@ -93,9 +93,15 @@ def geodetic_from_P(r_P, r_eq, r_pol):
 
     Fixed-point iteration on the geodetic latitude, converging by a factor ~e^2
     per pass; it stops when the update is below 1e-15 rad (6e-9 m at Mars), at
-    most 12 passes.
+    most 12 passes (:func:`geodetic_xyz`).
     """
-    x, y, z = r_P[0], r_P[1], r_P[2]
+    return geodetic_xyz(r_P[0], r_P[1], r_P[2], r_eq, r_pol)
+
+
+@jit
+def geodetic_xyz(x, y, z, r_eq, r_pol):
+    """:func:`geodetic_from_P` of the planet-fixed position (x, y, z) [m] given as
+    scalars (no array): (latitude [rad], longitude [rad], altitude [m])."""
     e2 = 1.0 - (r_pol / r_eq) ** 2
     p = np.sqrt(x * x + y * y)
     lon = np.arctan2(y, x)
@@ -142,7 +148,28 @@ def dcm_PL(lat, lon):
 @jit
 def geodetic_N(r_N, t, omega, r_eq, r_pol):
     """(latitude, longitude [rad], altitude [m]) of an inertial position (3,) at time t."""
-    return geodetic_from_P(rotate_N_to_P(r_N, omega, t), r_eq, r_pol)
+    return geodetic_N_xyz(r_N[0], r_N[1], r_N[2], t, omega, r_eq, r_pol)
+
+
+@jit
+def geodetic_N_xyz(x, y, z, t, omega, r_eq, r_pol):
+    """:func:`geodetic_N` of the inertial position (x, y, z) [m] given as scalars: the
+    rotation into P as :func:`rotate_N_to_P` (same operations, same bits) without its
+    array (an allocation per call was most of the cost outside the iteration)."""
+    c, s = np.cos(omega * t), np.sin(omega * t)
+    return geodetic_xyz(c * x + s * y, -s * x + c * y, z, r_eq, r_pol)
+
+
+@jit
+def up_N(lat, lon, t, omega):
+    """The local up unit vector (3 scalars) in N of geodetic latitude, longitude [rad] at
+    time t [s]: ``rotate_P_to_N(dcm_PL(lat, lon)[:, 2], omega, t)`` (same operations,
+    same bits) without the arrays."""
+    sl, cl = np.sin(lat), np.cos(lat)
+    so, co = np.sin(lon), np.cos(lon)
+    u0, u1, u2 = cl * co, cl * so, sl
+    c, s = np.cos(omega * t), np.sin(omega * t)
+    return c * u0 - s * u1, s * u0 + c * u1, u2
 
 
 @jit

@@ -83,7 +83,14 @@ from posttraj.core.params import (
     S_R,
     S_V,
 )
-from posttraj.core.planet import dcm_PL, geodetic_N, gravity_xyz, rotate_P_to_N
+from posttraj.core.planet import (
+    dcm_PL,
+    geodetic_N,
+    geodetic_N_xyz,
+    gravity_xyz,
+    rotate_P_to_N,
+    up_N,
+)
 
 
 @jit
@@ -705,7 +712,7 @@ def rhs(t, y, P, mem):
     npt = P.pt_i.shape[0]
     # one zeroed buffer for every array this call makes (views below): fewer allocations
     n_ep = P.n_ep
-    work = np.zeros(P.n_state + 9 * nc + 3 * n_ep + 3 * nl + 15 * npt + 13 * nb + 3)
+    work = np.zeros(P.n_state + 9 * nc + 6 * n_ep + 4 * nl + 15 * npt + 13 * nb + 3)
     # views of work that this call returns hold it; the others only borrow it
     scratch = borrowed(work)
     y_dot = work[: P.n_state]
@@ -731,6 +738,10 @@ def rhs(t, y, P, mem):
     w0 += 9 * nb + 3
     specific_force = work[w0 : w0 + 3 * nb].reshape((nb, 3))
     qbar = work[w0 + 3 * nb : w0 + 4 * nb]
+    w0 += 4 * nb
+    # the kinematic rate's p_hat and reference lengths (zero until written)
+    phat = scratch[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
+    ref_len_k = scratch[w0 + 3 * n_ep : w0 + 3 * n_ep + nl]
     body_dcms_into(y, P.body_i, dcms)
     o0 = P.body_i[0, BI_OFFSET]
     origin[:] = y[o0 + S_R : o0 + S_R + 3]
@@ -754,14 +765,13 @@ def rhs(t, y, P, mem):
                 for a in range(3):
                     guess[j, a] = mem_p_N[c, a] + lead * mem_p_N[c, 3 + a]
     if kinematic:
-        phat = np.zeros((n_ep, 3))
         inv_dt = ep_prediction(t, origin, mem_t, mem_p_N, P, phat)
         # rate c0 (L - u* . e), e = w_b - w_a: w = p_hat at an equilibrium point, x - v / c0
         # at a known end; with u* = u it is the exact u . (v_b - v_a) for v = c0 (p - p_hat)
         # at the points.  u* is held fixed in a solve (T then depends on L alone and the
         # solve keeps its convex energy): the direction at the warm start, then at the
         # first solution for a second solve.
-        ref_len = np.zeros(nl)
+        ref_len = ref_len_k
         damped = kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
         ep_base = phat
     if P.n_ep > 0:
@@ -1073,8 +1083,15 @@ def body_aero_rows(Y, t, P):
                 m0, m1, m2 = _cross(cp0, cp1, cp2, fB[0], fB[1], fB[2])
                 if not six:
                     m0 = m1 = m2 = 0.0
-                v_air, _alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], tk, P)
-                vb = _mtv(D, v_air[0], v_air[1], v_air[2])
+                if P.wind_on:
+                    v_air, _alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], tk, P)
+                    va_0, va_1, va_2 = v_air[0], v_air[1], v_air[2]
+                else:  # as air_velocity_N, without the altitude it finds for the wind
+                    w = P.omega_planet
+                    va_0 = y[o + 3] + w * y[o + 1]
+                    va_1 = y[o + 4] - w * y[o]
+                    va_2 = y[o + 5]
+                vb = _mtv(D, va_0, va_1, va_2)
                 ua, va, wa = s * vb[0], s * vb[1], vb[2]
                 at = np.arctan2(np.sqrt(va * va + wa * wa), ua)
                 ph = np.arctan2(va, wa)
@@ -1084,9 +1101,11 @@ def body_aero_rows(Y, t, P):
                 row[AR_ROLL] = ph
                 row[AR_ALPHA] = np.arctan2(wa, ua)
                 row[AR_BETA] = np.arcsin(min(1.0, max(-1.0, va / sp))) if sp > 0.0 else 0.0
-                lat, lon, _h = geodetic_N(y[o : o + 3], tk, P.omega_planet, P.r_eq, P.r_pol)
-                up = rotate_P_to_N(dcm_PL(lat, lon)[:, 2].copy(), P.omega_planet, tk)
-                c = D[0, 0] * up[0] + D[1, 0] * up[1] + D[2, 0] * up[2]
+                lat, lon, _h = geodetic_N_xyz(
+                    y[o], y[o + 1], y[o + 2], tk, P.omega_planet, P.r_eq, P.r_pol
+                )
+                up0, up1, up2 = up_N(lat, lon, tk, P.omega_planet)
+                c = D[0, 0] * up0 + D[1, 0] * up1 + D[2, 0] * up2
                 row[AR_SWING] = np.arccos(min(1.0, max(-1.0, c)))
             for a in range(3):
                 row[AR_FORCE + a] = fB[a]

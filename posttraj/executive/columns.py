@@ -49,6 +49,8 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
             units[key] = _u(unit, frame)
     has_sound = bool(np.isfinite(P.atm_sound) or np.all(np.isfinite(P.atm_table[:, 2])))
     aero = cr.body_aero_rows(np.ascontiguousarray(rows[:, rl.slice("state")]), t, P)
+    # (n_bodies, AR_WIDTH, n): one copy, every aerodynamic column a contiguous row of it
+    aero_T = np.ascontiguousarray(aero.transpose(1, 2, 0))
     for ib, b in enumerate(system.bodies):
         sl = layout.slice(f"{b.name}.r_BN_N")
         vl = layout.slice(f"{b.name}.v_BN_N")
@@ -69,7 +71,7 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         if has_sound:  # only when the atmosphere gives a speed of sound
             cols[f"{b.name}.mach"] = mach
             units[f"{b.name}.mach"] = _u("1", "", "Mach number")
-        _aero_columns(cols, units, b, aero[:, ib])
+        _aero_columns(cols, units, b, aero_T[ib])
         if any(c.body == b.name for c in system.canopies):
             _canopy_columns(cols, units, b, system.bodies.index(b), t, P, qbar, mach)
     c_t = rl.slice("tension").start
@@ -119,7 +121,8 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
 
 
 def _aero_columns(cols, units, body, a) -> None:
-    """Flow angles, aerodynamic force and moment, added mass of one body (a: rows x AR_*)."""
+    """Flow angles, aerodynamic force and moment, added mass of one body (a: AR_* x rows,
+    each row contiguous)."""
     name = body.name
     where = "moment reference point (cp)" if body.has_coefficient_table else "CG"
     if body.dof == 6:
@@ -130,27 +133,27 @@ def _aero_columns(cols, units, body, a) -> None:
             ("sideslip", cr.AR_BETA, "sideslip asin(v / V), aero frame"),
             ("swing_angle", cr.AR_SWING, "angle of the body +x axis from the local up"),
         ):
-            cols[f"{name}.{key}"] = np.ascontiguousarray(a[:, col])
+            cols[f"{name}.{key}"] = a[col]
             units[f"{name}.{key}"] = _u("rad", "", desc)
     frame = "B" if body.dof == 6 else "N"
     for i in range(3):
-        cols[f"{name}.aero_force_B[{i}]"] = np.ascontiguousarray(a[:, cr.AR_FORCE + i])
+        cols[f"{name}.aero_force_B[{i}]"] = a[cr.AR_FORCE + i]
         units[f"{name}.aero_force_B[{i}]"] = _u("N", frame, "aerodynamic force")
-        cols[f"{name}.aero_moment_B[{i}]"] = np.ascontiguousarray(a[:, cr.AR_MOMENT + i])
+        cols[f"{name}.aero_moment_B[{i}]"] = a[cr.AR_MOMENT + i]
         units[f"{name}.aero_moment_B[{i}]"] = _u("N m", frame, "aerodynamic moment about the CG")
     if body.has_coefficient_table and len(body.aero_mach) > 1:
-        cols[f"{name}.aero_mach"] = np.ascontiguousarray(a[:, cr.AR_MACH_REF])
+        cols[f"{name}.aero_mach"] = a[cr.AR_MACH_REF]
         units[f"{name}.aero_mach"] = _u(
             "1", "", "Mach number at the moment reference point (the coefficient tables')"
         )
     if body.added_mass_model != "none":
-        cols[f"{name}.added_mass_axial"] = np.ascontiguousarray(a[:, cr.AR_MA_AX])
+        cols[f"{name}.added_mass_axial"] = a[cr.AR_MA_AX]
         units[f"{name}.added_mass_axial"] = _u("kg", "B", "added mass along x_B")
-        cols[f"{name}.added_mass_lateral"] = np.ascontiguousarray(a[:, cr.AR_MA_LAT])
+        cols[f"{name}.added_mass_lateral"] = a[cr.AR_MA_LAT]
         units[f"{name}.added_mass_lateral"] = _u("kg", "B", "added mass across x_B")
         geometric = body.added_mass_model == "geometry" and body.added_inertia_coefficient > 0
         if body.dof == 6 and (body.added_inertia > 0 or geometric):
-            cols[f"{name}.added_inertia"] = np.ascontiguousarray(a[:, cr.AR_IA])
+            cols[f"{name}.added_inertia"] = a[cr.AR_IA]
             units[f"{name}.added_inertia"] = _u(
                 "kg m^2", "B", "apparent moment of inertia about y_B and z_B"
             )
