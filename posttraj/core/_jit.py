@@ -92,7 +92,16 @@ def _borrowed_typer(typingctx, value):
     return None
 
 
-borrowed = numba.extending.intrinsic(_borrowed_typer)
+class _IdentityInPython(numba.core.extending._Intrinsic):  # type: ignore[misc]
+    """An intrinsic that plain Python calls as the identity (numba's raises): kernels
+    then also run as Python (``NUMBA_DISABLE_JIT=1``, a kernel's ``py_func``)."""
+
+    def __call__(self, x):
+        return x
+
+
+borrowed = _IdentityInPython("borrowed", _borrowed_typer)
+borrowed._register()
 borrowed.__doc__ = """``borrowed(x)``: x (an array, or a tuple / NamedTuple of arrays and scalars)
 with every array's reference-count pointer (meminfo) set to null, inside a kernel.
 
@@ -101,5 +110,8 @@ to a variable: every call of a function taking a NamedTuple of 15 arrays costs 3
 atomic operations (~200 ns; most of a right-hand-side evaluation's time went there).
 A borrowed array skips them (numba tests the pointer for null first).  Valid only while
 the caller keeps the original alive: use it on a kernel's arguments (the caller holds
-them for the whole call), never on an array made inside the kernel or returned from it.
+them for the whole call), never on an array made inside the kernel or returned from it,
+unless a variable keeps that array alive until every return (numba frees a local array
+after its last use; ``core.integrate.run_phase`` passes its buffers to each return).
+In plain Python it is the identity (reference counts are then Python's own).
 """

@@ -67,6 +67,8 @@ from posttraj.core.rhs import (
     air_velocity_N,
     memory_after_step,
     rhs,
+    rhs_into,
+    rhs_work_size,
     step_memory,
 )
 
@@ -203,6 +205,26 @@ class RowOffsets(NamedTuple):
     width: int
 
 
+class StepWork(NamedTuple):
+    """Scratch of an explicit RK step (:func:`rk_step`): the stage slopes ``k``
+    (n_stages, n_state), the stage state ``yi`` (n_state,) and the stages' RHS buffer
+    ``w`` (``core.rhs.rhs_work_size``)."""
+
+    k: np.ndarray
+    yi: np.ndarray
+    w: np.ndarray
+
+
+class Slot(NamedTuple):
+    """The buffers of one evaluated point of the loop (a ``Point``'s arrays live there):
+    state ``y`` (n_state,), RHS buffer ``w`` (``core.rhs.rhs_work_size``), event
+    functions ``g`` (n_events,)."""
+
+    y: np.ndarray
+    w: np.ndarray
+    g: np.ndarray
+
+
 class StepTry(NamedTuple):
     """One explicit RK step: the new state, the scaled error norm (0 without an
     embedded pair), and the status and residual [N] of a stage whose
@@ -283,26 +305,29 @@ def normalize_quaternions(y, P):
 
 
 @jit
-def rk_step(t, y, h, k1, P, mem, tab, atol, rtol):
-    """One explicit RK step of length h from (t, y), first stage k1 given -> StepTry."""
-    y, k1, P, mem, tab = borrowed((y, k1, P, mem, tab))
+def rk_step(t, y, h, k1, P, mem, tab, atol, rtol, sw, y_new):
+    """One explicit RK step of length h from (t, y), first stage k1 given -> StepTry.
+
+    ``sw`` is the step's scratch (``StepWork``); the new state is written into ``y_new``
+    (n_state,), which the StepTry's ``y`` is (the stage state ``sw.yi`` if a stage's
+    equilibrium-point solve failed)."""
+    y, k1, P, mem, tab, sw, y_new = borrowed((y, k1, P, mem, tab, sw, y_new))
     A, B, C, E = tab.a, tab.b, tab.c, tab.e
     s = B.shape[0]
     n = y.shape[0]
-    K = np.empty((s, n))
+    K = sw.k
     K[0] = k1
-    yi = np.empty(n)
+    yi = sw.yi
     for i in range(1, s):
         for m in range(n):
             acc = y[m]
             for j in range(i):
                 acc += (h * A[i, j]) * K[j, m]
             yi[m] = acc
-        out = rhs(t + C[i] * h, yi, P, mem)
+        out = rhs_into(t + C[i] * h, yi, P, mem, sw.w)
         K[i] = out.y_dot
         if out.status != EP_CONVERGED:
             return StepTry(yi, 0.0, out.status, out.ep_residual)
-    y_new = np.empty(n)
     for m in range(n):
         acc = y[m]
         for i in range(s):
@@ -334,13 +359,12 @@ def _air_event_value(kind, target, value, t, y, P):
 
 
 @jit
-def _all_events(ev, t, t_phase0, y, P, tensions, lengths):
-    """g = quantity - value of every event (n_events,), zero at the event.  The cheap
-    kinds are evaluated here, so that the parameter tuple is passed on to a function
-    only for speed and dynamic pressure."""
-    ev, y, P, tensions, lengths = borrowed((ev, y, P, tensions, lengths))
+def _all_events(ev, t, t_phase0, y, P, tensions, lengths, g):
+    """g = quantity - value of every event, zero at the event, written into ``g``
+    (n_events,) and returned.  The cheap kinds are evaluated here, so that the
+    parameter tuple is passed on to a function only for speed and dynamic pressure."""
+    ev, y, P, tensions, lengths, g = borrowed((ev, y, P, tensions, lengths, g))
     n = ev.value.shape[0]
-    g = np.empty(n)
     for i in range(n):
         kind = ev.i[i, EVC_KIND]
         target = ev.i[i, EVC_TARGET]
@@ -474,22 +498,23 @@ def _record(rows, n_rows, ro, t, y, f, P):
 
 
 @jit
-def _evaluate(t_new, y_new, hh, h, P, mem, mem_next, ev, t_phase0):
+def _evaluate(t_new, y_new, hh, h, P, mem, mem_next, ev, t_phase0, slot):
     """Evaluate the end of a step of length hh: RHS (with the memory that step
-    leaves) and every event function -> Point."""
+    leaves) and every event function, into the buffers of ``slot`` -> Point."""
     m = _memory_after(hh, h, mem, mem_next)
-    f = rhs(t_new, y_new, P, m)
-    g = _all_events(ev, t_new, t_phase0, y_new, P, f.tensions, f.lengths)
+    f = rhs_into(t_new, y_new, P, m, slot.w)
+    g = _all_events(ev, t_new, t_phase0, y_new, P, f.tensions, f.lengths, slot.g)
     return Point(t_new, y_new, f, g, m)
 
 
 @jit
-def _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0):
-    """A real step of length hm from (t, y), projected and evaluated -> (StepTry, Point)."""
-    y, cur, P, tab, ev = borrowed((y, cur, P, tab, ev))
-    st = rk_step(t, y, hm, cur.y_dot, P, mem, tab, ctl.atol, ctl.rtol)
+def _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0, sw, slot):
+    """A real step of length hm from (t, y), projected and evaluated into ``slot``
+    -> (StepTry, Point)."""
+    y, cur, P, tab, ev, sw, slot = borrowed((y, cur, P, tab, ev, sw, slot))
+    st = rk_step(t, y, hm, cur.y_dot, P, mem, tab, ctl.atol, ctl.rtol, sw, slot.y)
     normalize_quaternions(st.y, P)
-    return st, _evaluate(t + hm, st.y, hm, h, P, mem, mem_next, ev, t_phase0)
+    return st, _evaluate(t + hm, st.y, hm, h, P, mem, mem_next, ev, t_phase0, slot)
 
 
 @jit
@@ -520,16 +545,35 @@ def _find_active(side, new, ev, last_fire, h_nominal, locate):
 
 @jit
 def _locate_earliest(
-    t, y, hh, h, cur, g, new, side, locate, P, mem, mem_next, tab, ctl, ev, t_phase0, stats
+    t,
+    y,
+    hh,
+    h,
+    cur,
+    g,
+    new,
+    side,
+    locate,
+    P,
+    mem,
+    mem_next,
+    tab,
+    ctl,
+    ev,
+    t_phase0,
+    stats,
+    sw,
+    slot,
 ):
     """Step length in (0, hh] onto the earliest of the marked crossings (scipy
     ``solve_event_equation``, jointly for all events).
 
-    Illinois method on the step length: each trial is a real step from t, so the
-    run then lands exactly on the event.  Returns the bracket's upper end.
+    Illinois method on the step length: each trial is a real step from t (evaluated
+    into ``slot``, scratch ``sw``), so the run then lands exactly on the event.  Returns
+    the bracket's upper end.
     """
-    y, cur, g, new, side, locate, P, mem, mem_next, tab, ev, stats = borrowed(
-        (y, cur, g, new, side, locate, P, mem, mem_next, tab, ev, stats)
+    y, cur, g, new, side, locate, P, mem, mem_next, tab, ev, stats, sw, slot = borrowed(
+        (y, cur, g, new, side, locate, P, mem, mem_next, tab, ev, stats, sw, slot)
     )
     n_events = side.shape[0]
     lo, hi = 0.0, hh
@@ -546,7 +590,9 @@ def _locate_earliest(
                 hm = min(hm, est)
         if not (lo < hm < hi):
             hm = 0.5 * (lo + hi)
-        _st, trial = _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0)
+        _st, trial = _trial_step(
+            t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0, sw, slot
+        )
         stats[_ST_RHS] += tab.b.shape[0]
         crossed_m = False
         for i in range(n_events):
@@ -672,7 +718,22 @@ def _track_peaks(peaks, t, y, f, P):
 
 
 @jit
-def _finish(code, t, y, mem, n_rows, n_ev, side, stats, failure):
+def _all_finite(y):
+    """True if every element of y (1-d) is finite (np.all(np.isfinite(y)) without its
+    temporary)."""
+    for i in range(y.shape[0]):
+        if not np.isfinite(y[i]):
+            return False
+    return True
+
+
+@jit
+def _finish(code, t, y, mem, n_rows, n_ev, side, stats, failure, owned):
+    """The PhaseResult; y is copied (it is a view of one of the loop's buffers).
+
+    ``owned`` (unread) holds the loop's buffers: numba frees a local array after its
+    last use, so each return passes them here to keep them alive while their borrowed
+    views are in use."""
     loop_stats = LoopStats(
         int(stats[_ST_STEPS]),
         int(stats[_ST_RHS]),
@@ -681,7 +742,7 @@ def _finish(code, t, y, mem, n_rows, n_ev, side, stats, failure):
         stats[_ST_EP_RES_MAX],
         stats[_ST_H_LAST],
     )
-    return PhaseResult(code, t, y, mem, n_rows, n_ev, side, loop_stats, failure)
+    return PhaseResult(code, t, y.copy(), mem, n_rows, n_ev, side, loop_stats, failure)
 
 
 @jit
@@ -712,21 +773,40 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     h_nominal = ctl.h
     out_dt = ctl.out_dt
     t = t0
-    y = y0.copy()
     mem = Memory(mem0.t, mem0.lengths.copy(), mem0.points.copy(), mem0.peaks.copy())
     stats = np.zeros(6)
     no_fail = Failure(0.0, EP_CONVERGED, 0.0)
     n_rows = 0
     n_ev = 0
     n_events = ev.value.shape[0]
+    # Every evaluation of the loop is made in buffers allocated here, once: three point
+    # slots (the accepted point, the step's end, the event search's trials; the first two
+    # swap at each accepted step) and the stages' scratch.  They are borrowed (no
+    # reference counting): nothing of them leaves this call (_finish copies y; the
+    # memory owns its arrays).
+    n_state = y0.shape[0]
+    n_work = rhs_work_size(P)
+    slot_y = np.empty((3, n_state))
+    slot_w = np.empty((3, n_work))
+    slot_g = np.empty((3, n_events))
+    step_k = np.empty((n_stages, n_state))
+    step_yi = np.empty(n_state)
+    step_w = np.empty(n_work)
+    owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w)  # alive to every return
+    sy, sw_, sg = borrowed((slot_y, slot_w, slot_g))
+    sw = borrowed(StepWork(step_k, step_yi, step_w))
+    i_cur, i_new = 0, 1
+    trial_slot = Slot(sy[2], sw_[2], sg[2])
+    y = sy[i_cur]
+    y[:] = y0
 
-    cur = rhs(t, y, P, mem)
+    cur = rhs_into(t, y, P, mem, sw_[i_cur])
     stats[_ST_RHS] += 1
     if cur.status != EP_CONVERGED:
         fail = Failure(t, cur.status, cur.ep_residual)
-        return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail)
+        return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
     _track_peaks(peaks, t, y, cur, P)
-    g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths)
+    g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, sg[i_cur])
     side = side0.copy()
     locate = np.zeros(n_events, dtype=np.bool_)
     last_fire = np.full(n_events, -np.inf)
@@ -750,9 +830,9 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     smem = _step_memory(P, t, y, cur, mem)
     while True:
         if stats[_ST_STEPS] >= ctl.max_steps:
-            return _finish(LOOP_MAX_STEPS, t, y, mem, n_rows, n_ev, side, stats, no_fail)
+            return _finish(LOOP_MAX_STEPS, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         if n_rows >= buf.rows.shape[0] - 2 or n_ev >= buf.ev_t.shape[0] - n_events - 1:
-            return _finish(LOOP_ROWS_FULL, t, y, mem, n_rows, n_ev, side, stats, no_fail)
+            return _finish(LOOP_ROWS_FULL, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         t_out = k_out * out_dt
         t_new = k_step * h_nominal if fixed else t + h
         out_hit = False
@@ -765,11 +845,12 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
             stop_hit = True
             out_hit = abs(t_out - ctl.t_stop) <= 1e-9 * h
         hh = t_new - t
-        st = rk_step(t, y, hh, cur.y_dot, P, smem, tab, ctl.atol, ctl.rtol)
+        new_slot = Slot(sy[i_new], sw_[i_new], sg[i_new])
+        st = rk_step(t, y, hh, cur.y_dot, P, smem, tab, ctl.atol, ctl.rtol, sw, new_slot.y)
         stats[_ST_RHS] += n_stages - 1
         if st.status != EP_CONVERGED:
             fail = Failure(t, st.status, st.residual)
-            return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail)
+            return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
         err = st.error_norm
         if ctl.method == METHOD_DP54:
             if not np.isfinite(err):
@@ -778,20 +859,20 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
                 h = hh * max(0.2, 0.9 * err**-0.2)
                 if h < 1e-12 * max(1.0, abs(t)):
                     return _finish(
-                        LOOP_STEP_TOO_SMALL, t, y, mem, n_rows, n_ev, side, stats, no_fail
+                        LOOP_STEP_TOO_SMALL, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned
                     )
                 continue
         normalize_quaternions(st.y, P)
-        if not np.all(np.isfinite(st.y)):
+        if not _all_finite(st.y):
             fail = Failure(t, EP_CONVERGED, 0.0)
-            return _finish(LOOP_NONFINITE, t, y, mem, n_rows, n_ev, side, stats, fail)
+            return _finish(LOOP_NONFINITE, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
         # memory after accepting this step: the values at its start
         mem_next = smem if kinematic else memory_after_step(mem, t, cur)
-        new = _evaluate(t_new, st.y, hh, h, P, smem, mem_next, ev, t_phase0)
+        new = _evaluate(t_new, st.y, hh, h, P, smem, mem_next, ev, t_phase0, new_slot)
         stats[_ST_RHS] += 1
         if new.f.status != EP_CONVERGED:
             fail = Failure(t_new, new.f.status, new.f.ep_residual)
-            return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail)
+            return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
 
         # ---- event location: earliest crossing inside (t, t_new] ----------
         if _find_active(side, new, ev, last_fire, h_nominal, locate):
@@ -813,26 +894,35 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
                 ev,
                 t_phase0,
                 stats,
+                sw,
+                trial_slot,
             )
             if hi < hh:
                 hh = hi
-                st, new = _trial_step(t, y, hh, h, cur, P, smem, mem_next, tab, ctl, ev, t_phase0)
+                st, new = _trial_step(
+                    t, y, hh, h, cur, P, smem, mem_next, tab, ctl, ev, t_phase0, sw, new_slot
+                )
                 stats[_ST_RHS] += n_stages
                 out_hit = abs(new.t - t_out) <= 1e-9 * h
                 stop_hit = False
                 err = st.error_norm
                 if st.status != EP_CONVERGED:
                     fail = Failure(t, st.status, st.residual)
-                    return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail)
+                    return _finish(
+                        LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned
+                    )
                 if new.f.status != EP_CONVERGED:
                     fail = Failure(new.t, new.f.status, new.f.ep_residual)
-                    return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail)
+                    return _finish(
+                        LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned
+                    )
 
         # ---- accept -------------------------------------------------------
         crossings = _log_crossings(side, last_fire, new, ev, buf, n_ev)
         n_ev = crossings.n_ev
-        prev_t, prev_y, prev_f = t, y, cur.y_dot
+        prev_t, prev_y, prev_f = t, y, cur.y_dot  # in slot i_cur, intact until the next step
         t, y, cur, g, mem = new.t, new.y, new.f, new.g, new.mem
+        i_cur, i_new = i_new, i_cur
         if kinematic:
             points = mem.points.copy()
             points[:, MP_KINK] = 1.0 if crossings.kink else 0.0
@@ -845,7 +935,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         _track_peaks(peaks, t, y, cur, P)
         if guard_step(guard, t, hh, y, cur, P, fixed) >= 0:
             n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
-            return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail)
+            return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         if dense:
             n_rows, k_out = _emit_dense_rows(
                 buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats
@@ -856,9 +946,11 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         if out_hit or crossings.logged or stop_hit:
             n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
         if crossings.terminal:
-            return _finish(LOOP_TERMINAL_EVENT, t, y, mem, n_rows, n_ev, side, stats, no_fail)
+            return _finish(
+                LOOP_TERMINAL_EVENT, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned
+            )
         if stop_hit:
-            return _finish(LOOP_STOP_TIME, t, y, mem, n_rows, n_ev, side, stats, no_fail)
+            return _finish(LOOP_STOP_TIME, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         if kinematic:
             smem = _step_memory(P, t, y, cur, mem)
         else:

@@ -499,7 +499,8 @@ def memory_after_step(mem, t, out):
         for a in range(3):
             points[c, a] = prel[c, a]
             points[c, 3 + a] = (prel[c, a] - mem.points[c, a]) / (t - mem.t)
-    return Memory(t, out.lengths, points, out.peaks)
+    # copies: ``out`` may live in a buffer the loop evaluates into again (rhs_into)
+    return Memory(t, out.lengths.copy(), points, out.peaks.copy())
 
 
 # MP_DT_B marker: the first step after a kink uses the trapezoidal rule from A with the
@@ -678,7 +679,23 @@ def kinematic_ref_stretch(x_ep, pos, vel, phat, c0, P, mem_len, kappa):
 
 
 @jit
+def rhs_work_size(P):
+    """Length of the buffer :func:`rhs_into` works in (float64)."""
+    nb = P.body_i.shape[0]
+    nl = P.line_topo.shape[0]
+    nc = P.conf_i.shape[0]
+    npt = P.pt_i.shape[0]
+    return P.n_state + 9 * nc + 6 * P.n_ep + 4 * nl + 15 * npt + 13 * nb + 3
+
+
+@jit
 def rhs(t, y, P, mem):
+    """:func:`rhs_into` in a buffer of its own (the RHSOut's arrays hold it)."""
+    return rhs_into(t, y, P, mem, np.empty(rhs_work_size(P)))
+
+
+@jit
+def rhs_into(t, y, P, mem, work):
     """Derivative of the state and diagnostics.
 
     Parameters
@@ -692,6 +709,11 @@ def rhs(t, y, P, mem):
     mem : Memory
         The last accepted step (read, never changed); its ``points`` (n_conf, MP_WIDTH)
         also hold what the kinematic damping rate needs (``core.params`` MP_*).
+    work : ndarray, shape (rhs_work_size(P),)
+        The buffer this evaluation works in (zeroed here): the returned RHSOut's arrays
+        are views of it, valid while it is neither freed nor evaluated into again.  A
+        compiled loop passes buffers it owns (``core._jit.borrowed`` views, no reference
+        counting); :func:`rhs` allocates one.
 
     Damping rate of a line ending at an equilibrium point (``P.damping_rate``):
     backward difference ``(L - max(mem.lengths, L0)) / (t - mem.t)`` (the paper), or
@@ -710,10 +732,10 @@ def rhs(t, y, P, mem):
     nl = P.line_topo.shape[0]
     nc = P.conf_i.shape[0]
     npt = P.pt_i.shape[0]
-    # one zeroed buffer for every array this call makes (views below): fewer allocations
+    # one zeroed buffer for every array this call makes (views below): no allocation
     n_ep = P.n_ep
-    work = np.zeros(P.n_state + 9 * nc + 6 * n_ep + 4 * nl + 15 * npt + 13 * nb + 3)
-    # views of work that this call returns hold it; the others only borrow it
+    work[:] = 0.0
+    # views of work that this call returns hold it (if it is owned); the others borrow it
     scratch = borrowed(work)
     y_dot = work[: P.n_state]
     w0 = P.n_state
