@@ -37,6 +37,14 @@ r jumps once, or a step shortened onto an event, counts at most once):
   (A mode leaving the region on the negative real axis grows without turning,
   R(-3) = +1.375: the energy test below sees it.)
 
+* **a bounce shorter than the step**: a line that goes taut and slack again within
+  ``BOUNCE_STEPS`` (0.7) of a nominal step while carrying more than the system's weight.
+  A linear tension-only line mode (T = K x + C x' >= 0) bounces for 3.14 / omega
+  undamped and at least 2.0 / omega at any damping ratio, and RK4 is stable to
+  |h lambda| <= 2.83 (undamped) ... 2.785 (critical): at the region's edge a bounce lasts
+  >= 0.716 of a step.  A shorter one means its mode is outside the region (the x100
+  stiff-riser case's snatches last 0.54-0.70 of a step), and its peak is not resolved
+  even when the energy test does not yet see the chatter.
 * **energy from nowhere**: the lines' elastic energy plus the bodies' (and point-mass
   confluences') translational kinetic energy E, planet frame, against the budget B
   physics allows: the kinetic and elastic energy at the start, plus the
@@ -118,8 +126,15 @@ FAILURE_GROWTH = 16.0
     GC_WIN_START,  # start of the current window [s]
     GC_WIN_SUM,  # number of terms of GC_WIN_DIFF
     GC_DQ,  # |q_n - q_(n-1)| at the last accepted step
-) = range(20)
-GC_WIDTH = 20
+    GC_TAUT_T0,  # a line's current taut interval: its start [s] (nan: slack)
+    GC_TAUT_MAX,  # a line's current taut interval: its largest tension [N]
+) = range(22)
+GC_WIDTH = 22
+# a line's tension-only bounce (taut -> slack) above the weight lasting less than this many
+# nominal steps flags (flag 4): a linear line mode inside RK4's stability region bounces for
+# at least 0.716 of a step at the region's edge (damping ratio ~1; 1.11 undamped, 0.92 at
+# 0.5, 1.6 at 1.5: tests/engine/test_instability_guard.py derives it)
+BOUNCE_STEPS = 0.7
 # the fast test's ratios count only from a change |q_n - q_(n-1)| above this fraction of
 # max(|q|, floor): below, the change is rounding (a 1e-9 s sliver step between two
 # events, a quantity at rest) and its ratio to the next change means nothing
@@ -149,6 +164,7 @@ def guard_array(n_lines: int, n_bodies: int, weight: float, gravity: float) -> n
     G = np.zeros((n_lines + 2 * n_bodies + 1, GC_WIDTH))
     G[:-1, GC_LAST] = np.nan
     G[:-1, GC_GROWTH] = 1.0
+    G[:-1, GC_TAUT_T0] = np.nan
     G[:n_lines, GC_FLOOR] = weight
     G[n_lines : n_lines + n_bodies, GC_FLOOR] = gravity
     G[n_lines + n_bodies : -1, GC_FLOOR] = 1.0
@@ -232,6 +248,35 @@ def _guard_one(G, j, t, hh, q):
             G[j, GC_FLAG_Q] = q
             G[j, GC_FLAG_R] = G[j, GC_WIN_GROWTH]
             return True
+    return False
+
+
+@jit
+def _guard_bounce(G, j, t, hh, q, h_nom):
+    """Update line row j's taut interval with the tension q [N] at the accepted step ending
+    at t (length hh); True (flag 4) if a bounce above the floor (the system's weight) ended
+    within ``BOUNCE_STEPS`` nominal steps ``h_nom`` [s]: its mode is outside the region."""
+    if q > 0.0:
+        if np.isnan(G[j, GC_TAUT_T0]):
+            # a step cut short ends on a located event, here the line's own taut crossing
+            # (every line's taut and slack are events); a full step may hide the crossing
+            # anywhere in it, so the bounce is timed from the step's start (never shorter)
+            G[j, GC_TAUT_T0] = t if hh < (1.0 - 1e-6) * h_nom else t - hh
+            G[j, GC_TAUT_MAX] = q
+        else:
+            G[j, GC_TAUT_MAX] = max(G[j, GC_TAUT_MAX], q)
+        return False
+    t0 = G[j, GC_TAUT_T0]
+    if np.isnan(t0):
+        return False
+    G[j, GC_TAUT_T0] = np.nan
+    if h_nom > 0.0 and G[j, GC_TAUT_MAX] > G[j, GC_FLOOR] and t - t0 < BOUNCE_STEPS * h_nom:
+        G[j, GC_FLAG] = 4.0
+        G[j, GC_FLAG_T] = t
+        G[j, GC_FLAG_Q] = G[j, GC_TAUT_MAX]
+        G[j, GC_FLAG_R] = (t - t0) / h_nom
+        G[j, GC_T0] = t0
+        return True
     return False
 
 
@@ -328,12 +373,12 @@ def _guard_energy(G, t, hh, y, f, P):
 
 
 @jit
-def guard_step(G, t, hh, y, f, P, fixed):
+def guard_step(G, t, hh, y, f, P, fixed, h_nom):
     """Update the guard ``G`` with the accepted point (t, y), evaluation ``f`` (a
-    ``core.rhs.RHSOut``), step length hh [s].  Returns the index of the first row that
-    flags (see the module docstring), -1 if none.  The rate tests watch fixed steps
-    only (``fixed``; an adaptive step is cut by its error control instead), the energy
-    test every step."""
+    ``core.rhs.RHSOut``), step length hh [s] of the nominal ``h_nom`` [s].  Returns the
+    index of the first row that flags (see the module docstring), -1 if none.  The rate
+    and bounce tests watch fixed steps only (``fixed``; an adaptive step is cut by its
+    error control instead), the energy test every step."""
     G, y, f, P = borrowed((G, y, f, P))  # the caller holds them (core._jit.borrowed)
     nl = f.tensions.shape[0]
     nb = P.body_i.shape[0]
@@ -342,6 +387,8 @@ def guard_step(G, t, hh, y, f, P, fixed):
         return G.shape[0] - 1 if _guard_energy(G, t, hh, y, f, P) else -1
     for i in range(nl):
         if _guard_one(G, i, t, hh, f.tensions[i]) and hit < 0:
+            hit = i
+        if _guard_bounce(G, i, t, hh, f.tensions[i], h_nom) and hit < 0:
             hit = i
     for b in range(nb):
         sf = f.specific_force_N[b]

@@ -933,7 +933,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         stats[_ST_EP_RES_MAX] = max(stats[_ST_EP_RES_MAX], cur.ep_residual)
         stats[_ST_H_LAST] = hh
         _track_peaks(peaks, t, y, cur, P)
-        if guard_step(guard, t, hh, y, cur, P, fixed) >= 0:
+        if guard_step(guard, t, hh, y, cur, P, fixed, h_nominal) >= 0:
             n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
             return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         if dense:

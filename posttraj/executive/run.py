@@ -688,6 +688,16 @@ def _instability(guard, system, code, phase, peaks) -> str:
             )
         what, unit = _guard_quantity(system, j)
         t, q, growth = guard[j, cg.GC_FLAG_T], guard[j, cg.GC_FLAG_Q], guard[j, cg.GC_FLAG_R]
+        if guard[j, cg.GC_FLAG] == 4:
+            return (
+                f"numerically unstable at t = {t:.6f} s in phase {phase.name!r}: {what} "
+                f"bounced taut -> slack within {growth:.2f} of a step (from t = "
+                f"{guard[j, cg.GC_T0]:.6f} s) at up to {q:.4g} {unit}, above the system's "
+                f"weight ({guard[j, cg.GC_FLOOR]:.4g} N): a line mode inside RK4's stability "
+                f"region bounces for at least 0.72 of a step, so this one is "
+                f"outside it and its load is not resolved (reduce dt; posttraj check "
+                f"estimates the largest stable dt)"
+            )
         if guard[j, cg.GC_FLAG] == 1:
             how = (
                 f"its rate of change grew x {growth:.3g} over {int(guard[j, cg.GC_STREAK])} "

@@ -59,17 +59,16 @@ def test_stiff_risers_forced_through_stop_numerically_unstable(stiff_case3):
     assert 1.0 < t_flag < 60.0  # after the first snatch at 1.4 s, before the phase's end
     assert traj.time[-1] == pytest.approx(t_flag, abs=1e-6)  # the flagged point is a row
     assert "reduce dt" in traj.reason
-    # which of the guard's tests fires first is chaotic (an unstable run amplifies
-    # rounding: a change in the last bits moved it from the energy test at 7.62 s to the
-    # line-tension growth at 9.74 s and the lander's spin oscillation at 8.34 s); each
-    # names its quantity, and the energy test its budget
-    if "energy from nowhere" in traj.reason:
-        assert traj.stats["energy_excess_max"] > cg.ENERGY_FRACTION
-        worst = max(traj.peaks.tension, key=lambda name: traj.peaks.tension[name].value)
-        assert "largest line tension" in traj.reason and f"in '{worst}' at" in traj.reason
-    else:
-        assert "grew x" in traj.reason or "oscillates faster than the step" in traj.reason
-        assert "tension" in traj.reason or "body '" in traj.reason
+    # The bounce test fires at the first snatch above the weight: the symmetric risers
+    # taut for 0.54 of a step at 6.6 kN (2.96 s; the first snatch, 0.64 of a step, carries
+    # 2.6 kN < 2875 N).  Without it the chatter ran on to the energy test (7.62 s) or the
+    # lander's spin oscillation (8.34 s), which is chaotic, as is any later flag.
+    assert "bounced taut -> slack within" in traj.reason, traj.reason
+    assert t_flag < 3.0
+    frac = float(traj.reason.split("within ")[1].split(" of a step")[0])
+    assert frac < cg.BOUNCE_STEPS
+    flagged = traj.reason.split("line '")[1].split("'")[0]
+    assert traj.peaks.tension[flagged].value > 2875.0
     assert traj.events[-1].event == "run_failed"
 
 
@@ -187,3 +186,51 @@ def test_a_solver_failure_at_millinewtons_is_not_called_an_instability():
     assert traj.status is not RunStatus.NUMERICAL_INSTABILITY, traj.reason
     assert traj.status is RunStatus.COMPLETED, traj.reason
     assert traj.stats["ep_residual_max"] <= 1e-6 * (1 + 1e-9)
+
+
+def _tension_only_bounce(zeta):
+    """Duration [1/omega] of a linear line's tension-only bounce x'' + 2 zeta x' + x = 0,
+    x(0) = 0, x'(0) = 1, until T = x + 2 zeta x' = 0 (scipy, event-located)."""
+    from scipy.integrate import solve_ivp
+
+    def tension(t, y):
+        return y[0] + 2.0 * zeta * y[1] if t > 1e-9 else 1.0
+
+    tension.terminal = True
+    sol = solve_ivp(
+        lambda t, y: [y[1], -2.0 * zeta * y[1] - y[0]],
+        (0.0, 50.0),
+        [0.0, 1.0],
+        rtol=1e-10,
+        atol=1e-12,
+        events=tension,
+    )
+    return float(sol.t_events[0][0])
+
+
+def _rk4_edge(zeta):
+    """Largest |h omega| for which RK4 is stable on both roots of s^2 + 2 zeta s + 1."""
+    from scipy.optimize import brentq
+
+    roots = np.roots([1.0, 2.0 * zeta, 1.0])
+
+    def worst(h):
+        z = h * roots
+        return np.max(np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)) - 1.0
+
+    hs = np.linspace(0.05, 4.0, 800)
+    bad = hs[np.array([worst(h) for h in hs]) > 1e-12]
+    return brentq(worst, bad[0] - (hs[1] - hs[0]), bad[0])
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.2, 0.5, 0.9, 1.0, 1.5, 3.0])
+def test_bounce_threshold_lies_below_every_stable_linear_bounce(zeta):
+    """The bounce test's 0.7 step: at RK4's stability edge a linear line mode's bounce lasts
+    1.11 steps undamped (pi / 2.83), 0.92 at zeta 0.5, 0.72 near critical damping, more when
+    overdamped (the fast root limits h): never below BOUNCE_STEPS, so the test cannot flag
+    a mode the integrator can hold."""
+    if zeta == 0.0:
+        bounce, edge = np.pi, 2.0 * np.sqrt(2.0)
+    else:
+        bounce, edge = _tension_only_bounce(zeta), _rk4_edge(zeta)
+    assert bounce / edge > cg.BOUNCE_STEPS
