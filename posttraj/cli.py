@@ -681,6 +681,8 @@ def mc(
             Scheduler(None, executor, workers) as sched,
             Progress("mc") as bar,
         ):
+            if camp.todo():
+                sched.prestart(camp.plan)  # the workers load the engine during the nominal
             if camp.todo() or not (camp.outdir / "nominal" / "trajectory.parquet").exists():
                 camp.run_nominal()
             if rule is not None:

@@ -721,11 +721,15 @@ def run_campaign(
     if outputs is None:
         outputs = OutputPolicy() if write_trajectories else OutputPolicy(coarse=False)
     camp = Campaign.prepare(deck, n, seed, outdir, overrides=overrides, outputs=outputs)
-    with camp.open(resume=resume, command=command):
-        if nominal and (
-            camp.todo() or not (camp.outdir / "nominal" / "trajectory.parquet").exists()
-        ):
+    with (
+        camp.open(resume=resume, command=command),
+        Scheduler(runner, executor, workers, max_inflight) as sched,
+    ):
+        todo = bool(camp.todo())
+        if todo:
+            sched.prestart(camp.plan)  # the workers load the engine during the nominal run
+        if nominal and (todo or not (camp.outdir / "nominal" / "trajectory.parquet").exists()):
             camp.run_nominal()
-        with Scheduler(runner, executor, workers, max_inflight) as sched:
-            camp.run(None, sched, batch_size=batch_size, progress=progress)
+        camp.run(None, sched, batch_size=batch_size, progress=progress)
+        sched.close()  # the workers exit before the merge
         return camp.finish()

@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from posttraj.montecarlo.worker import init_worker, run_batch
+from posttraj.montecarlo.worker import init_worker, ready, run_batch
 
 Runner = Callable[..., dict]
 
@@ -141,6 +141,21 @@ class Scheduler:
     def description(self) -> str:
         return type(self.user).__name__ if self.user is not None else "ProcessPoolExecutor(spawn)"
 
+    def prestart(self, plan) -> bool:
+        """Start our own pool's workers now (each loads the engine in its initializer), so
+        they get ready while the parent does something else (the nominal run).  Only when
+        the compile cache is warm: cold, the parent compiles first and the workers then
+        load its cache, instead of three processes compiling at once.  A caller's
+        executor is left alone.  Returns True if workers were started."""
+        from posttraj.core._jit import cache_is_warm
+
+        if self.user is not None or not cache_is_warm():
+            return False
+        ex = self._executor(plan)
+        for _ in range(self.workers):  # a spawn pool starts a process per waiting task
+            ex.submit(ready)
+        return True
+
     def _executor(self, plan):
         if self.user is not None:
             return self.user
@@ -238,6 +253,9 @@ class Scheduler:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            self.kill()  # e.g. Ctrl-C during the nominal run, prestarted workers still loading
+        else:
+            self.close()
         return False

@@ -414,6 +414,11 @@ def init_worker(parent_pid: int, plan: Plan | None = None) -> None:
         warm(plan)
 
 
+def ready() -> int:
+    """A task that does nothing (``Scheduler.prestart``: makes the pool start a worker)."""
+    return os.getpid()
+
+
 def _exit_now() -> None:
     """End the process at once (see ``init_worker``).  atexit runs its hooks last in,
     first out: those registered after this one (numba's, loaded by ``warm``) still run,

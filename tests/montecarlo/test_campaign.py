@@ -39,6 +39,7 @@ def one_worker(tmp_path_factory):
 def test_layout_and_rows(one_worker):
     out, res = one_worker
     assert res.n == N and sum(res.counts.values()) == N
+    assert res.pools_started == 1  # the pool started before the nominal run is the one used
     t = pq.read_table(out / "samples.parquet")
     assert t["run_id"].to_pylist() == list(range(N))
     for col in (
