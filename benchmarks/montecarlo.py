@@ -14,7 +14,11 @@ Prints (one JSON object with --json):
 - the folder size (total and per 1000 runs) and what makes it up;
 - ``--rss-n`` runs through a Dask LocalCluster (2 worker processes, 1 thread each): the
   parent's RSS before, at its largest and at the end, sampled every 0.2 s (0 skips it);
-- ``--report``: the time and parent peak RSS of the report step.
+- ``--report``: the time and parent peak RSS of the report step;
+- ``--stages K``: the per-run overhead outside the engine by stage, from K runs in this
+  process (best of ``--repeat`` passes; the stages of ``worker.run_one``/``run_batch``:
+  applying the draws, reading them back, the summary, the coarse selection, its sha256,
+  the batch's parquet encoding, and the parent's samples part).
 
 Not a timed test: run it on a quiet machine, several times.
 """
@@ -116,6 +120,68 @@ def timings(out: Path) -> dict:
     }
 
 
+def stages(deck: str, overrides, k: int, repeat: int) -> dict:
+    """Milliseconds per run of each stage outside the engine (see the module docstring)."""
+    import warnings
+
+    from posttraj.executive.run import simulate
+    from posttraj.io.campaign import rows_to_columns
+    from posttraj.io.parquet import encode_table
+    from posttraj.io.results import file_meta, summarize
+    from posttraj.montecarlo import dispersions as mcd
+    from posttraj.montecarlo import worker
+    from posttraj.montecarlo.campaign import Campaign
+
+    plan = Campaign.prepare(deck, 1000, 7, "unused", overrides=overrides).plan
+    targets = [d.target for d in plan.dispersions]
+    worker.run_batch(plan, [k, k + 1])  # first-call costs (imports) apart
+    best: dict[str, float] = {}
+    for rep in range(max(1, repeat)):
+        acc: dict[str, float] = {}
+
+        def tick(name, t0, acc=acc):
+            t1 = time.perf_counter()
+            acc[name] = acc.get(name, 0.0) + (t1 - t0)
+            return t1
+
+        ids = list(range(rep * k, rep * k + k))
+        t = time.perf_counter()
+        draws = mcd.sample_inputs(plan.dispersions, plan.n, plan.seed, ids=ids)
+        t = tick("sample", t)
+        runs, rows = [], []
+        for i, d in zip(ids, draws, strict=True):
+            run = mcd.apply(plan.base, d)
+            t = tick("apply", t)
+            row = {f"input.{x}": v for x, v in mcd.applied_values(run, targets).items()}
+            t = tick("read back", t)
+            traj = simulate(run)
+            t = tick("ENGINE (simulate)", t)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                row.update(worker.summary_row(summarize(traj)))
+            t = tick("summary", t)
+            coarse = worker.coarse_columns(traj.columns, plan.outputs.coarse_dt)
+            t = tick("coarse selection", t)
+            row["trajectory.sha256"] = worker.columns_sha256(coarse)
+            t = tick("coarse sha256", t)
+            meta = file_meta(traj, plan.deck_sha256, plan.seed)
+            runs.append({"run_id": i, "coarse": coarse, "units": traj.units, "meta": meta})
+            rows.append(row)
+            del traj
+            t = tick("file meta, freeing", t)
+        worker.encode_coarse_batch(plan, runs)
+        t = tick("batch parquet encoding", t)
+        encode_table(rows_to_columns(rows))
+        t = tick("samples part (parent)", t)
+        for name, v in acc.items():
+            best[name] = min(best.get(name, float("inf")), v * 1e3 / k)
+    out = {name: round(v, 3) for name, v in best.items()}
+    out["total outside the engine"] = round(
+        sum(v for n, v in best.items() if not n.startswith("ENGINE")), 3
+    )
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-n", type=int, default=1000)
@@ -127,6 +193,7 @@ def main() -> None:
     ap.add_argument("--deck", default=str(ROOT / "decks" / "case3_montecarlo.deck"))
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE")
     ap.add_argument("--report", action="store_true", help="also time the report step")
+    ap.add_argument("--stages", type=int, default=0, metavar="K", help="per-stage ms of K runs")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
 
@@ -150,6 +217,9 @@ def main() -> None:
         "load_average_start": list(os.getloadavg()),
         "cold_process_engine_load_s": round(cache_warm_s, 3),
     }
+    if args.stages:
+        result["stages_runs"] = args.stages
+        result["stages_ms_per_run"] = stages(args.deck, args.overrides, args.stages, args.repeat)
     try:
         walls, after, last = [], [], None
         for _ in range(args.repeat):
