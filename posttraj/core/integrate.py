@@ -441,19 +441,29 @@ def _memory_after(hh, h, mem, mem_next):
     come taut together) would turn the damping into a stiffness C/dt of 1e12 N/m,
     below the resolution of any Newton solve.
     """
-    if hh >= 0.01 * h:
+    if _takes_next(hh, h):
         return mem_next
     return mem
 
 
 @jit
-def _step_memory(P, t, y, cur, mem):
+def _takes_next(hh, h):
+    """True if the evaluations after a step of length hh use the advanced memory
+    (:func:`_memory_after`)."""
+    return hh >= 0.01 * h
+
+
+@jit
+def _step_memory(P, t, y, cur, mem, buf, phat):
     """Memory for the evaluations inside the step that starts at (t, y) (evaluation
     ``cur``): the paper's backward difference keeps the last accepted step's (``mem``);
-    the kinematic rate advances it to t (``core.rhs.step_memory``)."""
+    the kinematic rate advances it to t (``core.rhs.step_memory``, into the buffers
+    ``buf``, scratch ``phat``)."""
     P, y, cur = borrowed((P, y, cur))
     if P.damping_rate == DAMP_BDF2 and P.n_ep > 0:
-        return step_memory(t, y, cur.y_dot, cur.lengths, cur.conf_rel_N, cur.peaks, P, mem)
+        return step_memory(
+            t, y, cur.y_dot, cur.lengths, cur.conf_rel_N, cur.peaks, P, mem, buf, phat
+        )
     return mem
 
 
@@ -729,7 +739,8 @@ def _all_finite(y):
 
 @jit
 def _finish(code, t, y, mem, n_rows, n_ev, side, stats, failure, owned):
-    """The PhaseResult; y is copied (it is a view of one of the loop's buffers).
+    """The PhaseResult; y and the memory are copied (they may be views of the loop's
+    buffers).
 
     ``owned`` (unread) holds the loop's buffers: numba frees a local array after its
     last use, so each return passes them here to keep them alive while their borrowed
@@ -742,7 +753,8 @@ def _finish(code, t, y, mem, n_rows, n_ev, side, stats, failure, owned):
         stats[_ST_EP_RES_MAX],
         stats[_ST_H_LAST],
     )
-    return PhaseResult(code, t, y.copy(), mem, n_rows, n_ev, side, loop_stats, failure)
+    mem_out = Memory(mem.t, mem.lengths.copy(), mem.points.copy(), mem.peaks.copy())
+    return PhaseResult(code, t, y.copy(), mem_out, n_rows, n_ev, side, loop_stats, failure)
 
 
 @jit
@@ -781,9 +793,10 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     n_events = ev.value.shape[0]
     # Every evaluation of the loop is made in buffers allocated here, once: three point
     # slots (the accepted point, the step's end, the event search's trials; the first two
-    # swap at each accepted step) and the stages' scratch.  They are borrowed (no
-    # reference counting): nothing of them leaves this call (_finish copies y; the
-    # memory owns its arrays).
+    # swap at each accepted step), the stages' scratch, and two memory sets (each new
+    # memory is written into the set the current one is not in).  They are borrowed (no
+    # reference counting): nothing of them leaves this call (_finish copies y and the
+    # memory).
     n_state = y0.shape[0]
     n_work = rhs_work_size(P)
     slot_y = np.empty((3, n_state))
@@ -792,9 +805,18 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     step_k = np.empty((n_stages, n_state))
     step_yi = np.empty(n_state)
     step_w = np.empty(n_work)
-    owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w)  # alive to every return
+    n_lines = mem0.lengths.shape[0]
+    mem_l = np.empty((2, n_lines))
+    mem_p = np.empty((2, mem0.points.shape[0], mem0.points.shape[1]))
+    mem_k = np.empty((2, n_lines))
+    phat = np.empty((max(P.n_ep, 1), 3))
+    # alive to every return (numba frees a local array after its last use)
+    owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w, mem_l, mem_p, mem_k, phat)
     sy, sw_, sg = borrowed((slot_y, slot_w, slot_g))
     sw = borrowed(StepWork(step_k, step_yi, step_w))
+    ml, mp, mk, ph = borrowed((mem_l, mem_p, mem_k, phat))
+    i_mem = -1  # the memory set ``mem`` is in (-1: its own arrays, the copy of mem0)
+    i_smem = -1  # the set ``smem`` is in (kinematic rate)
     i_cur, i_new = 0, 1
     trial_slot = Slot(sy[2], sw_[2], sg[2])
     y = sy[i_cur]
@@ -827,7 +849,11 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     # the kinematic damping rate evaluates the whole step (stages, end, trials, dense
     # rows) with the memory advanced to its start; the paper's keeps the last step's
     kinematic = P.damping_rate == DAMP_BDF2 and P.n_ep > 0
-    smem = _step_memory(P, t, y, cur, mem)
+    if kinematic:
+        i_smem = 0
+        smem = _step_memory(P, t, y, cur, mem, Memory(0.0, ml[0], mp[0], mk[0]), ph)
+    else:
+        smem = mem
     while True:
         if stats[_ST_STEPS] >= ctl.max_steps:
             return _finish(LOOP_MAX_STEPS, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
@@ -867,7 +893,12 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
             fail = Failure(t, EP_CONVERGED, 0.0)
             return _finish(LOOP_NONFINITE, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
         # memory after accepting this step: the values at its start
-        mem_next = smem if kinematic else memory_after_step(mem, t, cur)
+        i_next = 1 if i_mem == 0 else 0  # the memory set mem is not in
+        if kinematic:
+            mem_next = smem
+        else:
+            buf_next = Memory(0.0, ml[i_next], mp[i_next], mk[i_next])
+            mem_next = memory_after_step(mem, t, cur, buf_next)
         new = _evaluate(t_new, st.y, hh, h, P, smem, mem_next, ev, t_phase0, new_slot)
         stats[_ST_RHS] += 1
         if new.f.status != EP_CONVERGED:
@@ -924,9 +955,10 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         t, y, cur, g, mem = new.t, new.y, new.f, new.g, new.mem
         i_cur, i_new = i_new, i_cur
         if kinematic:
-            points = mem.points.copy()
-            points[:, MP_KINK] = 1.0 if crossings.kink else 0.0
-            mem = Memory(mem.t, mem.lengths, points, mem.peaks)
+            i_mem = i_smem  # mem is smem (in its set): it carries the kink flag to the next
+            mem.points[:, MP_KINK] = 1.0 if crossings.kink else 0.0  # step_memory only
+        elif _takes_next(hh, h):  # mem is mem_next (_memory_after), in set i_next
+            i_mem = i_next
         stats[_ST_STEPS] += 1
         stats[_ST_EP_ITER] += cur.ep_iterations
         stats[_ST_EP_ITER_MAX] = max(stats[_ST_EP_ITER_MAX], cur.ep_iterations)
@@ -952,7 +984,9 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         if stop_hit:
             return _finish(LOOP_STOP_TIME, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         if kinematic:
-            smem = _step_memory(P, t, y, cur, mem)
+            i_smem = 1 if i_mem == 0 else 0
+            buf_s = Memory(0.0, ml[i_smem], mp[i_smem], mk[i_smem])
+            smem = _step_memory(P, t, y, cur, mem, buf_s, ph)
         else:
             smem = mem
         if fixed:

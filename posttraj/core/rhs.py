@@ -86,7 +86,6 @@ from posttraj.core.params import (
 from posttraj.core.planet import (
     dcm_PL,
     geodetic_N,
-    geodetic_N_xyz,
     gravity_xyz,
     rotate_P_to_N,
     up_N,
@@ -486,21 +485,25 @@ class RHSOut(NamedTuple):
 
 
 @jit
-def memory_after_step(mem, t, out):
-    """Memory for the steps after one accepted at time ``t`` with evaluation ``out``.
+def memory_after_step(mem, t, out, buf):
+    """Memory for the steps after one accepted at time ``t`` with evaluation ``out``,
+    written into the arrays of ``buf`` (a Memory of buffers, distinct from ``mem``'s; its
+    t unused), which the returned Memory holds.
 
     Lengths, confluence points and line peak strains are those of ``out``; the
     points' rates are their backward difference since ``mem``.
     """
-    mem = borrowed(mem)
-    points = mem.points.copy()  # the columns beyond the paper's 6 (MP_*) carried
+    mem, out = borrowed((mem, out))
+    points = buf.points
+    points[:, :] = mem.points  # the columns beyond the paper's 6 (MP_*) carried
     prel = out.conf_rel_N
     for c in range(prel.shape[0]):
         for a in range(3):
             points[c, a] = prel[c, a]
             points[c, 3 + a] = (prel[c, a] - mem.points[c, a]) / (t - mem.t)
-    # copies: ``out`` may live in a buffer the loop evaluates into again (rhs_into)
-    return Memory(t, out.lengths.copy(), points, out.peaks.copy())
+    buf.lengths[:] = out.lengths
+    buf.peaks[:] = out.peaks
+    return Memory(t, buf.lengths, points, buf.peaks)
 
 
 # MP_DT_B marker: the first step after a kink uses the trapezoidal rule from A with the
@@ -554,18 +557,35 @@ def ep_prediction(t, origin, mem_t, mem_p, P, phat):
 
 @jit
 def advance_memory(t, y, lengths, conf_rel, peaks, P, mem):
+    """:func:`advance_memory_into` in arrays of its own."""
+    nc = P.conf_i.shape[0]
+    buf = Memory(
+        0.0, np.empty(lengths.shape[0]), np.empty((nc, MP_WIDTH)), np.empty(peaks.shape[0])
+    )
+    return advance_memory_into(
+        t, y, lengths, conf_rel, peaks, P, mem, buf, np.empty((max(P.n_ep, 1), 3))
+    )
+
+
+@jit
+def advance_memory_into(t, y, lengths, conf_rel, peaks, P, mem, buf, phat):
     """Memory for the evaluations after time t (kinematic damping rate): point A at t
     (``lengths`` (n_lines,) [m], ``conf_rel`` (n_conf, 3) relative to body 0 [m], from the
     evaluation at (t, y) that used ``mem_*``), point B the old A unless t is a kink
     (``mem_p[:, MP_KINK]``).  The rate of an equilibrium point is its velocity
-    c0 (p - p_hat) relative to body 0 [m/s].  Returns a Memory, kink flag cleared."""
-    y, lengths, conf_rel, peaks, P, mem = borrowed((y, lengths, conf_rel, peaks, P, mem))
+    c0 (p - p_hat) relative to body 0 [m/s].  Returns a Memory, kink flag cleared, held in
+    the arrays of ``buf`` (a Memory of buffers distinct from ``mem``'s, its t unused);
+    ``phat`` (max(n_ep, 1), 3) is scratch."""
+    y, lengths, conf_rel, peaks, P, mem, phat = borrowed(
+        (y, lengths, conf_rel, peaks, P, mem, phat)
+    )
     mem_t, mem_p = mem.t, mem.points
     nc = P.conf_i.shape[0]
-    new = np.zeros((nc, MP_WIDTH))
+    new = buf.points
+    new[:, :] = 0.0
     o0 = P.body_i[0, BI_OFFSET]
     origin = y[o0 + S_R : o0 + S_R + 3]
-    phat = np.zeros((max(P.n_ep, 1), 3))
+    phat[:, :] = 0.0
     c0 = ep_prediction(t, origin, mem_t, mem_p, P, phat) if P.n_ep > 0 else 0.0
     dt = t - mem_t
     for c in range(nc):
@@ -580,18 +600,20 @@ def advance_memory(t, y, lengths, conf_rel, peaks, P, mem):
             new[c, MP_R0_A + a] = origin[a]
             new[c, MP_DR0_B + a] = mem_p[c, MP_R0_A + a] - origin[a]
         new[c, MP_DT_B] = dt if (mem_p[c, MP_KINK] == 0.0 and np.isfinite(dt)) else -1.0
-    return Memory(t, lengths.copy(), new, peaks.copy())
+    buf.lengths[:] = lengths
+    buf.peaks[:] = peaks
+    return Memory(t, buf.lengths, new, buf.peaks)
 
 
 @jit
-def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem):
+def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem, buf, phat):
     """Memory for the evaluations inside a step starting at (t, y) (kinematic rate): the
-    memory advanced to t (:func:`advance_memory`).  If t is a kink (``MP_KINK``: a line
+    memory advanced to t (:func:`advance_memory_into`, in ``buf``, scratch ``phat``).  If t is a kink (``MP_KINK``: a line
     went slack or taut) the history before it is useless; the equilibrium points'
     right-hand velocity at t is then found by one backward-Euler solve RESTART_DT later
     (state y + RESTART_DT k1) and the step uses the trapezoidal rule (second order)."""
     y, k1, lengths, conf_rel, peaks, P, mem = borrowed((y, k1, lengths, conf_rel, peaks, P, mem))
-    s = advance_memory(t, y, lengths, conf_rel, peaks, P, mem)
+    s = advance_memory_into(t, y, lengths, conf_rel, peaks, P, mem, buf, phat)
     if P.n_ep == 0 or mem.points.shape[0] == 0 or mem.points[0, MP_KINK] == 0.0:
         return s
     d = RESTART_DT
@@ -1050,13 +1072,15 @@ AR_WIDTH = 15
 
 
 @jit
-def body_aero_rows(Y, t, P):
+def body_aero_rows(Y, t, P, lat, lon):
     """Aerodynamic diagnostics of every body at output rows.
 
     Parameters
     ----------
     Y : (n, >= n_body_state) body states of the rows (layout of ``P``; bodies first)
     t : (n,) times [s]
+    lat, lon : (n_bodies, n) geodetic latitude and longitude of each body's CG at the
+        rows [rad] (``core.planet.geodetic_rows``: the caller has them for its columns)
 
     Returns
     -------
@@ -1123,10 +1147,7 @@ def body_aero_rows(Y, t, P):
                 row[AR_ROLL] = ph
                 row[AR_ALPHA] = np.arctan2(wa, ua)
                 row[AR_BETA] = np.arcsin(min(1.0, max(-1.0, va / sp))) if sp > 0.0 else 0.0
-                lat, lon, _h = geodetic_N_xyz(
-                    y[o], y[o + 1], y[o + 2], tk, P.omega_planet, P.r_eq, P.r_pol
-                )
-                up0, up1, up2 = up_N(lat, lon, tk, P.omega_planet)
+                up0, up1, up2 = up_N(lat[i, k], lon[i, k], tk, P.omega_planet)
                 c = D[0, 0] * up0 + D[1, 0] * up1 + D[2, 0] * up2
                 row[AR_SWING] = np.arccos(min(1.0, max(-1.0, c)))
             for a in range(3):

@@ -48,7 +48,13 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
             cols[key] = rows_T[s0 + start + i]
             units[key] = _u(unit, frame)
     has_sound = bool(np.isfinite(P.atm_sound) or np.all(np.isfinite(P.atm_table[:, 2])))
-    aero = cr.body_aero_rows(np.ascontiguousarray(rows[:, rl.slice("state")]), t, P)
+    n_bodies = len(system.bodies)
+    geo = np.empty((3, n_bodies, len(t)))  # latitude, longitude [rad], altitude [m]
+    for ib, b in enumerate(system.bodies):
+        sl = layout.slice(f"{b.name}.r_BN_N")
+        r = np.ascontiguousarray(rows[:, s0 + sl.start : s0 + sl.stop])
+        geo[0, ib], geo[1, ib], geo[2, ib] = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
+    aero = cr.body_aero_rows(np.ascontiguousarray(rows[:, rl.slice("state")]), t, P, geo[0], geo[1])
     # (n_bodies, AR_WIDTH, n): one copy, every aerodynamic column a contiguous row of it
     aero_T = np.ascontiguousarray(aero.transpose(1, 2, 0))
     for ib, b in enumerate(system.bodies):
@@ -56,7 +62,7 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         vl = layout.slice(f"{b.name}.v_BN_N")
         r = np.ascontiguousarray(rows[:, s0 + sl.start : s0 + sl.stop])
         v = np.ascontiguousarray(rows[:, s0 + vl.start : s0 + vl.stop])
-        lat, lon, alt = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
+        lat, lon, alt = geo[0, ib], geo[1, ib], geo[2, ib]
         speed, qbar, mach = body_air_rows(r, v, t, P)
         cols[f"{b.name}.altitude"] = alt
         units[f"{b.name}.altitude"] = _u("m", "", "geodetic altitude")
