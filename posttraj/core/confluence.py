@@ -205,19 +205,14 @@ def line_energy_rows(x, l0, k, lf, peak):
 
 
 @jit
-def tension_law(L, L_dot, l0, k, c, onset, lf, peak):
+def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
     """Tension T [N] of one line and its derivatives; returns (T, dT_dL, dT_dLdot).
 
-    ``L`` length [m], ``L_dot`` rate [m/s]; ``lf`` the line's ``line_f`` row (material),
-    ``peak`` its hysteresis memory (largest strain reached); see the module docstring.
+    ``x = L - L0`` the stretch [m] (an equilibrium point's line forms it without
+    cancellation, :func:`offset_stretch`), ``L_dot`` the rate [m/s]; ``lf`` the line's
+    ``line_f`` row (material), ``peak`` its hysteresis memory (largest strain reached);
+    see the module docstring.
     """
-    return stretch_tension(L - l0, L_dot, l0, k, c, onset, lf, peak)
-
-
-@jit
-def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
-    """:func:`tension_law` for the stretch ``x = L - L0`` [m] given directly (an
-    equilibrium point's line forms it without cancellation, :func:`offset_stretch`)."""
     if x <= 0.0:
         return 0.0, 0.0, 0.0
     if x < onset:

@@ -707,7 +707,7 @@ def rhs_work_size(P):
     nl = P.line_topo.shape[0]
     nc = P.conf_i.shape[0]
     npt = P.pt_i.shape[0]
-    return P.n_state + 9 * nc + 6 * P.n_ep + 4 * nl + 15 * npt + 13 * nb + 3
+    return P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 13 * nb + 3
 
 
 @jit
@@ -783,9 +783,10 @@ def rhs_into(t, y, P, mem, work):
     specific_force = work[w0 : w0 + 3 * nb].reshape((nb, 3))
     qbar = work[w0 + 3 * nb : w0 + 4 * nb]
     w0 += 4 * nb
-    # the kinematic rate's p_hat and reference lengths (zero until written)
+    # the kinematic rate's p_hat and base stretches of its two solves (zero until written)
     phat = scratch[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
     ref_len_k = scratch[w0 + 3 * n_ep : w0 + 3 * n_ep + nl]
+    kappa2 = scratch[w0 + 3 * n_ep + nl : w0 + 3 * n_ep + 2 * nl]
     body_dcms_into(y, P.body_i, dcms)
     o0 = P.body_i[0, BI_OFFSET]
     origin[:] = y[o0 + S_R : o0 + S_R + 3]
@@ -846,7 +847,6 @@ def rhs_into(t, y, P, mem, work):
             for j in range(n_ep):
                 for a in range(3):
                     guess[j, a] = ep_base[j, a] + d_ep[j, a]
-            kappa2 = np.empty(nl)
             kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, kappa2)
             d2, it2, res2, status2 = solve_ep_params(
                 pos, ep_base, guess, P, kappa2, inv_dt, 0, mem.peaks
