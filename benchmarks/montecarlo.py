@@ -13,8 +13,10 @@ Prints (one JSON object with --json):
   campaigns of ``--efficiency-n`` runs;
 - the folder size (total and per 1000 runs) and what makes it up;
 - ``--rss-n`` runs through a Dask LocalCluster (2 worker processes, 1 thread each): the
-  parent's RSS before, at its largest and at the end, sampled every 0.2 s (0 skips it);
-- ``--report``: the time and parent peak RSS of the report step;
+  parent's RSS before, at its largest (the kernel's high-water mark, so the final merge
+  counts), as each tenth of the runs is done, before the merge and at the end (0 skips it);
+- ``--report``: the time and parent peak RSS of the report step (of the ``-n`` campaign,
+  and of the Dask campaign's folder with ``--rss-n``);
 - ``--stages K``: the per-run overhead outside the engine by stage, from K runs in this
   process (best of ``--repeat`` passes; the stages of ``worker.run_one``/``run_batch``:
   applying the draws, reading them back, the summary, the coarse selection, its sha256,
@@ -41,16 +43,29 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def rss_mb() -> float:
+def rss_mb(key: str = "VmRSS") -> float:
+    """The parent's resident set (``VmHWM``: its peak since the last reset), MB."""
     with open("/proc/self/status") as fh:
         for line in fh:
-            if line.startswith("VmRSS:"):
+            if line.startswith(key + ":"):
                 return int(line.split()[1]) / 1024.0
     return float("nan")
 
 
+def reset_peak_rss() -> bool:
+    """Set the kernel's peak-RSS mark (VmHWM) to the current RSS (Linux >= 4.0)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
 class RssSampler:
-    """The parent's RSS every ``period`` seconds while running."""
+    """The parent's RSS every ``period`` seconds while running, and its exact peak: the
+    kernel's high-water mark, reset on entry, so a spike between samples (the final
+    merge) counts too."""
 
     def __init__(self, period: float = 0.2):
         self.period = period
@@ -64,6 +79,7 @@ class RssSampler:
             self._stop.wait(self.period)
 
     def __enter__(self):
+        self.hwm_reset = reset_peak_rss()
         self.start = rss_mb()
         self._t.start()
         return self
@@ -72,7 +88,14 @@ class RssSampler:
         self._stop.set()
         self._t.join()
         self.end = rss_mb()
+        self.hwm = rss_mb("VmHWM") if self.hwm_reset else float("nan")
         return False
+
+    @property
+    def peak(self) -> float:
+        """The largest RSS while running (the high-water mark where the kernel has one)."""
+        sampled = max(self.samples + [self.end])
+        return max(sampled, self.hwm) if self.hwm_reset else sampled
 
 
 def folder_bytes(out: Path) -> dict:
@@ -85,7 +108,7 @@ def folder_bytes(out: Path) -> dict:
     return dict(sorted(sizes.items(), key=lambda kv: -kv[1]))
 
 
-def campaign(deck, n, workers, out, batch_size, overrides, executor=None):
+def campaign(deck, n, workers, out, batch_size, overrides, executor=None, progress=None):
     from posttraj.montecarlo.campaign import run_campaign
 
     if out.exists():
@@ -100,6 +123,7 @@ def campaign(deck, n, workers, out, batch_size, overrides, executor=None):
         batch_size=batch_size,
         overrides=overrides,
         executor=executor,
+        progress=progress,
     )
     return res, time.perf_counter() - t0
 
@@ -263,7 +287,7 @@ def main() -> None:
                 t1 = time.perf_counter()
                 write_report(out)
                 result["report_s"] = round(time.perf_counter() - t1, 3)
-            result["report_parent_rss_growth_mb"] = round(max(s.samples + [s.end]) - s.start, 1)
+            result["report_parent_rss_growth_mb"] = round(s.peak - s.start, 1)
         if args.efficiency_n:
             rate = {}
             for w in (1, 2):
@@ -291,11 +315,16 @@ def main() -> None:
                 Client(cluster) as client,
             ):
                 ex = client.get_executor(pure=False)
+                marks: dict[int, float] = {}  # RSS as each tenth of the runs is done
+
+                def progress(done, n, counts):
+                    marks[done * 10 // n] = rss_mb()
+
                 with RssSampler() as s:
                     res, wall = campaign(
-                        args.deck, args.rss_n, 2, tmp / "dask", None, args.overrides, ex
+                        args.deck, args.rss_n, 2, tmp / "dask", None, args.overrides, ex, progress
                     )
-            peak = max(s.samples + [s.end])
+            peak = s.peak
             result["dask_runs"] = args.rss_n
             result["dask_wall_s"] = round(wall, 2)
             result["dask_counts"] = res.counts
@@ -303,7 +332,18 @@ def main() -> None:
             result["dask_parent_rss_peak_mb"] = round(peak, 1)
             result["dask_parent_rss_end_mb"] = round(s.end, 1)
             result["dask_parent_rss_growth_mb"] = round(peak - s.start, 1)
+            result["dask_parent_rss_peak_exact"] = s.hwm_reset  # the kernel's high-water mark
+            result["dask_parent_rss_by_tenth_mb"] = [round(marks[k], 1) for k in sorted(marks)]
+            result["dask_parent_rss_before_merge_mb"] = round(marks[max(marks)], 1)
             result["dask_folder_mb"] = round(sum(folder_bytes(tmp / "dask").values()) / 1e6, 1)
+            if args.report:  # out of core: one trajectory part in memory at a time
+                from posttraj.montecarlo.report import write_report
+
+                with RssSampler() as s:
+                    t1 = time.perf_counter()
+                    write_report(tmp / "dask")
+                    result["dask_report_s"] = round(time.perf_counter() - t1, 3)
+                result["dask_report_parent_rss_growth_mb"] = round(s.peak - s.start, 1)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     result.update(

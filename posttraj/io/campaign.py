@@ -411,44 +411,211 @@ def status_counts(table) -> dict[str, int]:
 
 
 # ----------------------------------------------------------------------------- merging
-def consolidate(outdir, leading: list[str], units: dict, meta: dict, table=None) -> int:
+# Rows per row group of the merged samples.parquet and timings.parquet: the merge holds
+# about this many rows (and the few part files they come from) in memory at a time,
+# whatever the campaign size.  The files' bytes depend on it, so it is a constant.
+MERGE_ROWS = 1024
+
+
+class RowIndex:
+    """Where every run id's newest row is, from the sample files' footers and run_id
+    columns only (``read_rows``' rule: ``samples.parquet`` first, then the parts, oldest
+    call first; the last occurrence of an id wins).
+
+    ``schema`` is the files' schemas unified as ``pyarrow.concat_tables(...,
+    promote_options="permissive")`` unifies them; ``ids`` the run ids, sorted.
+    ``chunks`` then reads the rows a few files (row groups) at a time.  A file whose
+    footer or run_id column does not read is reported to ``on_damaged(path, error)``
+    and skipped, as by ``read_rows``; one replaced or changed after it was indexed is
+    not read (CampaignFileError).
+    """
+
+    def __init__(self, outdir, on_damaged=None):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.files: list[Path] = []
+        self.stats: list[tuple] = []
+        self.names: list[set[str]] = []
+        self.group_starts: list[np.ndarray] = []
+        schemas, ids, where, rows = [], [], [], []
+        for f in sample_files(outdir):
+            try:
+                try:
+                    pf = pq.ParquetFile(f)
+                    rid = pf.read(columns=["run_id"])["run_id"].to_numpy()
+                except Exception as exc:  # noqa: BLE001 - ArrowInvalid, OSError, KeyError
+                    raise CampaignFileError(
+                        f"{f}: unreadable ({type(exc).__name__}: {exc})"
+                    ) from exc
+            except CampaignFileError as exc:
+                if on_damaged is not None:
+                    on_damaged(f, exc)
+                continue
+            k = len(self.files)
+            self.files.append(f)
+            self.stats.append(_identity(f))
+            schema = pf.schema_arrow
+            schemas.append(schema)
+            self.names.append(set(schema.names))
+            md = pf.metadata
+            sizes = [md.row_group(g).num_rows for g in range(md.num_row_groups)]
+            self.group_starts.append(np.cumsum([0, *sizes]))
+            ids.append(np.asarray(rid, dtype=np.int64))
+            where.append(np.full(len(rid), k, dtype=np.int64))
+            rows.append(np.arange(len(rid), dtype=np.int64))
+        self.schema = (
+            pa.unify_schemas(schemas, promote_options="permissive") if schemas else pa.schema([])
+        )
+        all_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
+        # the newest record of each id: the last occurrence in file order
+        rev = np.arange(len(all_ids))[::-1]
+        _, last_rev = np.unique(all_ids[rev], return_index=True)
+        keep = np.sort(rev[last_rev])
+        keep = keep[np.argsort(all_ids[keep], kind="stable")]
+        self.ids = all_ids[keep]
+        self.file = (np.concatenate(where) if where else all_ids)[keep]
+        self.row = (np.concatenate(rows) if rows else all_ids)[keep]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def chunks(self, columns: list[str], types: dict | None = None, size: int = 0):
+        """Dicts ``name -> pyarrow.Array`` of the newest rows, ``size`` (default
+        MERGE_ROWS) rows at a time in run_id order: the ``columns`` (names of
+        ``schema``) in that order, each of its type in ``types`` (default its unified
+        type; a column a file lacks is null there).  Holds at most the row groups that
+        rows of the current chunk come from, and those rows of later chunks are in."""
+        import pyarrow as pa
+
+        size = int(size or MERGE_ROWS)
+        types = {c: (types or {}).get(c, self.schema.field(c).type) for c in columns}
+        # the row group of every row, and the last position each group is needed at
+        group = np.zeros(len(self.ids), dtype=np.int64)
+        for k in np.unique(self.file):
+            sel = self.file == k
+            group[sel] = np.searchsorted(self.group_starts[k], self.row[sel], side="right") - 1
+        key = self.file * (1 << 32) + group
+        last: dict[int, int] = {}
+        for pos, kk in enumerate(key.tolist()):
+            last[kk] = pos
+        cache: dict[int, Any] = {}
+        for a in range(0, len(self.ids), size):
+            b = min(len(self.ids), a + size)
+            pieces, order = [], []
+            for kk in np.unique(key[a:b]).tolist():
+                k, g = divmod(kk, 1 << 32)
+                if kk not in cache:
+                    want = [c for c in columns if c in self.names[k]] or ["run_id"]
+                    cache[kk] = self._read_group(k, g, want)
+                sel = np.flatnonzero(key[a:b] == kk)
+                local = self.row[a:b][sel] - self.group_starts[k][g]
+                pieces.append(cache[kk].take(pa.array(local)))
+                order.append(sel)
+            for kk in [kk for kk in cache if last[kk] < b]:
+                del cache[kk]
+            table = pa.concat_tables(pieces, promote_options="permissive")
+            table = table.take(pa.array(np.argsort(np.concatenate(order), kind="stable")))
+            out = {}
+            for c in columns:
+                if c in table.column_names:
+                    arr = table[c].combine_chunks()
+                    out[c] = arr if arr.type == types[c] else arr.cast(types[c])
+                else:
+                    out[c] = pa.nulls(table.num_rows, types[c])
+            yield out
+
+    def _read_group(self, k: int, g: int, columns: list[str]):
+        import pyarrow.parquet as pq
+
+        f = self.files[k]
+        try:
+            if _identity(f) != self.stats[k]:
+                raise CampaignFileError(f"{f} changed since its rows were indexed")
+            return pq.ParquetFile(f).read_row_group(g, columns=columns)
+        except CampaignFileError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a file damaged after its footer was read
+            raise CampaignFileError(f"{f}: unreadable ({type(exc).__name__}: {exc})") from exc
+
+    def table(self, columns: list[str]):
+        """The newest rows' ``columns`` (those the files have) as one pyarrow Table, sorted
+        by run_id: for a few columns (the worst-K metric, the status)."""
+        import pyarrow as pa
+
+        cols = [c for c in columns if c in self.schema.names]
+        parts = [pa.table(ch) for ch in self.chunks(cols)]
+        if not parts:
+            return pa.table({c: pa.array([], self.schema.field(c).type) for c in cols})
+        return pa.concat_tables(parts)
+
+
+def _identity(path) -> tuple:
+    st = os.stat(path)
+    return (st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def write_merged(path, index: RowIndex, columns: list[str], types, units, meta) -> None:
+    """Write ``columns`` of the newest rows to ``path`` (atomic), one row group of
+    MERGE_ROWS rows at a time (``build_table``'s units and metadata, ``encode_table``'s
+    encoding)."""
+    import pyarrow.parquet as pq
+
+    from posttraj.io.atomic import write_with
+    from posttraj.io.parquet import write_options
+
+    def write(tmp: str) -> None:
+        writer = None
+        try:
+            for cols in index.chunks(columns, types):
+                table = build_table(cols, units, meta)
+                if writer is None:
+                    writer = pq.ParquetWriter(tmp, table.schema, **write_options(table.schema))
+                writer.write_table(table, row_group_size=len(table))
+        finally:
+            if writer is not None:
+                writer.close()
+
+    write_with(path, write)
+
+
+def consolidate(outdir, leading: list[str], units: dict, meta: dict, index=None) -> int:
     """Write ``samples.parquet`` (one row per id, sorted by run_id) and ``timings.parquet``
     from the part files (which stay: they are the record).  Returns the number of rows.
 
     Column order: ``leading`` first, then the others sorted by name, so the file's bytes
-    depend only on the rows, not on the order in which tasks finished.  ``table``: the
-    rows if the caller has just read them (``read_rows``), so the parts are read once.
+    depend only on the rows, not on the order in which tasks finished.  A column that
+    is null in every row is float64.  Both files are written in row groups of
+    MERGE_ROWS rows, read from the parts as they are needed (``RowIndex.chunks``), so
+    the parent never holds every row at once.  ``index``: a ``RowIndex`` of the folder
+    if the caller has one.
     """
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     outdir = Path(outdir)
-    if table is None:
-        table = read_rows(outdir)
-    if table is None:
+    if index is None:
+        index = RowIndex(outdir)
+    if not len(index):
         return 0
-    names = table.column_names
+    names = index.schema.names
     lead = [c for c in leading if c in names]
     timing = [c for c in TIMING_COLUMNS if c in names]
     rest = sorted(c for c in names if c not in lead and c not in timing)
-    samples = {c: table[c].combine_chunks() for c in lead + rest}
-    for c, arr in samples.items():  # a column that is null in every row stays float
-        if pa.types.is_null(arr.type):
-            samples[c] = pc.cast(arr, pa.float64())
-    units = {**units, **{c: {"unit": "B"} for c in samples if c.endswith(".bytes")}}
-    write_bytes(outdir / "samples.parquet", encode_table(samples, units, meta))
-    tcols = {"run_id": table["run_id"].combine_chunks()}
-    for c in timing:
-        tcols[c] = table[c].combine_chunks()
-    write_bytes(
+    types = {c: index.schema.field(c).type for c in names}
+    as_float = {c: pa.float64() if pa.types.is_null(t) else t for c, t in types.items()}
+    units = {**units, **{c: {"unit": "B"} for c in lead + rest if c.endswith(".bytes")}}
+    write_merged(
         outdir / "timings.parquet",
-        encode_table(
-            tcols,
-            {"wall_time_s": {"unit": "s"}, "engine_time_s": {"unit": "s"}},
-            {"note": "per-run wall time; not deterministic"},
-        ),
+        index,
+        ["run_id", *timing],
+        types,
+        {"wall_time_s": {"unit": "s"}, "engine_time_s": {"unit": "s"}},
+        {"note": "per-run wall time; not deterministic"},
     )
-    return table.num_rows
+    # last: samples.parquet may be one of the files read (an older folder's rows), and
+    # the index no longer reads it once it is replaced
+    write_merged(outdir / "samples.parquet", index, lead + rest, as_float, units, meta)
+    return len(index)
 
 
 # ----------------------------------------------------------------------------- lock

@@ -45,17 +45,23 @@ def encode_table(
     import pyarrow.parquet as pq
 
     table = build_table(columns, units, meta)
-    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
     sink = pa.BufferOutputStream()
-    pq.write_table(
-        table,
-        sink,
-        compression="zstd",
-        compression_level=compression_level,
-        use_dictionary=False,
-        column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
-    )
+    pq.write_table(table, sink, **write_options(table.schema, compression_level))
     return sink.getvalue().to_pybytes()
+
+
+def write_options(schema, compression_level: int | None = None) -> dict:
+    """The ``pyarrow.parquet`` writer options of :func:`encode_table` for ``schema``
+    (also for a ``ParquetWriter`` writing a file one row group at a time)."""
+    import pyarrow as pa
+
+    floats = [f.name for f in schema if pa.types.is_floating(f.type)]
+    return {
+        "compression": "zstd",
+        "compression_level": compression_level,
+        "use_dictionary": False,
+        "column_encoding": {c: "BYTE_STREAM_SPLIT" for c in floats} or None,
+    }
 
 
 def write_table(path, columns: dict, units: dict | None = None, meta: dict | None = None) -> None:

@@ -395,7 +395,7 @@ class Campaign:
             for rid in ids:
                 self.repaired[int(rid)] = why
 
-        rows: dict[int, dict] = {}
+        rows: dict[int, str] = {}  # run id -> status (not the rows: flat memory)
         for part in fio.part_files(self.outdir):
             try:
                 batch = fio.read_part(part).to_pylist()
@@ -407,18 +407,28 @@ class Campaign:
                 set_aside(part, "; ".join(problems), [r["run_id"] for r in batch])
                 continue
             for r in batch:
-                rows[int(r["run_id"])] = r
+                rows[int(r["run_id"])] = r["status"]
         merged = self.outdir / "samples.parquet"
         if merged.exists():
             try:
-                old = fio.read_part(merged).to_pylist()
+                old = fio.read_part(merged)  # every column reads, or the file is damaged
             except fio.CampaignFileError as exc:
                 os.replace(merged, merged.with_name("damaged-samples.parquet"))
                 self.damaged_files.append(f"samples.parquet: {exc}")
-                old = []
-            for r in old:  # an older folder's rows (per-run files are not checked)
-                if int(r["run_id"]) not in rows and not r.get("trajectory.sha256"):
-                    rows[int(r["run_id"])] = r
+                old = None
+            cols = (
+                [[], [], []]
+                if old is None
+                else [
+                    old[c].to_pylist() if c in old.column_names else [None] * old.num_rows
+                    for c in ("run_id", "status", "trajectory.sha256")
+                ]
+            )
+            del old
+            for rid, st, s in zip(*cols, strict=True):
+                # an older folder's rows (per-run files are not checked)
+                if int(rid) not in rows and not s:
+                    rows[int(rid)] = st
         for rid in rows:
             self.repaired.pop(rid, None)
         extra = [i for i in rows if i >= self.n]
@@ -426,9 +436,9 @@ class Campaign:
             raise CampaignError(
                 f"{self.outdir} has rows for run ids up to {max(extra)}, more than n = {self.n}"
             )
-        for rid, r in rows.items():
+        for rid, st in rows.items():
             self.done.add(rid)
-            self.counts[r["status"]] += 1
+            self.counts[st] += 1
 
     def extend(self, n: int) -> None:
         """Raise N (random sampling only: a Latin hypercube design depends on N)."""
@@ -561,13 +571,20 @@ class Campaign:
         order = np.lexsort((ids, -score))
         return [int(ids[j]) for j in order[:k] if np.isfinite(score[j])]
 
-    def _write_worst(self, table) -> list[int]:
+    def _write_worst(self, index) -> list[int]:
         """Full-resolution files for the worst K runs, by replaying them (bit for bit)."""
         from posttraj.io import campaign as fio
 
         pol = self.plan.outputs
         if pol.full != "worst":
             return []
+        names = index.schema.names
+        metrics = (
+            [pol.worst_metric]
+            if pol.worst_metric
+            else [c for c in names if c.endswith(".peak_tension")]
+        )
+        table = index.table(["run_id", *metrics])  # a few columns, not the rows
         ids = self.worst_ids(table, pol.worst_k, pol.worst_metric)
         records = dict(self.manifest.get("full_files", {}))
         for rid in ids:
@@ -595,10 +612,10 @@ class Campaign:
         if missing:
             raise CampaignError(f"{len(missing)} runs are not done (first {missing[0]})")
         leading = LEADING + [f"input.{d.target}" for d in self.plan.dispersions]
-        table = fio.read_rows(self.outdir)
+        index = fio.RowIndex(self.outdir)  # where each row is; the merge streams them
         units = {
             **column_units(self.plan),
-            **{c: {"unit": "s"} for c in table.column_names if c.startswith("event_time.")},
+            **{c: {"unit": "s"} for c in index.schema.names if c.startswith("event_time.")},
         }
         meta = {
             "posttraj_version": __version__,
@@ -606,11 +623,11 @@ class Campaign:
             "seed": self.seed,
             "n": self.n,
         }
-        self._write_worst(table)
-        n_rows = fio.consolidate(self.outdir, leading, units, meta, table)
+        self._write_worst(index)
+        counts = fio.status_counts(index.table(["status"]))
+        n_rows = fio.consolidate(self.outdir, leading, units, meta, index)  # index used up
         if n_rows != self.n:  # a bug, never expected
             raise RuntimeError(f"campaign ended with {n_rows} rows, not {self.n}")
-        counts = fio.status_counts(table)
         wall = time.perf_counter() - self._t0
         retried = sorted({i for s in self._schedulers for i in s.retried})
         self.manifest.update(

@@ -7,6 +7,7 @@ thread for every finished task, so the caller stays the single writer.
 ``runner(plan, ids) -> batch dict`` is the task (default
 ``posttraj.montecarlo.worker.run_batch``, whose docstring gives the dict); tests inject their own (a runner that kills
 its worker at a given id, or that blocks until released) instead of hooks in this code.
+The plan is pickled once per ``run`` and sent as bytes (``worker.run_packed``).
 
 Faults
     A task that fails as a whole (a worker process died: ``BrokenProcessPool``, dask
@@ -25,7 +26,7 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from posttraj.montecarlo.worker import init_worker, ready, run_batch
+from posttraj.montecarlo.worker import init_worker, ready, run_batch, run_packed
 
 Runner = Callable[..., dict]
 
@@ -182,8 +183,11 @@ class Scheduler:
         On KeyboardInterrupt the scheduler's own workers are killed at once and the
         interrupt propagates (what ``on_results`` saw is all that finished).
         """
+        import pickle
+
         queue: deque = deque(("batch", [int(i) for i in ids]) for ids in batches if len(ids))
         inflight: dict = {}
+        packed = pickle.dumps(plan, protocol=pickle.HIGHEST_PROTOCOL)  # once (run_packed)
 
         def failed(mode, ids, exc):
             if mode == "batch":
@@ -205,7 +209,7 @@ class Scheduler:
                     ):
                         break
                     try:
-                        fut = self._executor(plan).submit(self.runner, plan, ids)
+                        fut = self._executor(plan).submit(run_packed, self.runner, packed, ids)
                     except BrokenProcessPool:
                         self._broken()
                         continue

@@ -337,6 +337,24 @@ def run_batch(plan: Plan, ids: Sequence[int]) -> dict:
     return {"first_id": ids[0] if ids else -1, "runs": runs, "trajectories": data}
 
 
+def run_packed(runner, plan_bytes: bytes, ids: Sequence[int]) -> dict:
+    """The task as the scheduler sends it: ``runner(plan, ids)`` with the plan pickled once
+    by the parent (``Scheduler.run``), unpickled once per worker process (cached).
+
+    A 5 kB bytes object per task instead of the plan's objects: dask keeps the last
+    messages it sent each worker (``distributed.admin.low-level-log-length`` batches, in
+    the scheduler, which a LocalCluster runs in the parent), and a deserialized plan in
+    each was ~0.1 MB of the parent's memory per task, all through a 10^4-run campaign."""
+    return runner(unpack_plan(plan_bytes), ids)
+
+
+@functools.lru_cache(maxsize=4)
+def unpack_plan(plan_bytes: bytes) -> Plan:
+    import pickle
+
+    return pickle.loads(plan_bytes)
+
+
 def columns_sha256(columns: dict) -> str:
     """sha256 of a column set (names, dtypes, values): the same for the arrays a worker
     made and for the ones read back from any parquet file that holds them."""
