@@ -3,6 +3,7 @@ replay equals the campaign bit for bit; the dataset layout the viewer reads."""
 
 from __future__ import annotations
 
+import gc
 import json
 import subprocess
 
@@ -117,6 +118,9 @@ def test_dask_local_cluster_same_bytes(one_worker, tmp_path):
             outputs=POLICY,
         )
         workers = set(pq.read_table(out3 / "timings.parquet")["worker"].to_pylist())
+        gc.collect()
+        client.run_on_scheduler(len, [])  # a loop round trip: the releases queued before it ran
+        assert not client.futures  # no task's future outlives the campaign
     assert res.pools_started == 0  # the dask executor did the work
     assert len(workers) >= 1
     assert sha(out3 / "samples.parquet") == sha(out1 / "samples.parquet")
