@@ -115,3 +115,71 @@ unless a variable keeps that array alive until every return (numba frees a local
 after its last use; ``core.integrate.run_phase`` passes its buffers to each return).
 In plain Python it is the identity (reference counts are then Python's own).
 """
+
+
+def _shaped_typer(typingctx, flat, start, shape):
+    from numba.core import types
+
+    if not (
+        isinstance(flat, types.Array)
+        and flat.ndim == 1
+        and flat.layout == "C"
+        and isinstance(start, types.Integer)
+        and isinstance(shape, types.UniTuple)
+        and isinstance(shape.dtype, types.Integer)
+    ):
+        return None
+    retty = types.Array(flat.dtype, shape.count, "C")
+
+    def codegen(context, builder, signature, args):
+        from numba.core import cgutils
+        from numba.core.imputils import impl_ret_borrowed
+        from numba.np.arrayobj import populate_array
+
+        flat_ty, start_ty, shape_ty = signature.args
+        flat_v, start_v, shape_v = args
+        intp = types.intp
+        src = context.make_array(flat_ty)(context, builder, value=flat_v)
+        dst = context.make_array(retty)(context, builder)
+        itemsize = context.get_constant(
+            intp, context.get_abi_sizeof(context.get_data_type(flat_ty.dtype))
+        )
+        dims = [
+            context.cast(builder, builder.extract_value(shape_v, i), shape_ty.dtype, intp)
+            for i in range(shape_ty.count)
+        ]
+        strides = [itemsize]
+        for d in reversed(dims[1:]):
+            strides.insert(0, builder.mul(strides[0], d))
+        offset = context.cast(builder, start_v, start_ty, intp)
+        populate_array(
+            dst,
+            data=builder.gep(src.data, [offset]),
+            shape=cgutils.pack_array(builder, dims),
+            strides=cgutils.pack_array(builder, strides),
+            itemsize=itemsize,
+            meminfo=src.meminfo,
+        )
+        return impl_ret_borrowed(context, builder, retty, dst._getvalue())
+
+    return retty(flat, start, shape), codegen
+
+
+class _ShapedInPython(numba.core.extending._Intrinsic):  # type: ignore[misc]
+    """``shaped`` as plain Python: the reshaped slice."""
+
+    def __call__(self, flat, start, shape):
+        size = 1
+        for d in shape:
+            size *= d
+        return flat[start : start + size].reshape(shape)
+
+
+shaped = _ShapedInPython("shaped", _shaped_typer)
+shaped._register()
+shaped.__doc__ = """``shaped(flat, start, shape)``: the C-contiguous array of ``shape`` (a tuple of
+ints) whose elements are ``flat[start : start + prod(shape)]`` (``flat`` a 1-d C-contiguous
+array), sharing its memory: ``flat[start:...].reshape(shape)`` without numba's reshape, a
+call into its C runtime (~18 ns) for every reshape.  The caller guarantees the slice lies
+inside ``flat`` (no check); the view holds ``flat``'s memory as a slice would (none if
+``flat`` is borrowed)."""

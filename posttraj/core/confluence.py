@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit
+from posttraj.core._jit import borrowed, jit, shaped
 from posttraj.core.params import LF_LOSS, LF_MODEL, LF_NLOAD, LF_NODES, LF_NUNLOAD, MAT_LINEAR
 
 EP_CONVERGED = 0
@@ -213,6 +213,7 @@ def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
     ``line_f`` row (material), ``peak`` its hysteresis memory (largest strain reached);
     see the module docstring.
     """
+    lf = borrowed(lf)
     if x <= 0.0:
         return 0.0, 0.0, 0.0
     if x < onset:
@@ -390,8 +391,14 @@ def ep_forces_into(
     s_max : float, the largest line stiffness |d(T u)/dp| [N/m]; and, written into the buffers,
     F : (3 n_ep,) net line force on each point [N], J : (3 n_ep, 3 n_ep) dF/dx [N/m].
     """
-    F[:] = 0.0
-    J[:, :] = 0.0
+    # the caller holds every array for the whole call (core._jit.borrowed)
+    d_ep, base, pts, line_topo, line_f = borrowed((d_ep, base, pts, line_topo, line_f))
+    len_prev, F, J, peaks = borrowed((len_prev, F, J, peaks))
+    for i in range(F.shape[0]):
+        F[i] = 0.0
+        if want_jac:
+            for j in range(F.shape[0]):
+                J[i, j] = 0.0
     n_taut = 0
     t_sum = 0.0
     s_max = 0.0
@@ -487,10 +494,17 @@ def _norm(v):
 
 
 @jit
-def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks):
-    """:func:`solve_ep` with the lines, the solver settings and the damping onset of the
-    parameters ``P`` (``RHSParams``); the other arguments as there."""
-    return solve_ep(
+def ep_work_size(n_ep):
+    """Length of the float64 buffer :func:`solve_ep_into` works in."""
+    n = 3 * n_ep
+    return 6 * n + 3 * n * n
+
+
+@jit
+def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work):
+    """:func:`solve_ep_into` with the lines, the solver settings and the damping onset of
+    the parameters ``P`` (``RHSParams``); the other arguments as there."""
+    return solve_ep_into(
         pts,
         base,
         guess,
@@ -506,6 +520,7 @@ def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks):
         inv_dt,
         clip,
         peaks,
+        work,
     )
 
 
@@ -515,7 +530,15 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
     rate and no hysteresis memory (see :func:`solve_ep`); returns the points themselves
     (n_ep, 3) [m], not their offsets, and the rest as there."""
     d, it, res, status = solve_ep_params(
-        pts, guess, guess, P, len_prev, inv_dt, 1, np.zeros(P.line_f.shape[0])
+        pts,
+        guess,
+        guess,
+        P,
+        len_prev,
+        inv_dt,
+        1,
+        np.zeros(P.line_f.shape[0]),
+        np.empty(ep_work_size(P.n_ep)),
     )
     return guess + d, it, res, status
 
@@ -538,6 +561,46 @@ def solve_ep(
     clip,
     peaks,
 ):
+    """:func:`solve_ep_into` in a buffer of its own (the returned offsets hold it)."""
+    return solve_ep_into(
+        pts,
+        base,
+        guess,
+        line_topo,
+        line_f,
+        n_ep,
+        onset,
+        f_tol,
+        f_rel,
+        x_tol,
+        max_iter,
+        len_prev,
+        inv_dt,
+        clip,
+        peaks,
+        np.empty(ep_work_size(n_ep)),
+    )
+
+
+@jit
+def solve_ep_into(
+    pts,
+    base,
+    guess,
+    line_topo,
+    line_f,
+    n_ep,
+    onset,
+    f_tol,
+    f_rel,
+    x_tol,
+    max_iter,
+    len_prev,
+    inv_dt,
+    clip,
+    peaks,
+    work,
+):
     """Newton solve for all equilibrium points at once.
 
     Parameters
@@ -554,31 +617,32 @@ def solve_ep(
         both that and the residual explained by the float64 resolution of the point's
         coordinates end the solve as ``EP_STALLED`` (a failure).
     len_prev, inv_dt, clip, peaks : the line rate and hysteresis, see :func:`ep_forces_into`.
+    work : ndarray, shape (ep_work_size(n_ep),)
+        The buffer the solve works in; the returned offsets are a view of its start.
 
     Returns
     -------
-    d : ndarray (n_ep, 3) the solution's offsets from ``base`` [m] (a view of this call's
-        own scratch buffer; the points are ``base + d``);
+    d : ndarray (n_ep, 3) the solution's offsets from ``base`` [m] (a view of ``work``;
+        the points are ``base + d``);
         iterations : int; residual : float
         |sum of real line forces| [N]; status : int (EP_* code).  Never raises.
     """
     n = 3 * n_ep
-    # one allocation for all scratch arrays (views below)
-    # the caller holds the arguments for the whole call, and x (returned) holds work:
-    # the rest only borrow them (core._jit.borrowed)
+    # views of work (no allocation, no reshape: core._jit.shaped); the caller holds the
+    # arguments for the whole call, and x (returned) holds work: the rest only borrow
+    # them (core._jit.borrowed)
     pts, base, guess, line_topo, line_f = borrowed((pts, base, guess, line_topo, line_f))
     len_prev, peaks = borrowed((len_prev, peaks))
-    work = np.empty(6 * n + 3 * n * n)
-    x = work[0:n].reshape((n_ep, 3))
+    x = shaped(work, 0, (n_ep, 3))
     scratch = borrowed(work)
-    x_try = scratch[n : 2 * n].reshape((n_ep, 3))
+    x_try = shaped(scratch, n, (n_ep, 3))
     F = scratch[2 * n : 3 * n]
     F_t = scratch[3 * n : 4 * n]
     b = scratch[4 * n : 5 * n]
     dx_flat = scratch[5 * n : 6 * n]
-    J = scratch[6 * n : 6 * n + n * n].reshape((n, n))
-    J_t = scratch[6 * n + n * n : 6 * n + 2 * n * n].reshape((n, n))
-    H = scratch[6 * n + 2 * n * n : 6 * n + 3 * n * n].reshape((n, n))
+    J = shaped(scratch, 6 * n, (n, n))
+    J_t = shaped(scratch, 6 * n + n * n, (n, n))
+    H = shaped(scratch, 6 * n + 2 * n * n, (n, n))
     for j in range(n_ep):
         for a in range(3):
             x[j, a] = guess[j, a] - base[j, a]
@@ -603,7 +667,7 @@ def solve_ep(
             dmax = max(dmax, H[i, i])
         for i in range(n):
             H[i, i] += 1e-12 * dmax
-        b[:] = F
+            b[i] = F[i]
         if not _solve_dense_inplace(H, b, dx_flat):
             return x, it, f_norm, EP_SINGULAR
         step = _norm(dx_flat)
@@ -674,8 +738,11 @@ def solve_ep(
         f_try = _norm(F_t)
         if not np.isfinite(f_try):
             return x, it + 1, f_try, EP_NONFINITE
-        x[:, :] = x_try
-        F[:] = F_t
+        for j in range(n_ep):
+            for a in range(3):
+                x[j, a] = x_try[j, a]
+        for i in range(n):
+            F[i] = F_t[i]
         n_taut = n_taut_t
         t_sum = t_sum_t
         f_norm = f_try

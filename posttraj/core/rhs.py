@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit
+from posttraj.core._jit import borrowed, jit, shaped
 from posttraj.core.aero import (
     body_added_inertia,
     body_added_mass,
@@ -35,6 +35,7 @@ from posttraj.core.confluence import (
     DAMP_BDF2,
     EP_ALL_SLACK,
     EP_CONVERGED,
+    ep_work_size,
     line_peak,
     offset_stretch,
     solve_ep_params,
@@ -707,7 +708,9 @@ def rhs_work_size(P):
     nl = P.line_topo.shape[0]
     nc = P.conf_i.shape[0]
     npt = P.pt_i.shape[0]
-    return P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 13 * nb + 3
+    return (
+        P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 13 * nb + 3 + 2 * ep_work_size(P.n_ep)
+    )
 
 
 @jit
@@ -756,40 +759,47 @@ def rhs_into(t, y, P, mem, work):
     npt = P.pt_i.shape[0]
     # one zeroed buffer for every array this call makes (views below): no allocation
     n_ep = P.n_ep
-    work[:] = 0.0
+    for i in range(work.shape[0]):
+        work[i] = 0.0
     # views of work that this call returns hold it (if it is owned); the others borrow it
     scratch = borrowed(work)
     y_dot = work[: P.n_state]
     w0 = P.n_state
-    conf_local = work[w0 : w0 + 3 * nc].reshape((nc, 3))
-    conf_r_N = work[w0 + 3 * nc : w0 + 6 * nc].reshape((nc, 3))
+    conf_local = shaped(work, w0, (nc, 3))
+    conf_r_N = shaped(work, w0 + 3 * nc, (nc, 3))
     w0 += 9 * nc
-    guess = scratch[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
+    guess = shaped(scratch, w0, (n_ep, 3))
     w0 += 3 * n_ep
     tensions = work[w0 : w0 + nl]
     lengths = work[w0 + nl : w0 + 2 * nl]
     peaks = work[w0 + 2 * nl : w0 + 3 * nl]
     w0 += 3 * nl
-    force_on_pt = scratch[w0 : w0 + 3 * npt].reshape((npt, 3))
-    pos = work[w0 + 3 * npt : w0 + 6 * npt].reshape((npt, 3))
-    vel = scratch[w0 + 6 * npt : w0 + 9 * npt].reshape((npt, 3))
+    force_on_pt = shaped(scratch, w0, (npt, 3))
+    pos = shaped(work, w0 + 3 * npt, (npt, 3))
+    vel = shaped(scratch, w0 + 6 * npt, (npt, 3))
     # equilibrium points as base + offset (the solve's unknowns, core.confluence.ep_forces_into)
-    pt_base = scratch[w0 + 9 * npt : w0 + 12 * npt].reshape((npt, 3))
-    pt_off = scratch[w0 + 12 * npt : w0 + 15 * npt].reshape((npt, 3))
+    pt_base = shaped(scratch, w0 + 9 * npt, (npt, 3))
+    pt_off = shaped(scratch, w0 + 12 * npt, (npt, 3))
     w0 += 15 * npt
-    dcms = scratch[w0 : w0 + 9 * nb].reshape((nb, 3, 3))
+    dcms = shaped(scratch, w0, (nb, 3, 3))
     origin = scratch[w0 + 9 * nb : w0 + 9 * nb + 3]
     w0 += 9 * nb + 3
-    specific_force = work[w0 : w0 + 3 * nb].reshape((nb, 3))
+    specific_force = shaped(work, w0, (nb, 3))
     qbar = work[w0 + 3 * nb : w0 + 4 * nb]
     w0 += 4 * nb
     # the kinematic rate's p_hat and base stretches of its two solves (zero until written)
-    phat = scratch[w0 : w0 + 3 * n_ep].reshape((n_ep, 3))
+    phat = shaped(scratch, w0, (n_ep, 3))
     ref_len_k = scratch[w0 + 3 * n_ep : w0 + 3 * n_ep + nl]
     kappa2 = scratch[w0 + 3 * n_ep + nl : w0 + 3 * n_ep + 2 * nl]
+    w0 += 3 * n_ep + 2 * nl
+    # the equilibrium-point solves' buffers: the first (and its retry), the second
+    n_sw = ep_work_size(n_ep)
+    ep_w1 = scratch[w0 : w0 + n_sw]
+    ep_w2 = scratch[w0 + n_sw : w0 + 2 * n_sw]
     body_dcms_into(y, P.body_i, dcms)
     o0 = P.body_i[0, BI_OFFSET]
-    origin[:] = y[o0 + S_R : o0 + S_R + 3]
+    for a in range(3):
+        origin[a] = y[o0 + S_R + a]
     point_positions_into(y, P.pt_i, P.pt_r_B, P.body_i, P.conf_i, dcms, origin, pos, vel)
 
     # --- equilibrium points -------------------------------------------------
@@ -821,7 +831,7 @@ def rhs_into(t, y, P, mem, work):
         ep_base = phat
     if P.n_ep > 0:
         d_ep, ep_iter, ep_res, status = solve_ep_params(
-            pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks
+            pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks, ep_w1
         )
         if status != EP_CONVERGED and status != EP_ALL_SLACK and lead != 0.0:
             # once more from the last accepted point itself: after a short step whose point
@@ -835,7 +845,7 @@ def rhs_into(t, y, P, mem, work):
             if kinematic:
                 damped = kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
             d_ep, it_b, ep_res, status = solve_ep_params(
-                pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks
+                pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks, ep_w1
             )
             ep_iter += it_b
         if kinematic and damped and status == EP_CONVERGED:
@@ -849,7 +859,7 @@ def rhs_into(t, y, P, mem, work):
                     guess[j, a] = ep_base[j, a] + d_ep[j, a]
             kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, kappa2)
             d2, it2, res2, status2 = solve_ep_params(
-                pos, ep_base, guess, P, kappa2, inv_dt, 0, mem.peaks
+                pos, ep_base, guess, P, kappa2, inv_dt, 0, mem.peaks, ep_w2
             )
             ep_iter += it2
             if status2 == EP_CONVERGED:
