@@ -290,6 +290,57 @@ def _solve_dense_inplace(a, b, x):
 
 
 @jit
+def _solve3_inplace(a, b, x):
+    """:func:`_solve_dense_inplace` for n = 3, unrolled on scalars: the same operations
+    in the same order (so the same bits), without the general loops (a third of the cost
+    of a one-point solve's Newton step went to them).  ``a`` and ``b`` are only read."""
+    a, b, x = borrowed((a, b, x))
+    r0 = (a[0, 0], a[0, 1], a[0, 2], b[0])
+    r1 = (a[1, 0], a[1, 1], a[1, 2], b[1])
+    r2 = (a[2, 0], a[2, 1], a[2, 2], b[2])
+    scale = 0.0
+    for v in (r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2]):
+        scale = max(scale, abs(v))
+    if not (scale > 0.0) or not np.isfinite(scale):
+        return False
+    # column 0: pivot, swap, eliminate (rows as (a_r0, a_r1, a_r2, b_r))
+    piv = 0
+    if abs(r1[0]) > abs(r0[0]):
+        piv = 1
+    if abs(r2[0]) > abs((r0, r1)[piv][0]):
+        piv = 2
+    p = (r0, r1, r2)[piv]
+    if abs(p[0]) <= 1e-14 * scale:
+        return False
+    if piv == 1:
+        r0, r1 = r1, r0
+    elif piv == 2:
+        r0, r2 = r2, r0
+    f = r1[0] / r0[0]
+    if f != 0.0:
+        r1 = (r1[0] - f * r0[0], r1[1] - f * r0[1], r1[2] - f * r0[2], r1[3] - f * r0[3])
+    f = r2[0] / r0[0]
+    if f != 0.0:
+        r2 = (r2[0] - f * r0[0], r2[1] - f * r0[1], r2[2] - f * r0[2], r2[3] - f * r0[3])
+    # column 1
+    if abs(r2[1]) > abs(r1[1]):
+        r1, r2 = r2, r1
+    if abs(r1[1]) <= 1e-14 * scale:
+        return False
+    f = r2[1] / r1[1]
+    if f != 0.0:
+        r2 = (r2[0], r2[1] - f * r1[1], r2[2] - f * r1[2], r2[3] - f * r1[3])
+    # column 2
+    if abs(r2[2]) <= 1e-14 * scale:
+        return False
+    x2 = r2[3] / r2[2]
+    x1 = (r1[3] - r1[2] * x2) / r1[1]
+    x0 = ((r0[3] - r0[1] * x1) - r0[2] * x2) / r0[0]
+    x[0], x[1], x[2] = x0, x1, x2
+    return True
+
+
+@jit
 def _add_block(J, bi, bj, sign, k00, k01, k02, k11, k12, k22):
     """J[3bi:3bi+3, 3bj:3bj+3] += sign * k for a symmetric 3x3 k."""
     r, c = 3 * bi, 3 * bj
@@ -668,7 +719,8 @@ def solve_ep_into(
         for i in range(n):
             H[i, i] += 1e-12 * dmax
             b[i] = F[i]
-        if not _solve_dense_inplace(H, b, dx_flat):
+        ok = _solve3_inplace(H, b, dx_flat) if n == 3 else _solve_dense_inplace(H, b, dx_flat)
+        if not ok:
             return x, it, f_norm, EP_SINGULAR
         step = _norm(dx_flat)
         # Line search.  F = -grad(Phi) for the convex line energy Phi, so along

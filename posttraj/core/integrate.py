@@ -316,7 +316,8 @@ def rk_step(t, y, h, k1, P, mem, tab, atol, rtol, sw, y_new):
     s = B.shape[0]
     n = y.shape[0]
     K = sw.k
-    K[0] = k1
+    for m in range(n):
+        K[0, m] = k1[m]
     yi = sw.yi
     for i in range(1, s):
         for m in range(n):
@@ -325,7 +326,9 @@ def rk_step(t, y, h, k1, P, mem, tab, atol, rtol, sw, y_new):
                 acc += (h * A[i, j]) * K[j, m]
             yi[m] = acc
         out = rhs_into(t + C[i] * h, yi, P, mem, sw.w)
-        K[i] = out.y_dot
+        yd = out.y_dot
+        for m in range(n):
+            K[i, m] = yd[m]
         if out.status != EP_CONVERGED:
             return StepTry(yi, 0.0, out.status, out.ep_residual)
     for m in range(n):
@@ -334,7 +337,10 @@ def rk_step(t, y, h, k1, P, mem, tab, atol, rtol, sw, y_new):
             acc += (h * B[i]) * K[i, m]
         y_new[m] = acc
     err = 0.0
-    if np.any(E != 0.0):
+    embedded = False  # np.any(E != 0.0) without its temporary
+    for i in range(s):
+        embedded = embedded or E[i] != 0.0
+    if embedded:
         acc = 0.0
         for m in range(n):
             e = 0.0
