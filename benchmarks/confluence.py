@@ -1,7 +1,10 @@
 """Equilibrium point (dt = 0.01 s) vs point-mass confluence (dt = 1e-4 s), paper case 2.
 
 Both run 60 s of simulated time in this one process, side by side, after a
-warm-up of each (compile / cache load).  Prints JSON with ``--json``: the best wall
+warm-up of each (compile / cache load), with the allocator as campaign workers run
+(``posttraj.allocator.keep_freed_memory``); the equilibrium point is also timed first
+with glibc's default allocator, and its best run split into the compiled loop and the
+rest (setup, output columns).  Prints JSON with ``--json``: the best wall
 time of each and every repeat (the spread), and the process CPU time of the same
 runs (on a loaded machine the CPU time is the closer estimate of a quiet machine's
 wall time; the ratio of the two is then that of their CPU times), with the load
@@ -17,19 +20,39 @@ import json
 import os
 import time
 
+from posttraj.allocator import keep_freed_memory
 from posttraj.cases import paper_run
+from posttraj.core import integrate as ci
 from posttraj.executive.run import simulate
+
+_LOOP_S = [0.0]  # time inside the compiled phase loop of the current simulate call
+
+
+def _timed_run_phase(*args):
+    t0 = time.perf_counter()
+    try:
+        return _run_phase(*args)
+    finally:
+        _LOOP_S[0] += time.perf_counter() - t0
+
+
+_run_phase = ci.run_phase
+ci.run_phase = _timed_run_phase  # the executive calls it through the module
 
 
 def _best_of(run, repeats):
-    """(best wall [s], every wall [s], best CPU [s], the last trajectory)."""
-    walls, cpus, traj = [], [], None
+    """(best wall [s], every wall [s], best CPU [s], the last trajectory, the compiled
+    loop's share of the best run [s])."""
+    walls, cpus, loops, traj = [], [], [], None
     for _ in range(repeats):
+        _LOOP_S[0] = 0.0
         t0, c0 = time.perf_counter(), time.process_time()
         traj = simulate(run)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
-    return min(walls), walls, min(cpus), traj
+        loops.append(_LOOP_S[0])
+    best = walls.index(min(walls))
+    return min(walls), walls, min(cpus), traj, loops[best]
 
 
 def main() -> None:
@@ -43,13 +66,22 @@ def main() -> None:
     simulate(paper_run(2, "equilibrium", t_end=1.0))  # warm-up
     simulate(paper_run(2, "point_mass", t_end=0.1))
     load_start = list(os.getloadavg())
-    ep_s, ep_all, ep_cpu, ep = _best_of(ep_run, args.repeats)
-    pm_s, pm_all, pm_cpu, pm = _best_of(pm_run, max(1, args.repeats // 2))
+    # glibc's default allocator first (each run then touches ~11 MB of fresh pages),
+    # then as campaign workers run (posttraj.allocator.keep_freed_memory)
+    ep_s_default, ep_all_default, _, _, _ = _best_of(ep_run, args.repeats)
+    tuned = keep_freed_memory()
+    ep_s, ep_all, ep_cpu, ep, ep_loop = _best_of(ep_run, args.repeats)
+    pm_s, pm_all, pm_cpu, pm, _ = _best_of(pm_run, max(1, args.repeats // 2))
     out = {
         "case": "paper case 2, 60 s",
         "equilibrium_s": ep_s,
         "point_mass_s": pm_s,
         "ratio": pm_s / ep_s,
+        "equilibrium_loop_s": ep_loop,
+        "equilibrium_post_s": ep_s - ep_loop,
+        "equilibrium_s_default_allocator": ep_s_default,
+        "equilibrium_s_default_allocator_all": [round(w, 5) for w in ep_all_default],
+        "allocator_kept": tuned,
         "equilibrium_s_all": [round(w, 5) for w in ep_all],
         "point_mass_s_all": [round(w, 4) for w in pm_all],
         "equilibrium_cpu_s": ep_cpu,

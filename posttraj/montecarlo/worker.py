@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from posttraj.allocator import keep_freed_memory
 from posttraj.deck.spec import DispersionSpec
 from posttraj.model.spec import RunSpec
 from posttraj.montecarlo import dispersions as mcd
@@ -324,6 +325,7 @@ def run_one(
 def run_batch(plan: Plan, ids: Sequence[int]) -> dict:
     """The default task: run several ids (their inputs drawn together: one LHS design);
     returns the batch dict of the module docstring."""
+    keep_freed_memory()  # this process runs many simulations (posttraj.allocator)
     ids = [int(i) for i in ids]
     try:
         all_draws = mcd.sample_inputs(plan.dispersions, plan.n, plan.seed, ids=ids)
