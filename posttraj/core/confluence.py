@@ -65,7 +65,17 @@ from __future__ import annotations
 import numpy as np
 
 from posttraj.core._jit import borrowed, jit, shaped
-from posttraj.core.params import LF_LOSS, LF_MODEL, LF_NLOAD, LF_NODES, LF_NUNLOAD, MAT_LINEAR
+from posttraj.core.params import (
+    LF_C,
+    LF_K,
+    LF_L0,
+    LF_LOSS,
+    LF_MODEL,
+    LF_NLOAD,
+    LF_NODES,
+    LF_NUNLOAD,
+    MAT_LINEAR,
+)
 
 EP_CONVERGED = 0
 EP_ALL_SLACK = 1
@@ -205,6 +215,23 @@ def line_energy_rows(x, l0, k, lf, peak):
 
 
 @jit
+def _ramp_damped(x, L_dot, c, onset, el, el_dL):
+    """(T, dT_dL, dT_dLdot) of an elastic tension ``el`` [N] (slope ``el_dL`` [N/m]) at
+    stretch x > 0 [m] plus the damping ``c L_dot`` ramped in over the onset stretch; 0 if
+    the sum is not positive (a line pushes nothing)."""
+    if x < onset:
+        r = x / onset
+        dr = 1.0 / onset
+    else:
+        r = 1.0
+        dr = 0.0
+    T = el + c * L_dot * r
+    if T <= 0.0:
+        return 0.0, 0.0, 0.0
+    return T, el_dL + c * L_dot * dr, c * r
+
+
+@jit
 def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
     """Tension T [N] of one line and its derivatives; returns (T, dT_dL, dT_dLdot).
 
@@ -216,21 +243,34 @@ def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
     lf = borrowed(lf)
     if x <= 0.0:
         return 0.0, 0.0, 0.0
-    if x < onset:
-        r = x / onset
-        dr = 1.0 / onset
-    else:
-        r = 1.0
-        dr = 0.0
     if lf[LF_MODEL] == MAT_LINEAR:
-        el, el_dL = k * x, k
-    else:
-        el, el_de = elastic_tension(x / l0, lf, peak)
-        el_dL = el_de / l0
-    T = el + c * L_dot * r
-    if T <= 0.0:
+        return _ramp_damped(x, L_dot, c, onset, k * x, k)
+    el, el_de = elastic_tension(x / l0, lf, peak)
+    return _ramp_damped(x, L_dot, c, onset, el, el_de / l0)
+
+
+@jit
+def line_tension(x, L_dot, li, line_f, onset, peaks):
+    """:func:`stretch_tension` of line ``li`` of ``line_f`` (L0, K, C and material from
+    its row, hysteresis memory ``peaks[li]``): the same law, read by index, so that a
+    linear line (most) makes no row view (a view's reference counting was a tenth of an
+    equilibrium-point evaluation)."""
+    line_f, peaks = borrowed((line_f, peaks))
+    if x <= 0.0:
         return 0.0, 0.0, 0.0
-    return T, el_dL + c * L_dot * dr, c * r
+    k = line_f[li, LF_K]
+    if line_f[li, LF_MODEL] == MAT_LINEAR:
+        return _ramp_damped(x, L_dot, line_f[li, LF_C], onset, k * x, k)
+    return stretch_tension(
+        x,
+        L_dot,
+        line_f[li, LF_L0],
+        k,
+        line_f[li, LF_C],
+        onset,
+        line_f[li],
+        line_peak(peaks, li, line_f),
+    )
 
 
 @jit
@@ -486,21 +526,11 @@ def ep_forces_into(
             L = 1e-12
         u0, u1, u2 = d0 / L, d1 / L, d2 / L
         l0 = line_f[li, 0]
-        k = line_f[li, 1]
         # backward difference from L0 if slack (clip), or the kinematic rate
         dl, le = offset_stretch(e0, e1, e2, g0, g1, g2, L)
         kappa = le - max(len_prev[li], l0) if clip else len_prev[li]
         L_dot = (dl + kappa) * inv_dt
-        T, dT_dL, dT_dLdot = stretch_tension(
-            dl + (le - l0),
-            L_dot,
-            l0,
-            k,
-            line_f[li, 2],
-            onset,
-            line_f[li],
-            line_peak(peaks, li, line_f),
-        )
+        T, dT_dL, dT_dLdot = line_tension(dl + (le - l0), L_dot, li, line_f, onset, peaks)
         if T <= 0.0:
             continue  # slack: no force, no stiffness
         n_taut += 1

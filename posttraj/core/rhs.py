@@ -36,10 +36,9 @@ from posttraj.core.confluence import (
     EP_ALL_SLACK,
     EP_CONVERGED,
     ep_work_size,
-    line_peak,
+    line_tension,
     offset_stretch,
     solve_ep_params,
-    stretch_tension,
 )
 from posttraj.core.environment import density, drag_coefficient, speed_of_sound, wind_enu
 from posttraj.core.kinematics import dcm_NB_into, quat_dot_into
@@ -61,7 +60,6 @@ from posttraj.core.params import (
     CI_OFFSET,
     CONF_EQUILIBRIUM,
     LF_C,
-    LF_K,
     LF_L0,
     LT_A,
     LT_ACTIVE,
@@ -923,16 +921,7 @@ def rhs_into(t, y, P, mem, work):
                 + u1 * (vel[ib, 1] - vel[ia, 1])
                 + u2 * (vel[ib, 2] - vel[ia, 2])
             )
-        T, _, _ = stretch_tension(
-            x,
-            L_dot,
-            l0,
-            P.line_f[li, LF_K],
-            P.line_f[li, LF_C],
-            P.damping_onset,
-            P.line_f[li],
-            line_peak(mem.peaks, li, P.line_f),
-        )
+        T, _, _ = line_tension(x, L_dot, li, P.line_f, P.damping_onset, mem.peaks)
         tensions[li] = T
         force_on_pt[ia, 0] += T * u0
         force_on_pt[ia, 1] += T * u1
