@@ -582,7 +582,7 @@ def ep_work_size(n_ep):
 
 
 @jit
-def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work):
+def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work, jac_first):
     """:func:`solve_ep_into` with the lines, the solver settings and the damping onset of
     the parameters ``P`` (``RHSParams``); the other arguments as there."""
     return solve_ep_into(
@@ -602,6 +602,7 @@ def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work):
         clip,
         peaks,
         work,
+        jac_first,
     )
 
 
@@ -620,6 +621,7 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
         1,
         np.zeros(P.line_f.shape[0]),
         np.empty(ep_work_size(P.n_ep)),
+        1,
     )
     return guess + d, it, res, status
 
@@ -660,6 +662,7 @@ def solve_ep(
         clip,
         peaks,
         np.empty(ep_work_size(n_ep)),
+        1,
     )
 
 
@@ -681,6 +684,7 @@ def solve_ep_into(
     clip,
     peaks,
     work,
+    jac_first,
 ):
     """Newton solve for all equilibrium points at once.
 
@@ -700,6 +704,10 @@ def solve_ep_into(
     len_prev, inv_dt, clip, peaks : the line rate and hysteresis, see :func:`ep_forces_into`.
     work : ndarray, shape (ep_work_size(n_ep),)
         The buffer the solve works in; the returned offsets are a view of its start.
+    jac_first : int
+        1: the Jacobian with the first residual (a solve expected to iterate); 0: only
+        if the warm start is not converged (a solve expected to start converged, the
+        kinematic rate's direction-refining one).  Either way the same bits.
 
     Returns
     -------
@@ -728,7 +736,7 @@ def solve_ep_into(
         for a in range(3):
             x[j, a] = guess[j, a] - base[j, a]
     n_taut, t_sum, s_max = ep_forces_into(
-        x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
+        x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, jac_first, F, J, peaks
     )
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
@@ -739,6 +747,10 @@ def solve_ep_into(
             return x, it, f_norm, status
         if it == max_iter:
             break
+        if it == 0 and not jac_first:  # F again with J (the same F)
+            ep_forces_into(
+                x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
+            )
         # Newton step on H dx = F with H = -J (positive semi-definite), tiny
         # Levenberg term so that fewer than three line directions stay solvable
         dmax = 0.0
