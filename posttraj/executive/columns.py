@@ -12,6 +12,13 @@ from posttraj.core.planet import geodetic_rows
 from posttraj.model.system import RowLayout, build_layout
 
 
+def _row_block(rows_T: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """Columns ``start:stop`` of the rows as a C-contiguous (n_rows, stop - start) array,
+    copied from the transposed rows (contiguous reads; a strided gather from the row-major
+    buffer touched every row's cache lines once per block)."""
+    return np.ascontiguousarray(rows_T[start:stop].T)
+
+
 def _u(unit: str, frame: str = "", description: str = "") -> dict[str, str]:
     return {"unit": unit, "frame": frame, "description": description}
 
@@ -52,16 +59,18 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
     geo = np.empty((3, n_bodies, len(t)))  # latitude, longitude [rad], altitude [m]
     for ib, b in enumerate(system.bodies):
         sl = layout.slice(f"{b.name}.r_BN_N")
-        r = np.ascontiguousarray(rows[:, s0 + sl.start : s0 + sl.stop])
+        r = _row_block(rows_T, s0 + sl.start, s0 + sl.stop)
         geo[0, ib], geo[1, ib], geo[2, ib] = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
-    aero = cr.body_aero_rows(np.ascontiguousarray(rows[:, rl.slice("state")]), t, P, geo[0], geo[1])
+    aero = cr.body_aero_rows(
+        _row_block(rows_T, rl.slice("state").start, rl.slice("state").stop), t, P, geo[0], geo[1]
+    )
     # (n_bodies, AR_WIDTH, n): one copy, every aerodynamic column a contiguous row of it
     aero_T = np.ascontiguousarray(aero.transpose(1, 2, 0))
     for ib, b in enumerate(system.bodies):
         sl = layout.slice(f"{b.name}.r_BN_N")
         vl = layout.slice(f"{b.name}.v_BN_N")
-        r = np.ascontiguousarray(rows[:, s0 + sl.start : s0 + sl.stop])
-        v = np.ascontiguousarray(rows[:, s0 + vl.start : s0 + vl.stop])
+        r = _row_block(rows_T, s0 + sl.start, s0 + sl.stop)
+        v = _row_block(rows_T, s0 + vl.start, s0 + vl.stop)
         lat, lon, alt = geo[0, ib], geo[1, ib], geo[2, ib]
         speed, qbar, mach = body_air_rows(r, v, t, P)
         cols[f"{b.name}.altitude"] = alt
