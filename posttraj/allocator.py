@@ -4,10 +4,13 @@ A 60 s run at 0.01 s output makes a few arrays of 1-4 MB (the loop's row buffer,
 transposed copy, the aerodynamic columns).  glibc serves allocations above its mmap
 threshold (128 kB, raised dynamically up to the largest freed block) from fresh
 ``mmap`` memory and gives the top of the heap back to the kernel when more than twice
-that is free, so every run of a loop over runs touches ~2700 fresh pages (11 MB), each
-a page fault that zeroes a page: measured 8-12 ms of a 55 ms paper case-2 run
-(``benchmarks/confluence.py`` prints the run with and without).  :func:`keep_freed_memory`
-fixes both thresholds, so repeated runs reuse the same heap pages.
+that is free, so a loop over runs can touch fresh pages every run, each a page fault
+that zeroes a page.  Measured: paper case 2 in a loop that drops each trajectory before
+the next, ~2700 faults (11 MB) and 8-12 ms of a ~55 ms run; case-3 runs in batches of 8
+(as campaign workers run them), 1600 -> 410 faults and 69 -> 64 ms CPU a run; in
+``benchmarks/confluence.py``'s own loop (the previous trajectory still alive) little
+(it prints both).  :func:`keep_freed_memory` fixes both thresholds, so repeated runs
+reuse the same heap pages.
 
 It is called where one process runs many simulations (campaign workers,
 ``montecarlo.worker.run_batch``; the benchmarks), never on import: it changes the
