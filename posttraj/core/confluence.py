@@ -232,45 +232,26 @@ def _ramp_damped(x, L_dot, c, onset, el, el_dL):
 
 
 @jit
-def stretch_tension(x, L_dot, l0, k, c, onset, lf, peak):
-    """Tension T [N] of one line and its derivatives; returns (T, dT_dL, dT_dLdot).
+def line_tension(x, L_dot, li, line_f, onset, peaks):
+    """Tension T [N] of line ``li`` and its derivatives; returns (T, dT_dL, dT_dLdot).
 
     ``x = L - L0`` the stretch [m] (an equilibrium point's line forms it without
-    cancellation, :func:`offset_stretch`), ``L_dot`` the rate [m/s]; ``lf`` the line's
-    ``line_f`` row (material), ``peak`` its hysteresis memory (largest strain reached);
-    see the module docstring.
+    cancellation, :func:`offset_stretch`), ``L_dot`` the rate [m/s]; L0, K, C and the
+    material from row ``li`` of ``line_f``, the hysteresis memory (largest strain
+    reached) ``peaks[li]``; see the module docstring.  The row is read by index: a
+    linear line (most) makes no row view, whose reference counting was a tenth of an
+    equilibrium-point evaluation.
     """
-    lf = borrowed(lf)
-    if x <= 0.0:
-        return 0.0, 0.0, 0.0
-    if lf[LF_MODEL] == MAT_LINEAR:
-        return _ramp_damped(x, L_dot, c, onset, k * x, k)
-    el, el_de = elastic_tension(x / l0, lf, peak)
-    return _ramp_damped(x, L_dot, c, onset, el, el_de / l0)
-
-
-@jit
-def line_tension(x, L_dot, li, line_f, onset, peaks):
-    """:func:`stretch_tension` of line ``li`` of ``line_f`` (L0, K, C and material from
-    its row, hysteresis memory ``peaks[li]``): the same law, read by index, so that a
-    linear line (most) makes no row view (a view's reference counting was a tenth of an
-    equilibrium-point evaluation)."""
     line_f, peaks = borrowed((line_f, peaks))
     if x <= 0.0:
         return 0.0, 0.0, 0.0
-    k = line_f[li, LF_K]
+    c = line_f[li, LF_C]
     if line_f[li, LF_MODEL] == MAT_LINEAR:
-        return _ramp_damped(x, L_dot, line_f[li, LF_C], onset, k * x, k)
-    return stretch_tension(
-        x,
-        L_dot,
-        line_f[li, LF_L0],
-        k,
-        line_f[li, LF_C],
-        onset,
-        line_f[li],
-        line_peak(peaks, li, line_f),
-    )
+        k = line_f[li, LF_K]
+        return _ramp_damped(x, L_dot, c, onset, k * x, k)
+    l0 = line_f[li, LF_L0]
+    el, el_de = elastic_tension(x / l0, line_f[li], line_peak(peaks, li, line_f))
+    return _ramp_damped(x, L_dot, c, onset, el, el_de / l0)
 
 
 @jit
@@ -582,7 +563,7 @@ def ep_work_size(n_ep):
 
 
 @jit
-def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work, jac_first):
+def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work):
     """:func:`solve_ep_into` with the lines, the solver settings and the damping onset of
     the parameters ``P`` (``RHSParams``); the other arguments as there."""
     return solve_ep_into(
@@ -602,14 +583,13 @@ def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work, ja
         clip,
         peaks,
         work,
-        jac_first,
     )
 
 
 @jit
 def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
     """Newton solve for all equilibrium points at once, the paper's backward-difference
-    rate and no hysteresis memory (see :func:`solve_ep`); returns the points themselves
+    rate and no hysteresis memory (see :func:`solve_ep_into`); returns the points themselves
     (n_ep, 3) [m], not their offsets, and the rest as there."""
     d, it, res, status = solve_ep_params(
         pts,
@@ -621,49 +601,8 @@ def solve_equilibrium_points(pts, guess, P, len_prev, inv_dt):
         1,
         np.zeros(P.line_f.shape[0]),
         np.empty(ep_work_size(P.n_ep)),
-        1,
     )
     return guess + d, it, res, status
-
-
-@jit
-def solve_ep(
-    pts,
-    base,
-    guess,
-    line_topo,
-    line_f,
-    n_ep,
-    onset,
-    f_tol,
-    f_rel,
-    x_tol,
-    max_iter,
-    len_prev,
-    inv_dt,
-    clip,
-    peaks,
-):
-    """:func:`solve_ep_into` in a buffer of its own (the returned offsets hold it)."""
-    return solve_ep_into(
-        pts,
-        base,
-        guess,
-        line_topo,
-        line_f,
-        n_ep,
-        onset,
-        f_tol,
-        f_rel,
-        x_tol,
-        max_iter,
-        len_prev,
-        inv_dt,
-        clip,
-        peaks,
-        np.empty(ep_work_size(n_ep)),
-        1,
-    )
 
 
 @jit
@@ -684,7 +623,6 @@ def solve_ep_into(
     clip,
     peaks,
     work,
-    jac_first,
 ):
     """Newton solve for all equilibrium points at once.
 
@@ -704,10 +642,6 @@ def solve_ep_into(
     len_prev, inv_dt, clip, peaks : the line rate and hysteresis, see :func:`ep_forces_into`.
     work : ndarray, shape (ep_work_size(n_ep),)
         The buffer the solve works in; the returned offsets are a view of its start.
-    jac_first : int
-        1: the Jacobian with the first residual (a solve expected to iterate); 0: only
-        if the warm start is not converged (a solve expected to start converged, the
-        kinematic rate's direction-refining one).  Either way the same bits.
 
     Returns
     -------
@@ -736,7 +670,7 @@ def solve_ep_into(
         for a in range(3):
             x[j, a] = guess[j, a] - base[j, a]
     n_taut, t_sum, s_max = ep_forces_into(
-        x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, jac_first, F, J, peaks
+        x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
     )
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
@@ -747,10 +681,6 @@ def solve_ep_into(
             return x, it, f_norm, status
         if it == max_iter:
             break
-        if it == 0 and not jac_first:  # F again with J (the same F)
-            ep_forces_into(
-                x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
-            )
         # Newton step on H dx = F with H = -J (positive semi-definite), tiny
         # Levenberg term so that fewer than three line directions stay solvable
         dmax = 0.0

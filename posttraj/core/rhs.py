@@ -829,7 +829,7 @@ def rhs_into(t, y, P, mem, work):
         ep_base = phat
     if P.n_ep > 0:
         d_ep, ep_iter, ep_res, status = solve_ep_params(
-            pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks, ep_w1, 1
+            pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks, ep_w1
         )
         if status != EP_CONVERGED and status != EP_ALL_SLACK and lead != 0.0:
             # once more from the last accepted point itself: after a short step whose point
@@ -843,7 +843,7 @@ def rhs_into(t, y, P, mem, work):
             if kinematic:
                 damped = kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, ref_len)
             d_ep, it_b, ep_res, status = solve_ep_params(
-                pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks, ep_w1, 1
+                pos, ep_base, guess, P, ref_len, inv_dt, 0 if kinematic else 1, mem.peaks, ep_w1
             )
             ep_iter += it_b
         if kinematic and damped and status == EP_CONVERGED:
@@ -857,7 +857,7 @@ def rhs_into(t, y, P, mem, work):
                     guess[j, a] = ep_base[j, a] + d_ep[j, a]
             kinematic_ref_stretch(guess, pos, vel, phat, inv_dt, P, mem_len, kappa2)
             d2, it2, res2, status2 = solve_ep_params(
-                pos, ep_base, guess, P, kappa2, inv_dt, 0, mem.peaks, ep_w2, 0
+                pos, ep_base, guess, P, kappa2, inv_dt, 0, mem.peaks, ep_w2
             )
             ep_iter += it2
             if status2 == EP_CONVERGED:

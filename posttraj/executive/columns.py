@@ -57,9 +57,11 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
     has_sound = bool(np.isfinite(P.atm_sound) or np.all(np.isfinite(P.atm_table[:, 2])))
     n_bodies = len(system.bodies)
     geo = np.empty((3, n_bodies, len(t)))  # latitude, longitude [rad], altitude [m]
+    positions = []  # each body's (n, 3) position rows [m, N]
     for ib, b in enumerate(system.bodies):
         sl = layout.slice(f"{b.name}.r_BN_N")
         r = _row_block(rows_T, s0 + sl.start, s0 + sl.stop)
+        positions.append(r)
         geo[0, ib], geo[1, ib], geo[2, ib] = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
     aero = cr.body_aero_rows(
         _row_block(rows_T, rl.slice("state").start, rl.slice("state").stop), t, P, geo[0], geo[1]
@@ -67,9 +69,8 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
     # (n_bodies, AR_WIDTH, n): one copy, every aerodynamic column a contiguous row of it
     aero_T = np.ascontiguousarray(aero.transpose(1, 2, 0))
     for ib, b in enumerate(system.bodies):
-        sl = layout.slice(f"{b.name}.r_BN_N")
         vl = layout.slice(f"{b.name}.v_BN_N")
-        r = _row_block(rows_T, s0 + sl.start, s0 + sl.stop)
+        r = positions[ib]
         v = _row_block(rows_T, s0 + vl.start, s0 + vl.stop)
         lat, lon, alt = geo[0, ib], geo[1, ib], geo[2, ib]
         speed, qbar, mach = body_air_rows(r, v, t, P)

@@ -105,7 +105,7 @@ def test_symmetric_canopies_share_the_load_equally(cluster_and_single):
     # local origin, the first canopy), and the 120 deg rotation of main_1 onto main_2 is
     # not exact in floating point (main_2 and main_3, mirror images, agree exactly).
     # There, |T_i - T_mean| is bounded by T_i / x_i * 64 ulp(L) (the solver's stall
-    # resolution, core/confluence.solve_ep; measured 8 ulp, 2.7e-6 N on 482 N at the
+    # resolution, core/confluence.solve_ep_into; measured 8 ulp, 2.7e-6 N on 482 N at the
     # bdf2 scheme's stepped-onto ramp-end row); 1e-9 of the load would be 1.4 ulp.
     onset = system.solver.damping_onset
     x = {
