@@ -24,6 +24,7 @@ def check_run(run: RunSpec) -> list[tuple[str, str]]:
             out.append((f"run.{name}", f"{name} must be > 0, not {v!r} s"))
     out.extend(check_times(run))
     bodies = {bi.name: bi for bi in run.initial.bodies}
+    ground = run.ground_altitude if _finite(run.ground_altitude) else 0.0
     for bi in run.initial.bodies:
         if bi.relative_to is None:
             if not bi.altitude >= 0:
@@ -31,6 +32,15 @@ def check_run(run: RunSpec) -> list[tuple[str, str]]:
                     (
                         f"initial.{bi.name}.altitude",
                         f"initial altitude of '{bi.name}' is {bi.altitude!r} m: below the surface",
+                    )
+                )
+            elif not bi.altitude >= ground:
+                out.append(
+                    (
+                        f"initial.{bi.name}.altitude",
+                        f"initial altitude of '{bi.name}' is {bi.altitude!r} m: below the "
+                        f"ground (run.ground_altitude = {ground!r} m); a body must start at "
+                        "or above the ground",
                     )
                 )
             if not -math.pi / 2 <= bi.latitude <= math.pi / 2:
@@ -47,6 +57,15 @@ def check_run(run: RunSpec) -> list[tuple[str, str]]:
                     (
                         f"initial.{bi.name}.offset_enu",
                         f"initial position of '{bi.name}' is {-alt:.6g} m below the surface",
+                    )
+                )
+            elif alt is not None and alt < ground:
+                out.append(
+                    (
+                        f"initial.{bi.name}.offset_enu",
+                        f"initial position of '{bi.name}' is {ground - alt:.6g} m below the "
+                        f"ground (run.ground_altitude = {ground!r} m); a body must start at "
+                        "or above the ground",
                     )
                 )
     seen = {p for p, _ in out}

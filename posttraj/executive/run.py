@@ -253,6 +253,7 @@ def simulate(
     _check_phases(run)
     pm = _apply_phase(PhaseModel(system), phases[0], t)
     y = initial_state_vector(run, pm)
+    _check_above_ground(run, pm, y, t)
     dt = phases[0].dt or run.dt
     P = build_params(pm)
     y = canopy.apply_deployments(system, P, y)
@@ -606,6 +607,26 @@ def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events):
             # added mass's rate needs for the step that starts here
             pm = dataclasses.replace(pm, canopy_done=pm.canopy_done | {(a.body, a.stage)})
         P = build_params(pm)
+
+
+GROUND_START_TOL = 1e-6  # m: a start this close below the ground is at the ground (rounding)
+
+
+def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -> None:
+    """Raise ValueError if a body starts below ``run.ground_altitude``: its ground event
+    (falling through the ground) could never happen, so the run would go on underground
+    and end OK (a dispersed or ``--set`` ground level above the start, or an offset)."""
+    planet = pm.system.planet
+    for body in pm.system.bodies:
+        r_N = y[pm.layout.slice(f"{body.name}.r_BN_N")]
+        r_P = rotate_N_to_P(np.asarray(r_N, dtype=float), planet.omega, t)
+        alt = float(geodetic_from_P(r_P, planet.r_equator, planet.r_polar)[2])
+        if alt < run.ground_altitude - GROUND_START_TOL:
+            raise ValueError(
+                f"body {body.name!r} starts at altitude {alt:.6g} m, "
+                f"{run.ground_altitude - alt:.6g} m below the ground "
+                f"(ground_altitude = {run.ground_altitude!r} m)"
+            )
 
 
 def _check_phases(run: RunSpec) -> None:

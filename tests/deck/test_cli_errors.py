@@ -114,6 +114,13 @@ CASES = [
         None,
         "below the surface",
     ),
+    # a body starting below run.ground_altitude could never reach the ground
+    (
+        "integrator = 'rk4'",
+        "integrator = 'rk4', ground_altitude = 8500.0",
+        LANDER_INIT,
+        "below the ground (run.ground_altitude = 8500.0 m)",
+    ),
     ("altitude = 8400.0", "altitude_deg = 8400.0", None, "unit 'deg' does not fit 'altitude'"),
     ("dof = 6, mass = 761.0", "dof = 4, mass = 761.0", None, "dof must be 3 or 6"),
     ("model = 'equilibrium'", "model = 'equilibrum'", None, "did you mean 'equilibrium'?"),

@@ -78,6 +78,15 @@ def test_body_starting_at_the_ground_is_seen_there():
     assert np.min(traj["b.altitude"]) > -1e-5
 
 
+def test_body_starting_below_the_ground_is_refused():
+    """A ground level above a body's start (a dispersed or --set ground_altitude) used to
+    run on underground and end OK: the ground event only fires on the way down."""
+    with pytest.raises(ValueError, match="below the ground"):
+        simulate(_drop(100.0, ground_altitude=150.0))
+    traj = simulate(_drop(100.0, ground_altitude=100.0))  # starting at the ground: seen
+    assert traj.status is RunStatus.LANDED and traj.touchdown.time < 1e-6, traj.reason
+
+
 def test_a_row_on_both_sides_of_each_phase_boundary_and_release_events():
     run = paper_run(3, t_end=3.0)
     phases = (
