@@ -30,8 +30,20 @@ def halve_steps(run):
 
 def peaks(traj) -> dict[str, tuple[float, float]]:
     """Peaks of a trajectory: name -> (value, time [s]) for every line's tension [N] and
-    every body's dynamic pressure [Pa]."""
-    out: dict[str, tuple[float, float]] = {}
+    every body's dynamic pressure [Pa].
+
+    These are the run's true peaks (``traj.peaks``: every accepted step and located
+    event), the figures summary.json reports, so the change is that of the reported
+    peak whatever ``output_dt``; a trajectory without them (read back from a file)
+    falls back to its output rows."""
+    true = getattr(traj, "peaks", None)
+    if true is not None and (true.tension or true.dynamic_pressure):
+        out = {f"{k}.tension": (p.value, p.time) for k, p in true.tension.items()}
+        out.update(
+            {f"{k}.dynamic_pressure": (p.value, p.time) for k, p in true.dynamic_pressure.items()}
+        )
+        return out
+    out = {}
     t = traj.time
     if not len(t):
         return out

@@ -9,6 +9,7 @@ asymptotic range of a second-order scheme, so it must be close, not just the rig
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posttraj.cases import snatch_run
+from posttraj.cases import paper_run, snatch_run
 from posttraj.executive.run import simulate
 from posttraj.verify import halve_steps, verify_dt
 
@@ -54,6 +55,21 @@ def test_richardson_estimate_matches_the_true_error_of_a_snatch_peak():
     assert v["worst"]["error_estimate_rel"] >= rec["error_estimate_rel"]
 
 
+def test_verify_dt_compares_the_true_peaks_the_summary_reports():
+    """With output rows coarser than the step, a row maximum misses the snatch peak: the
+    change must be that of the reported (true) peak, not of a row 1 % below it."""
+    run = dataclasses.replace(snatch_run(0.01, t_end=0.05), output_dt=0.015)
+    traj = simulate(run)
+    true = traj.peaks.tension["single_riser"]
+    assert traj["single_riser.tension"].max() < true.value * (1 - 1e-3)  # rows miss it
+    rec = verify_dt(run, traj)["peaks"]["single_riser.tension"]
+    assert rec["peak"] == true.value and rec["peak_time"] == true.time
+    fine = simulate(halve_steps(run)).peaks.tension["single_riser"]
+    assert rec["peak_half_dt"] == fine.value
+    dyn = verify_dt(run, traj)["peaks"]["lander.dynamic_pressure"]
+    assert dyn["peak"] == traj.peaks.dynamic_pressure["lander"].value
+
+
 @pytest.mark.parametrize("how", ["flag", "deck"])
 def test_run_verify_dt_reports_in_table_and_summary(tmp_path, how):
     text = _short(CASE2, 2.0)
@@ -88,5 +104,11 @@ def test_run_verify_dt_reports_in_table_and_summary(tmp_path, how):
     rec = v["peaks"]["single_riser.tension"]
     assert rec["peak"] == pytest.approx(s["lines"]["single_riser"]["peak_tension"], rel=1e-12)
     assert np.isfinite(rec["error_estimate"]) and rec["error_estimate"] >= 0
-    assert abs(rec["change_rel"]) < 0.01  # case 2 at dt 0.01 s: converged to < 1 %
+    # the reported peak is the largest at the accepted steps: at dt 0.01 s the first
+    # oscillation's crest falls between two steps (34.46 N against 35.15 N converged), so
+    # the change is ~2 %; the estimate must cover the reported peak's true error
+    ref = simulate(paper_run(2, dt=0.00125, t_end=2.0, output_dt=0.01))
+    true_err = abs(rec["peak"] - ref.peaks.tension["single_riser"].value)
+    assert rec["error_estimate"] >= true_err > 0
+    assert rec["peak_half_dt"] == pytest.approx(ref.peaks.tension["single_riser"].value, rel=1e-3)
     assert "lander.dynamic_pressure" in v["peaks"]
