@@ -61,6 +61,29 @@ class RangeExit:
         )
 
 
+# A value this close outside a table's end is at the end, not beyond it: a located ground
+# event puts a body at altitude -9.3e-10 m on Earth (an altitude is the difference of
+# positions at the planet's radius: a few of their roundings, 2.2e-16 R each), which must
+# not count as leaving a table that starts at the ground (a strict drop test landing at
+# 0 m on a wind table from 0 m failed TABLE_RANGE).  Other quantities (Mach, angle of
+# attack) are formed without that cancellation: a relative 1e-12.
+END_TOL_ALTITUDE = 1e-6  # m, at least
+END_TOL_ALTITUDE_REL = 1e-14  # of the planet's equatorial radius (~45 roundings)
+
+
+def altitude_tolerance(r_equator: float) -> float:
+    """Altitude [m] below which a value computed at a planet of radius ``r_equator`` [m]
+    is distinguishable from an end (or ground) it was located at."""
+    return max(END_TOL_ALTITUDE, END_TOL_ALTITUDE_REL * abs(r_equator))
+
+
+def end_tolerance(system: System, quantity: str, low: float, high: float) -> float:
+    """How far outside [low, high] a ``quantity`` value still counts as inside."""
+    if quantity == "altitude":
+        return altitude_tolerance(system.planet.r_equator)
+    return 1e-12 * max(1.0, abs(low), abs(high))
+
+
 def table_ranges(system: System) -> list[TableRange]:
     """Every (table, body) range that applies to ``system``."""
     out: list[TableRange] = []
@@ -114,7 +137,8 @@ def range_exits(system: System, columns: dict) -> list[RangeExit]:
             continue
         else:
             x = np.asarray(columns[key], dtype=float)
-        inside = (x >= rng.low) & (x <= rng.high)
+        tol = end_tolerance(system, rng.quantity, rng.low, rng.high)
+        inside = (x >= rng.low - tol) & (x <= rng.high + tol)
         if not inside[0]:
             bound = rng.low if x[0] < rng.low else rng.high
             exits.append(
@@ -146,7 +170,8 @@ def initial_range_warnings(run) -> list[str]:
             continue
         r_N = np.ascontiguousarray(y0[pm.layout.slice(f"{rng.body}.r_BN_N")])
         alt = geodetic_N(r_N, run.initial.time, planet.omega, planet.r_equator, planet.r_polar)[2]
-        if not rng.low <= alt <= rng.high:
+        tol = end_tolerance(system, rng.quantity, rng.low, rng.high)
+        if not rng.low - tol <= alt <= rng.high + tol:
             out.append(
                 f"{rng.body} starts at altitude {alt:.6g} m, outside the {rng.table} table's "
                 f"range [{rng.low:.6g}, {rng.high:.6g}] m (its end values are held there)"

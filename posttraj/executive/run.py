@@ -24,7 +24,7 @@ from posttraj.core.params import MP_KINK, MP_R0_A, MP_RATE, MP_WIDTH, S_R, S_V
 from posttraj.core.planet import dcm_PL, geodetic_from_P, rotate_N_to_P, rotate_P_to_N
 from posttraj.core.rhs import Memory, advance_memory, rhs
 from posttraj.executive import canopy
-from posttraj.executive.ranges import range_exits
+from posttraj.executive.ranges import altitude_tolerance, range_exits
 from posttraj.executive.result import (
     EventRecord,
     Peak,
@@ -609,9 +609,6 @@ def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events):
         P = build_params(pm)
 
 
-GROUND_START_TOL = 1e-6  # m: a start this close below the ground is at the ground (rounding)
-
-
 def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -> None:
     """Raise ValueError if a body starts below ``run.ground_altitude``: its ground event
     (falling through the ground) could never happen, so the run would go on underground
@@ -621,7 +618,7 @@ def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -
         r_N = y[pm.layout.slice(f"{body.name}.r_BN_N")]
         r_P = rotate_N_to_P(np.asarray(r_N, dtype=float), planet.omega, t)
         alt = float(geodetic_from_P(r_P, planet.r_equator, planet.r_polar)[2])
-        if alt < run.ground_altitude - GROUND_START_TOL:
+        if alt < run.ground_altitude - altitude_tolerance(planet.r_equator):
             raise ValueError(
                 f"body {body.name!r} starts at altitude {alt:.6g} m, "
                 f"{run.ground_altitude - alt:.6g} m below the ground "

@@ -207,3 +207,28 @@ def test_leaving_the_coefficient_tables_mach_range_and_a_point_mass_alpha():
     assert got[2][0] == "fast" and got[2][2] == 2.0
     assert got[2][1] == pytest.approx(20.0 / g0, rel=3e-8)
     assert len(got) == 3
+
+
+def test_landing_at_a_tables_lower_end_is_not_leaving_it():
+    """A located ground event puts a body at altitude ~ -1e-9 m on Earth (rounding of
+    positions at the planet's radius): landing on a table that starts at the ground must
+    not be an exit (a strict drop test failed TABLE_RANGE at its touchdown)."""
+    from posttraj.executive.ranges import altitude_tolerance, range_exits
+
+    earth = Planet(mu=3.986004418e14, r_equator=6378137.0, r_polar=6356752.3142)
+    table = TabulatedAtmosphere(altitude=(0.0, 1000.0), density=(1.2, 1.1))
+    system = System(earth, table, (Body("b", mass=10.0, dof=3),))
+    columns = {
+        "time": np.array([0.0, 1.0, 1.5]),
+        "phase": np.array(["p"] * 3),
+        "b.altitude": np.array([20.0, 5.0, -9.313225746154785e-10]),  # a real touchdown row
+    }
+    assert range_exits(system, columns) == []
+    columns["b.altitude"] = np.array([20.0, 5.0, -1e-3])  # a millimetre below: an exit
+    (exit_,) = range_exits(system, columns)
+    assert exit_.bound == 0.0 and 1.0 < exit_.time < 1.5
+    assert 1e-9 < altitude_tolerance(earth.r_equator) <= 1e-6
+    # end to end: a strict drop landing at the table's lower end is LANDED, no warning
+    run = time_run(system, [BodyInitial("b", altitude=20.0)], 5.0, 0.01)
+    traj = simulate(dataclasses.replace(run, strict=True))
+    assert traj.status is RunStatus.LANDED and not traj.warnings, traj.reason
