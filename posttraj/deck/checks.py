@@ -7,6 +7,7 @@ import math
 from posttraj.model import paths
 from posttraj.model.checks import (  # noqa: F401
     _finite,
+    check_run_choices,
     check_system,
     inertia_problem,
     initial_load_problems,
@@ -18,6 +19,7 @@ from posttraj.model.spec import RunSpec
 def check_run(run: RunSpec) -> list[tuple[str, str]]:
     """Every physical problem of a run, including those a phase's ``set`` would create."""
     out = check_system(run.system)
+    out.extend(check_run_choices(run))
     for name in ("t_max", "dt", "output_dt"):
         v = getattr(run, name)
         if not (_finite(v) and v > 0):

@@ -36,9 +36,12 @@ from posttraj.deck.spec import DeckSpec, DispersionSpec
 from posttraj.deck.tables import parse_table
 from posttraj.model import paths
 from posttraj.model.spec import (
+    CONFLUENCE_MODELS,
     DAMPING_RATES,
     EVENT_KINDS,
+    INTEGRATORS,
     STANDARD_ATMOSPHERES,
+    TOUCHDOWN,
     Body,
     BodyInitial,
     Confluence,
@@ -64,10 +67,7 @@ from posttraj.units import UNIT_TO_SI, split_unit
 
 SINGLE_GROUPS = ("run", "planet", "atmosphere", "wind", "gust", "solver", "montecarlo")
 LIST_GROUPS = ("body", "confluence", "line", "initial", "phase", "dispersion", *CANOPY_GROUPS)
-INTEGRATORS = ("rk4", "dp54")
-TOUCHDOWN = ("expected", "failure")  # reaching the ground: LANDED (ok) or GROUND_IMPACT
 SHAPES = ("canopy", "capsule", "box", "sphere")
-CONFLUENCE_MODELS = ("equilibrium", "point_mass")
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 #: read_table(relative path, loc of the key) -> (label, text), or a message saying why not

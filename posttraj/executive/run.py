@@ -33,7 +33,7 @@ from posttraj.executive.result import (
     Touchdown,
     Trajectory,
 )
-from posttraj.model.checks import require_valid
+from posttraj.model.checks import check_run_choices, require_valid
 from posttraj.model.paths import set_system_value
 from posttraj.model.spec import Phase, RunSpec
 from posttraj.model.system import (
@@ -628,6 +628,9 @@ def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -
 
 def _check_phases(run: RunSpec) -> None:
     """Raise ValueError if any phase's model is physically impossible (before running)."""
+    choices = check_run_choices(run)
+    if choices:
+        raise ValueError("; ".join(msg for _, msg in choices))
     pm = PhaseModel(run.system)
     canopy_bodies = {c.body for c in run.system.canopies}
     for phase in run.phases:

@@ -11,8 +11,11 @@ import math
 import numpy as np
 
 from posttraj.model.spec import (
+    CONFLUENCE_MODELS,
     DAMPING_RATES,
+    INTEGRATORS,
     STANDARD_ATMOSPHERES,
+    TOUCHDOWN,
     ConstantAtmosphere,
     ExponentialAtmosphere,
     StandardAtmosphere,
@@ -134,7 +137,13 @@ def check_system(system: System) -> list[tuple[str, str]]:
             for key, msg in material_problems(ln):
                 add(f"{ln.name}.{key}", msg)
     for c in system.confluences:
-        if c.model == "point_mass" and not c.mass > 0:
+        if c.model not in CONFLUENCE_MODELS:
+            add(
+                f"{c.name}.model",
+                f"model of confluence '{c.name}' must be one of "
+                f"{', '.join(CONFLUENCE_MODELS)}, not {c.model!r}",
+            )
+        elif c.model == "point_mass" and not c.mass > 0:
             add(
                 f"{c.name}.mass",
                 f"point-mass confluence '{c.name}' needs mass > 0, not {c.mass!r} kg",
@@ -478,6 +487,37 @@ def inertia_problem(values) -> str | None:
             " (no rigid body has these)"
         )
     return None
+
+
+def check_run_choices(run) -> list[tuple[str, str]]:
+    """Text values of a RunSpec outside their choices (``run.integrator``, each phase's
+    ``integrator``, ``run.touchdown``): the executive would otherwise read any other
+    text as one of them (an unknown integrator as dp54, an unknown touchdown as failure)."""
+    out: list[tuple[str, str]] = []
+    if run.integrator not in INTEGRATORS:
+        out.append(
+            (
+                "run.integrator",
+                f"integrator must be one of {', '.join(INTEGRATORS)}, not {run.integrator!r}",
+            )
+        )
+    for ph in run.phases:
+        if ph.integrator is not None and ph.integrator not in INTEGRATORS:
+            out.append(
+                (
+                    f"phase.{ph.name}.integrator",
+                    f"integrator of phase '{ph.name}' must be one of {', '.join(INTEGRATORS)}, "
+                    f"not {ph.integrator!r}",
+                )
+            )
+    if run.touchdown not in TOUCHDOWN:
+        out.append(
+            (
+                "run.touchdown",
+                f"touchdown must be one of {', '.join(TOUCHDOWN)}, not {run.touchdown!r}",
+            )
+        )
+    return out
 
 
 def require_valid(system: System) -> None:

@@ -412,6 +412,9 @@ class Phase:
 # Damping-rate schemes at equilibrium points (docs/PHYSICS.md): the kinematic rate with the
 # point's velocity by BDF2 (second order), or the paper's backward difference (first order).
 DAMPING_RATES = ("bdf2", "backward_difference")
+INTEGRATORS = ("rk4", "dp54")
+TOUCHDOWN = ("expected", "failure")  # reaching the ground: LANDED (ok) or GROUND_IMPACT
+CONFLUENCE_MODELS = ("equilibrium", "point_mass")
 
 
 @dataclass(frozen=True)

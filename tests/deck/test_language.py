@@ -149,6 +149,36 @@ def test_set_with_a_unit_suffix_gets_the_deck_message(override, message):
     )
 
 
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        # an unknown confluence model was a KeyError traceback (the load estimate)
+        ("confluence.model=banana", "must be one of equilibrium, point_mass, not 'banana'"),
+        # an unknown integrator ran as dp54, an unknown touchdown as a failure
+        ("run.integrator=banana", "integrator must be one of rk4, dp54, not 'banana'"),
+        ("run.touchdown=banana", "touchdown must be one of expected, failure, not 'banana'"),
+    ],
+)
+def test_set_of_a_text_value_outside_its_choices_is_refused(override, message):
+    (p,) = problems(CASE2, [override])
+    assert message in p.message and p.file == "--set#1"
+
+
+def test_simulate_refuses_text_values_outside_their_choices():
+    """The Python API (and a campaign's dispersed run) gets the same refusal."""
+    import dataclasses
+
+    from posttraj.executive.run import simulate
+
+    run = load(CASE2).run
+    for bad in (
+        dataclasses.replace(run, integrator="rk5"),
+        dataclasses.replace(run, touchdown="x"),
+    ):
+        with pytest.raises(ValueError, match="must be one of"):
+            simulate(bad)
+
+
 def test_phase_set_with_a_unit_suffix():
     text = edit(CASE2, "value = 60.0  $end", "value = 60.0, set = 'parachute.sref_deg', 1.0 $end")
     (p,) = problems(text)
