@@ -117,7 +117,7 @@ def read_dispersion(ctx, group, run, lhs_default: bool) -> DispersionSpec | None
         target=target, distribution=dist, nominal=nominal, lhs=bool(lhs), loc=group.loc
     )
     if dist == "choice":
-        spec = _choice(ctx, r, spec, kind)
+        spec = _choice(ctx, r, spec, kind, run)
     elif dist == "lognormal":
         spec = _lognormal(ctx, r, spec, nominal)
     else:
@@ -266,7 +266,22 @@ def _lognormal(ctx, r, spec, nominal):
     return replace(spec, median=median, sigma_log=sigma_log)
 
 
-def _choice(ctx, r, spec, kind):
+def _text_choice_problem(run, target: str, value: str) -> str | None:
+    """The check's message if text ``value`` is not a valid value of ``target`` (a
+    confluence model, an integrator, a touchdown): a campaign must not find it run by run."""
+    from posttraj.model.checks import check_run_choices, check_system
+
+    try:
+        trial = paths.set_values(run, [(target, value)])
+    except paths.PathError as exc:
+        return str(exc)
+    for path, message in check_system(trial.system) + check_run_choices(trial):
+        if path == target:
+            return message
+    return None
+
+
+def _choice(ctx, r, spec, kind, run=None):
     entries = r.entries("choices")
     if not entries or not entries[0][0].values:
         ctx.error(r.loc("choices"), "distribution 'choice' needs a non-empty choices = ...")
@@ -285,6 +300,11 @@ def _choice(ctx, r, spec, kind):
                 f"'{spec.target}' is a number: choices must be numbers, not {describe(v.value)}",
             )
             return None
+        if kind == "str" and run is not None:
+            problem = _text_choice_problem(run, spec.target, v.value)
+            if problem:
+                ctx.error(v.loc, f"choice {v.value!r}: {problem}")
+                return None
         choices.append(v.value if kind == "str" else float(v.value) * factor)
     weights = r.numbers("weights", default=())
     if weights and len(weights) != len(choices):

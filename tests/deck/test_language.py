@@ -164,6 +164,21 @@ def test_set_of_a_text_value_outside_its_choices_is_refused(override, message):
     assert message in p.message and p.file == "--set#1"
 
 
+@pytest.mark.parametrize(
+    ("target", "bad"), [("confluence.model", "banana"), ("run.touchdown", "nah")]
+)
+def test_a_text_choice_outside_its_choices_is_a_located_check_error(target, bad):
+    """A campaign's 'choice' dispersion of a text value is checked choice by choice (it
+    was accepted, then every run drawing it failed)."""
+    text = CASE2 + (
+        f"\n$montecarlo n = 4 $end\n$dispersion target = '{target}', distribution = 'choice',"
+        f" choices = '{bad}' $end\n"
+    )
+    (p,) = problems(text)
+    assert f"choice '{bad}':" in p.message and "must be one of" in p.message
+    assert p.line == text.count("\n", 0, text.index(f"'{bad}'")) + 1
+
+
 def test_simulate_refuses_text_values_outside_their_choices():
     """The Python API (and a campaign's dispersed run) gets the same refusal."""
     import dataclasses
