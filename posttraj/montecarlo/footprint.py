@@ -97,9 +97,15 @@ def ellipse(points, k: float = 1.0, n_vertices: int = 181):
 
 
 def inside_ellipse(points, center, cov, k: float) -> np.ndarray:
-    """Boolean mask (n,): Mahalanobis distance of each point <= k."""
+    """Boolean mask (n,): Mahalanobis distance of each point <= k.
+
+    A degenerate covariance (every point on one line, e.g. a campaign dispersing only
+    the downrange, or all at one point: no horizontal dispersion at all) has no inverse;
+    its pseudo-inverse measures the distance along the directions the points spread in
+    (across a line of points the ellipse is flat and they lie on it)."""
     d = np.asarray(points, dtype=float) - center
-    m2 = np.einsum("ij,jk,ik->i", d, np.linalg.inv(cov), d)
+    cov = np.asarray(cov, dtype=float)
+    m2 = np.einsum("ij,jk,ik->i", d, np.linalg.pinv(cov, hermitian=True), d)
     return m2 <= k * k
 
 

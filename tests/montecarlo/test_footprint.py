@@ -64,3 +64,21 @@ def test_downrange_crossrange_axes():
     assert cross == pytest.approx([0.0, -5.0], abs=1e-12)  # right of east is south
     down, cross = fp.downrange_crossrange(np.array([3.0]), np.array([4.0]), 0.0)
     assert (down[0], cross[0]) == pytest.approx((4.0, 3.0))
+
+
+def test_degenerate_footprints_do_not_crash_the_ellipse_test():
+    """No horizontal dispersion (every run lands at one point) or a dispersion along one
+    direction only gives a singular covariance: `posttraj report` raised LinAlgError."""
+    same = np.zeros((5, 2))
+    cov = np.cov(same, rowvar=False, ddof=1)
+    assert fp.inside_ellipse(same, same.mean(axis=0), cov, 1.0).all()
+    t = np.linspace(-2.0, 2.0, 9)
+    line = np.column_stack([3.0 * t, -4.0 * t])  # all on one line, spread 5 |t|
+    cov = np.cov(line, rowvar=False, ddof=1)
+    sd = math.sqrt(np.trace(cov))  # the spread along the line
+    inside = fp.inside_ellipse(line, line.mean(axis=0), cov, 1.0)
+    assert list(inside) == list(5.0 * np.abs(t) <= sd)  # the 1-D k-sigma interval
+    assert 0 < inside.sum() < len(t)
+    center, semi, _, outline = fp.ellipse(line, 1.0)
+    assert semi[1] < 1e-6 * sd and semi[0] == pytest.approx(sd)  # minor: sqrt(rounding)
+    assert np.all(np.isfinite(outline))
