@@ -20,9 +20,20 @@ from posttraj.core import guard as cg
 from posttraj.core import integrate as ci
 from posttraj.core.confluence import DAMP_BDF2, EP_STATUS_NAMES
 from posttraj.core.kinematics import dcm_NB
-from posttraj.core.params import MP_KINK, MP_R0_A, MP_RATE, MP_WIDTH, S_R, S_V
+from posttraj.core.params import (
+    MP_DR0_B,
+    MP_DT_B,
+    MP_KINK,
+    MP_R0_A,
+    MP_RATE,
+    MP_REL_A,
+    MP_REL_B,
+    MP_WIDTH,
+    S_R,
+    S_V,
+)
 from posttraj.core.planet import dcm_PL, geodetic_from_P, rotate_N_to_P, rotate_P_to_N
-from posttraj.core.rhs import Memory, advance_memory, rhs
+from posttraj.core.rhs import TRAPEZOID, Memory, advance_memory, rhs
 from posttraj.executive import canopy
 from posttraj.executive.ranges import altitude_tolerance, range_exits
 from posttraj.executive.result import (
@@ -206,6 +217,43 @@ def _switch_layout(y, old: PhaseModel, new: PhaseModel, t, mem: Memory, pc, prel
     return y_new
 
 
+def _seed_new_equilibrium_points(points, t_a, t, y, old: PhaseModel, new: PhaseModel) -> None:
+    """Memory rows (``points`` (n_conf, MP_WIDTH), written in place) of the confluences
+    that ``new`` makes equilibrium points and ``old`` had as point masses (state ``y``,
+    old layout, at time t; the memory's point A is at ``t_a``).
+
+    A point mass's row is not kept up to date (only an equilibrium point's history feeds
+    the damping rate): left stale from before the point-mass phase, the first solve
+    predicted the point tens of metres away and a velocity of ~1e5 m/s, and the phase
+    started with every one of its lines slack (tension 0 with the lines stretched).  The
+    history written here is the point mass's own motion, straight at its velocity (and
+    body 0's at its own), through point A and, if the memory has one, point B
+    (core.rhs.ep_prediction), so the first rate is the point mass's velocity.
+    """
+    tau = t - t_a
+    if not (math.isfinite(tau) and tau > 0.0):
+        return
+    b0 = old.system.bodies[0].name
+    origin = y[old.layout.slice(f"{b0}.r_BN_N")]
+    v0 = y[old.layout.slice(f"{b0}.v_BN_N")]
+    r0_a = origin - tau * v0
+    b = points[0, MP_DT_B] if len(points) else -1.0  # ep_prediction reads row 0's
+    for c, conf in enumerate(new.system.confluences):
+        if old.conf_model(conf.name) != "point_mass" or new.conf_model(conf.name) == "point_mass":
+            continue
+        r_c = y[old.layout.slice(f"{conf.name}.r_CN_N")]
+        v_c = y[old.layout.slice(f"{conf.name}.v_CN_N")]
+        p_a = r_c - tau * v_c  # N position at t_a
+        points[c, MP_REL_A : MP_REL_A + 3] = p_a - r0_a
+        points[c, MP_RATE : MP_RATE + 3] = v_c - v0  # warm start: rel. position at t
+        points[c, MP_R0_A : MP_R0_A + 3] = r0_a
+        if b == TRAPEZOID:  # MP_REL_B then holds the velocity at A
+            points[c, MP_REL_B : MP_REL_B + 3] = v_c
+        elif b > 0.0:
+            points[c, MP_REL_B : MP_REL_B + 3] = (p_a - b * v_c) - (r0_a - b * v0)
+            points[c, MP_DR0_B : MP_DR0_B + 3] = -b * v0
+
+
 def _initial_memory(P, t0, y0, h) -> Memory:
     """Memory at t0: lengths and points of the solve with no damping (L_dot = 0)."""
     nl = P.line_topo.shape[0]
@@ -297,9 +345,11 @@ def simulate(
             if P.damping_rate == DAMP_BDF2 and P.n_ep > 0:
                 adv = advance_memory(t, y, out.lengths, out.conf_rel_N, out.peaks, P, mem)
                 rate = adv.points[:, MP_RATE : MP_RATE + 3]
+            y_old = y
             y = _switch_layout(y, pm, new_pm, t, mem, out.conf_r_N, out.conf_rel_N, rate)
             if new_pm != pm:  # a model change is a kink: the damping rate restarts
                 points = mem.points.copy()
+                _seed_new_equilibrium_points(points, mem.t, t, y_old, pm, new_pm)
                 points[:, MP_KINK] = 1.0
                 mem = Memory(mem.t, mem.lengths, points, mem.peaks)
             pm = new_pm

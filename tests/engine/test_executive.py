@@ -332,3 +332,37 @@ def test_ep_failure_reason_reports_the_real_residual():
     assert traj.status is RunStatus.EP_FAILED
     residual = float(traj.reason.split("residual ")[1].split(" N")[0])
     assert residual > 1e-6, traj.reason
+
+
+def test_switch_point_mass_to_equilibrium_starts_from_the_point_masss_motion():
+    """Back from a point mass to an equilibrium point: the point's damping-rate memory was
+    left from before the point-mass phase (tens of metres and seconds stale), so the first
+    solve predicted a point velocity of ~1e5 m/s and the phase began with every line slack
+    (tension 0 at stretched lengths).  It must start from the point mass's own motion."""
+    run = paper_run(2, t_end=2.4)
+    confs = tuple(dataclasses.replace(c, mass=1.0) for c in run.system.confluences)
+    phases = (
+        Phase("ep", end=Event("time", 1.0)),
+        Phase("pm", end=Event("time", 2.0), dt=1e-4, set=(("confluence.model", "point_mass"),)),
+        Phase("ep2", end=Event("time", 2.4), set=(("confluence.model", "equilibrium"),)),
+    )
+    run = dataclasses.replace(
+        run, phases=phases, system=dataclasses.replace(run.system, confluences=confs)
+    )
+    traj = simulate(run)
+    assert traj.status.ok, traj.reason
+    t, phase = traj["time"], traj["phase"]
+    i_pm = np.flatnonzero((np.abs(t - 2.0) < 1e-12) & (phase == "pm"))[0]
+    i_ep = np.flatnonzero((np.abs(t - 2.0) < 1e-12) & (phase == "ep2"))[0]
+    riser = traj["single_riser.tension"]
+    assert traj["single_riser.length"][i_ep] > 1.832  # stretched ...
+    # ... so loaded: the massless point passes on what the 1 kg point mass carried (the
+    # riser above it held the risers below plus its weight, 3.7 N on Mars)
+    assert riser[i_pm] > riser[i_ep] > 0.9 * riser[i_pm]
+    assert traj["confluence.ep_iterations"][i_ep] > 0
+    # and the phase goes on as an equilibrium point from the start would (within the
+    # 1 kg point mass's effect): no snatch or slack spell from a bad first rate
+    ref = simulate(paper_run(2, t_end=2.4))
+    after = (t >= 2.0) & (phase == "ep2")
+    ref_riser = np.interp(t[after], ref["time"], ref["single_riser.tension"])
+    assert np.max(np.abs(riser[after] - ref_riser)) < 0.005 * np.max(ref_riser)  # 4e-4 seen
