@@ -154,6 +154,17 @@ def check_times(run: RunSpec) -> list[tuple[str, str]]:
     if not t0 < t_max:
         out.append(("initial.time", f"t_start = {t0!r} s is not before t_max = {t_max!r} s"))
         return out
+    for can in run.system.canopies:
+        ls = can.line_stretch
+        if ls is not None and ls.kind == "time" and _finite(ls.value) and not ls.value >= t0:
+            out.append(
+                (
+                    f"canopy.{can.body}.stretch_time",
+                    f"stretch_time = {ls.value!r} s of canopy '{can.body}' is before the run "
+                    f"starts (t_start = {t0!r} s): it is an absolute time, as a phase's "
+                    f"end = 'time' (write {t0 + ls.value!r} for {ls.value!r} s after the start)",
+                )
+            )
     small = _min_step(run)
     steps = [("run.", run.dt, run.output_dt)] + [
         (f"phase.{ph.name}.", ph.dt, ph.output_dt) for ph in run.phases

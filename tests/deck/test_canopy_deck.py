@@ -124,3 +124,17 @@ def test_phase_fill_of_a_canopy_body_is_refused_in_the_api():
     ph = dc.replace(run.phases[0], fill=("main",), fill_time=2.0)
     with pytest.raises(ValueError, match="fill of main, which has a canopy model"):
         simulate(dc.replace(run, phases=(ph, *run.phases[1:])))
+
+
+def test_a_stretch_time_before_the_start_is_a_located_error():
+    """stretch_time is absolute (as a phase's end = 'time'): one before t_start used to
+    fire silently at the run's start."""
+    text = edit(DROP.read_text(), "integrator = 'rk4'", "integrator = 'rk4', t_start = 100.0")
+    text = edit(text, "stretch_line = 'riser'", "stretch_time = 2.0")
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck")
+    got = str(exc.value)
+    assert "stretch_time = 2.0 s of canopy 'main' is before the run starts" in got, got
+    assert f"bad.deck:{line_of(text, 'stretch_time = 2.0')}:" in got, got
+    ok = edit(text, "stretch_time = 2.0", "stretch_time = 102.0")
+    assert loads_deck(ok, source="ok.deck").run.system.canopies[0].line_stretch.value == 102.0
