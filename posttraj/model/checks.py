@@ -398,7 +398,55 @@ def material_problems(ln) -> list[tuple[str, str]]:
         why = _curve_problem(f"unloading curve of {who}", mat.unload_strain, mat.unload_load, False)
         if why:
             out.append(("unload_load", why))
+        elif not any(key == "load" for key, _ in out):
+            why = _unloading_creates_energy(who, mat)
+            if why:
+                out.append(("unload_load", why))
     return out
+
+
+def _unloading_creates_energy(who: str, mat) -> str | None:
+    """A message if a load-unload cycle on ``mat``'s unloading curve returns more work
+    than the loading took, for some peak strain (energy from nowhere), else None.
+
+    Unloading from a peak e_m runs on T = T_m s(e/e_m) (docs/PHYSICS.md, Line materials):
+    the cycle returns L0 T_m e_m S1, S1 = int_0^1 s du, of the loading work L0 W(e_m), so
+    it dissipates (the second law) only if S1 <= W(e_m) / (e_m T_m) at every peak.  The
+    ratio is 1/2 on a linear segment from the origin and above it on a softening curve;
+    it is evaluated at the nodes and inside each segment (piecewise linear: exact enough
+    on 64 points per segment) and far out on the extended last segment."""
+    if mat.ea is not None:
+        strain, load = (0.0, 1.0), (0.0, float(mat.ea))
+    else:
+        strain, load = tuple(map(float, mat.strain)), tuple(map(float, mat.load))
+    u = np.asarray(mat.unload_strain, dtype=float)
+    f = np.asarray(mat.unload_load, dtype=float)
+    if u[-1] <= 0.0 or f[-1] <= 0.0:
+        return None
+    u, f = u / u[-1], f / f[-1]  # normalised to end at (1, 1); zero load below u[0]
+    s1 = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(u)))
+    e_nodes = np.asarray(strain)
+    t_nodes = np.asarray(load)
+    pieces = [np.linspace(a, b, 65) for a, b in zip(e_nodes[:-1], e_nodes[1:], strict=True)]
+    pieces.append(e_nodes[-1] * np.array([1.5, 2.0, 4.0, 10.0, 100.0, 1e4]))
+    e = np.unique(np.concatenate(pieces))
+    slope = (t_nodes[-1] - t_nodes[-2]) / (e_nodes[-1] - e_nodes[-2])
+    t = np.where(e <= e_nodes[-1], np.interp(e, e_nodes, t_nodes), 0.0)
+    t = np.where(e > e_nodes[-1], t_nodes[-1] + slope * (e - e_nodes[-1]), t)
+    w = np.concatenate([[0.0], np.cumsum(0.5 * (t[1:] + t[:-1]) * np.diff(e))])
+    ok = (e > 0.0) & (t > 0.0)
+    if not ok.any():
+        return None
+    ratio = w[ok] / (e[ok] * t[ok])
+    i = int(np.argmin(ratio))
+    if s1 <= ratio[i] * (1.0 + 1e-9):
+        return None
+    return (
+        f"unloading curve of {who} lies above its loading curve: a load-unload cycle to "
+        f"strain {e[ok][i]:.4g} would return {s1 / ratio[i]:.4g} times the work it took "
+        "(energy from nowhere); a hysteresis loop must dissipate (unloading at or below "
+        "loading, the normalised unloading curve's area at most that of the loading curve)"
+    )
 
 
 def _increasing(values) -> bool:

@@ -167,3 +167,29 @@ def test_deck_hysteresis_keys_round_trip():
     )
     with pytest.raises(DeckError, match="loss_factor or an unloading curve"):
         loads_deck(both)
+
+
+def test_an_unloading_curve_above_the_loading_curve_is_refused():
+    """Unloading on a curve that rises faster than the loading one returns more work than
+    the loading took: a bounce on such a line gained 80 % kinetic energy per cycle and
+    ended OK.  The check refuses it (the second law); a measured curve passes."""
+    from posttraj.model.checks import material_problems
+
+    bad = LineMaterial(
+        strain=NYLON_STRAIN,
+        load=NYLON_LOAD,
+        unload_strain=(0.0, 0.02, 0.20),
+        unload_load=(0.0, 6300.0, 7000.0),
+    )
+    (problem,) = material_problems(Line("x", "a.p", "b.p", L0, material=bad))
+    assert problem[0] == "unload_load" and "energy from nowhere" in problem[1]
+    # independent: the quadrature of a cycle to the table's end returns more than it took
+    lf, peak = _row(bad), 0.25
+    load_fn = lambda e: float(np.interp(e, NYLON_STRAIN, NYLON_LOAD))  # noqa: E731
+    loading = _quad(load_fn, 0.0, peak, NYLON_STRAIN)
+    unloading = _quad(lambda e: elastic_tension(e, lf, peak)[0], 0.0, peak, (0.02 * 1.25,))
+    assert unloading > loading
+    assert material_problems(Line("x", "a.p", "b.p", L0, material=UNLOAD)) == []
+    assert material_problems(Line("x", "a.p", "b.p", L0, material=LOSSY)) == []
+    linear = LineMaterial(ea=1e5, unload_strain=(0.0, 1.0), unload_load=(0.0, 1.0))
+    assert material_problems(Line("x", "a.p", "b.p", L0, material=linear)) == []  # no loss
