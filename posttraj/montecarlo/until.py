@@ -89,9 +89,13 @@ def until_loop(camp, sched, rule: st.UntilRule, step: int, *, batch_size=None,
     have = max(camp.done) + 1 if camp.done else 0  # a folder holding more runs keeps them
     checks: list[st.UntilCheck] = []
     k = min(step, n_max)
+    k_run = 0  # runs below it are done (each block runs only its own ids: a run of an
+    # earlier block is not "skipped" again, which counted a fresh 12-run campaign in
+    # blocks of 4 as "ran 12, skipped 12")
     while True:
         camp.extend(max(k, min(have, n_max)))
-        camp.run(range(k), sched, batch_size=batch_size, progress=progress)
+        camp.run(range(k_run, k), sched, batch_size=batch_size, progress=progress)
+        k_run = k
         table = camp.rows()
         if not checks and rule.metric not in table.column_names:
             try:

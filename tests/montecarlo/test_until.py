@@ -36,6 +36,9 @@ def test_stops_where_the_rule_says(one_worker):
     assert [c.n for c in checks] == list(range(STEP, n + 1, STEP))
     t = pq.read_table(out / "samples.parquet")
     assert t["run_id"].to_pylist() == list(range(n)) and res.n == n
+    # a fresh folder: every run ran once, none was "skipped" (each block counted the
+    # earlier blocks' runs as skipped again: "ran 12, skipped 12")
+    assert res.ran == n and res.skipped == 0
     rule = st.parse_until(RULE)
     # the rule, evaluated afresh on samples.parquet's rows at every block, stops here
     first = next(k for k in range(STEP, N_MAX + 1, STEP)
