@@ -415,9 +415,9 @@ def _unloading_creates_energy(who: str, mat) -> str | None:
     ratio is 1/2 on a linear segment from the origin and above it on a softening curve;
     it is evaluated at the nodes and inside each segment (piecewise linear: exact enough
     on 64 points per segment) and far out on the extended last segment."""
-    if mat.ea is not None:
-        strain, load = (0.0, 1.0), (0.0, float(mat.ea))
-    else:
+    strain: tuple[float, ...] = (0.0, 1.0)
+    load: tuple[float, ...] = (0.0, float(mat.ea or 0.0))
+    if mat.ea is None:
         strain, load = tuple(map(float, mat.strain)), tuple(map(float, mat.load))
     u = np.asarray(mat.unload_strain, dtype=float)
     f = np.asarray(mat.unload_load, dtype=float)
