@@ -178,7 +178,7 @@ def stages(deck: str, overrides, k: int, repeat: int) -> dict:
             t = tick("apply", t)
             row = {f"input.{x}": v for x, v in mcd.applied_values(run, targets).items()}
             t = tick("read back", t)
-            traj = simulate(run)
+            traj = simulate(run, keep_rows=worker._rows_kept(plan.outputs, False, i))
             t = tick("ENGINE (simulate)", t)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)

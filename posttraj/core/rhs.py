@@ -1071,7 +1071,7 @@ AR_WIDTH = 15
 
 
 @jit
-def body_aero_rows(Y, t, P, lat, lon):
+def body_aero_rows(Y, t, P, lat, lon, whole):
     """Aerodynamic diagnostics of every body at output rows.
 
     Parameters
@@ -1080,6 +1080,10 @@ def body_aero_rows(Y, t, P, lat, lon):
     t : (n,) times [s]
     lat, lon : (n_bodies, n) geodetic latitude and longitude of each body's CG at the
         rows [rad] (``core.planet.geodetic_rows``: the caller has them for its columns)
+    whole : (n,) bool: the rows to compute whole; at the others only the total angle
+        of attack, the swing angle and the coefficient tables' Mach number (what a run
+        reads at every row, ``executive.columns.Piece``), the rest 0.  A row's values do
+        not depend on the other rows.
 
     Returns
     -------
@@ -1109,6 +1113,8 @@ def body_aero_rows(Y, t, P, lat, lon):
             six = P.body_i[i, BI_DOF] == 6
             row = out[k, i]
             s = P.aero_f[i, AF_AXIS]
+            if not whole[k] and not six and P.aero_i[i, AI_TABLE] == 0:
+                continue  # nothing read at every row (a 3DOF body's angle is 0)
             if P.aero_i[i, AI_TABLE] > 0:
                 st = table_aero_state(tk, y, P, i, D, still_air)
                 fB = _mtv(D, st[0], st[1], st[2])
@@ -1119,8 +1125,9 @@ def body_aero_rows(Y, t, P, lat, lon):
                 ua, va, wa = np.cos(at), np.sin(at) * np.sin(ph), np.sin(at) * np.cos(ph)
             else:
                 f0 = f1 = f2 = 0.0
-                if P.body_f[i, BF_CDS] > 0.0 or (
-                    P.body_i[i, BI_CDT_LEN] > 0 and P.body_f[i, BF_SREF] > 0.0
+                if whole[k] and (
+                    P.body_f[i, BF_CDS] > 0.0
+                    or (P.body_i[i, BI_CDT_LEN] > 0 and P.body_f[i, BF_SREF] > 0.0)
                 ):
                     f0, f1, f2, _q = cd_drag(tk, y, P, i, still_air)
                 fB = _mtv(D, f0, f1, f2)
@@ -1152,7 +1159,7 @@ def body_aero_rows(Y, t, P, lat, lon):
             for a in range(3):
                 row[AR_FORCE + a] = fB[a]
             row[AR_MOMENT], row[AR_MOMENT + 1], row[AR_MOMENT + 2] = m0, m1, m2
-            if P.aero_f[i, AF_MODEL] != ADDED_NONE:
+            if whole[k] and P.aero_f[i, AF_MODEL] != ADDED_NONE:
                 ma = added_mass_state(tk, y, P, i, D)
                 row[AR_MA_AX] = ma[6]
                 row[AR_MA_LAT] = ma[7]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from posttraj.core import rhs as cr
@@ -12,7 +14,7 @@ from posttraj.core.planet import geodetic_rows
 from posttraj.model.system import RowLayout, build_layout
 
 
-def _row_block(rows_T: np.ndarray, start: int, stop: int) -> np.ndarray:
+def _block(rows_T: np.ndarray, start: int, stop: int) -> np.ndarray:
     """Columns ``start:stop`` of the rows as a C-contiguous (n_rows, stop - start) array,
     copied from the transposed rows (contiguous reads; a strided gather from the row-major
     buffer touched every row's cache lines once per block)."""
@@ -23,20 +25,43 @@ def _u(unit: str, frame: str = "", description: str = "") -> dict[str, str]:
     return {"unit": unit, "frame": frame, "description": description}
 
 
-def assemble_columns(run, pm, P, chunks, phase_of_chunk):
-    """(columns, units) dicts from the row chunks of every phase."""
+_AERO_ROW = {"alpha_total": cr.AR_ALPHA_T, "swing_angle": cr.AR_SWING, "aero_mach": cr.AR_MACH_REF}
+
+
+class Piece(NamedTuple):
+    """The output of one block of rows (one ``run_phase`` call).
+
+    columns, units : the output columns at the kept rows (docs/FORMATS.md)
+    series : the columns a run reads at *every* row, whichever rows it keeps: ``time``,
+        ``phase``, each body's ``altitude``, ``mach``, ``alpha_total``, ``swing_angle``
+        and ``aero_mach`` (where it has them) and each line's ``length`` (table range
+        exits, the largest swing and angle of attack, the paid-out lengths); with every
+        row kept, the same arrays as the columns
+    """
+
+    columns: dict
+    units: dict
+    series: dict
+
+
+def assemble_columns(pm, P, rows: np.ndarray, phase_name: str, keep=None) -> Piece:
+    """The output of the rows ``rows`` (n, row width) of one ``run_phase`` call, run in
+    phase ``phase_name`` with model ``pm`` and parameters ``P``: columns at the rows
+    ``keep`` (indices into ``rows``, increasing; None: every row) and the series at
+    every row (see :class:`Piece`).
+
+    A column at a kept row is the same, bit for bit, as at that row with every row kept:
+    each is computed row by row."""
     system = pm.system
     rl = RowLayout.of(system)
-    rows = np.concatenate(chunks) if chunks else np.zeros((0, rl.width))
-    rows_T = np.ascontiguousarray(rows.T)  # one copy; every column below is a contiguous row of it
-    phase = (
-        np.concatenate(
-            [np.full(len(c), name) for c, name in zip(chunks, phase_of_chunk, strict=False)]
-        )
-        if chunks
-        else np.zeros(0, dtype=str)
-    )
-    t = rows_T[rl.slice("time").start]
+    n_all = len(rows)
+    rows_k = rows if keep is None else rows[keep]
+    rows_T = np.ascontiguousarray(
+        rows_k.T
+    )  # one copy; every column below is a contiguous row of it
+    c_time = rl.slice("time").start
+    t = rows_T[c_time]
+    phase = np.full(len(t), phase_name)
     cols: dict[str, np.ndarray] = {"time": t, "phase": phase}
     units = {"time": _u("s", "", "simulation time"), "phase": _u("", "", "phase name")}
     layout = build_layout(system, {c.name: "equilibrium" for c in system.confluences})
@@ -54,26 +79,46 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
             key = f"{name}[{i}]"
             cols[key] = rows_T[s0 + start + i]
             units[key] = _u(unit, frame)
+    # what is needed at every row (geodetic position, aerodynamics, air data): from all
+    # the rows, then taken at the kept ones
+    if keep is None:
+        t_all, state_all = t, _block(rows_T, s0, rl.slice("state").stop)
+    else:
+        t_all = np.ascontiguousarray(rows[:, c_time])
+        state_all = np.ascontiguousarray(rows[:, s0 : rl.slice("state").stop])
+
+    def at_kept(values: np.ndarray) -> np.ndarray:
+        return values if keep is None else values[..., keep]
+
+    series: dict[str, np.ndarray] = {
+        "time": t_all,
+        "phase": phase if keep is None else np.full(n_all, phase_name),
+    }
     has_sound = bool(np.isfinite(P.atm_sound) or np.all(np.isfinite(P.atm_table[:, 2])))
     n_bodies = len(system.bodies)
-    geo = np.empty((3, n_bodies, len(t)))  # latitude, longitude [rad], altitude [m]
+    geo = np.empty((3, n_bodies, n_all))  # latitude, longitude [rad], altitude [m]
     positions = []  # each body's (n, 3) position rows [m, N]
     for ib, b in enumerate(system.bodies):
         sl = layout.slice(f"{b.name}.r_BN_N")
-        r = _row_block(rows_T, s0 + sl.start, s0 + sl.stop)
+        r = np.ascontiguousarray(state_all[:, sl])
         positions.append(r)
-        geo[0, ib], geo[1, ib], geo[2, ib] = geodetic_rows(r, t, P.omega_planet, P.r_eq, P.r_pol)
-    aero = cr.body_aero_rows(
-        _row_block(rows_T, rl.slice("state").start, rl.slice("state").stop), t, P, geo[0], geo[1]
-    )
-    # (n_bodies, AR_WIDTH, n): one copy, every aerodynamic column a contiguous row of it
-    aero_T = np.ascontiguousarray(aero.transpose(1, 2, 0))
+        geo[0, ib], geo[1, ib], geo[2, ib] = geodetic_rows(
+            r, t_all, P.omega_planet, P.r_eq, P.r_pol
+        )
+    whole = np.ones(n_all, dtype=np.bool_)
+    if keep is not None:
+        whole[:] = False
+        whole[keep] = True
+    aero = cr.body_aero_rows(state_all, t_all, P, geo[0], geo[1], whole)
+    # (n_bodies, AR_WIDTH, n kept): one copy, every aerodynamic column a contiguous row of it
+    aero_k = np.ascontiguousarray((aero if keep is None else aero[keep]).transpose(1, 2, 0))
     for ib, b in enumerate(system.bodies):
         vl = layout.slice(f"{b.name}.v_BN_N")
         r = positions[ib]
-        v = _row_block(rows_T, s0 + vl.start, s0 + vl.stop)
-        lat, lon, alt = geo[0, ib], geo[1, ib], geo[2, ib]
-        speed, qbar, mach = body_air_rows(r, v, t, P)
+        v = np.ascontiguousarray(state_all[:, vl])
+        lat, lon, alt = at_kept(geo[0, ib]), at_kept(geo[1, ib]), at_kept(geo[2, ib])
+        air = body_air_rows(r, v, t_all, P)  # speed, dynamic pressure, Mach
+        speed, qbar, mach = (at_kept(x) for x in air)
         cols[f"{b.name}.altitude"] = alt
         units[f"{b.name}.altitude"] = _u("m", "", "geodetic altitude")
         cols[f"{b.name}.latitude"] = np.degrees(lat)
@@ -87,9 +132,19 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         if has_sound:  # only when the atmosphere gives a speed of sound
             cols[f"{b.name}.mach"] = mach
             units[f"{b.name}.mach"] = _u("1", "", "Mach number")
-        _aero_columns(cols, units, b, aero_T[ib])
+        _aero_columns(cols, units, b, aero_k[ib])
         if any(c.body == b.name for c in system.canopies):
             _canopy_columns(cols, units, b, system.bodies.index(b), t, P, qbar, mach)
+        series[f"{b.name}.altitude"] = geo[2, ib]
+        if has_sound:
+            series[f"{b.name}.mach"] = air[2]
+        for key in ("alpha_total", "swing_angle", "aero_mach"):
+            if f"{b.name}.{key}" in cols:
+                series[f"{b.name}.{key}"] = (
+                    cols[f"{b.name}.{key}"]
+                    if keep is None
+                    else np.ascontiguousarray(aero[:, ib, _AERO_ROW[key]])
+                )
     c_t = rl.slice("tension").start
     c_l = rl.slice("length").start
     c_e = rl.slice("line_ends_N").start
@@ -98,8 +153,11 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
         cols[f"{ln.name}.tension"] = rows_T[c_t + i]
         units[f"{ln.name}.tension"] = _u("N", "", "line tension")
         cols[f"{ln.name}.length"] = rows_T[c_l + i]
+        series[f"{ln.name}.length"] = (
+            rows_T[c_l + i] if keep is None else np.ascontiguousarray(rows[:, c_l + i])
+        )
         units[f"{ln.name}.length"] = _u("m", "", "end-to-end length")
-        cols[f"{ln.name}.taut"] = rows[:, c_l + i] > ln.l0 + TAUT_STRETCH
+        cols[f"{ln.name}.taut"] = rows_k[:, c_l + i] > ln.l0 + TAUT_STRETCH
         units[f"{ln.name}.taut"] = _u("", "", "L > L0 + 1 nm")
         stretch = rows_T[c_l + i] - ln.l0
         cols[f"{ln.name}.strain"] = stretch / ln.l0
@@ -129,11 +187,11 @@ def assemble_columns(run, pm, P, chunks, phase_of_chunk):
             key = f"{conf.name}.r_CN_N[{a}]"
             cols[key] = rows_T[c_c + 3 * i + a]
             units[key] = _u("m", "N", "confluence point position")
-        cols[f"{conf.name}.ep_iterations"] = rows[:, c_it].astype(np.int32)
+        cols[f"{conf.name}.ep_iterations"] = rows_k[:, c_it].astype(np.int32)
         units[f"{conf.name}.ep_iterations"] = _u("", "", "Newton iterations at this row")
         cols[f"{conf.name}.ep_residual"] = rows_T[c_res]
         units[f"{conf.name}.ep_residual"] = _u("N", "", "|sum of line forces|")
-    return cols, units
+    return Piece(cols, units, series)
 
 
 def _aero_columns(cols, units, body, a) -> None:
@@ -191,22 +249,47 @@ def _canopy_columns(cols, units, b, i, t, P, qbar, mach):
     units[f"{b.name}.drag"] = _u("N", "", "drag force magnitude 1/2 rho V^2 CD*S")
 
 
-def deployment_columns(system, cols, units) -> None:
+def deployment_columns(system, cols, units, series, keep=None) -> None:
     """``<line>.paid_out`` [m] for the lines of a deployed bag: the free length paid out
-    so far, the running maximum of min(L, L0) over the rows (slack lines pay out)."""
+    so far, the running maximum of min(L, L0) over every row (``series``; slack lines pay
+    out), at the kept rows ``keep`` (indices into the run's rows; None: every row)."""
     bags = {d.bag for d in system.deployments}
     for ln in system.lines:
         ends = {ln.end_a.partition(".")[0], ln.end_b.partition(".")[0]}
-        if ends & bags and f"{ln.name}.length" in cols:
-            paid = np.maximum.accumulate(np.minimum(cols[f"{ln.name}.length"], ln.l0))
-            cols[f"{ln.name}.paid_out"] = paid
+        if ends & bags and f"{ln.name}.length" in series:
+            paid = np.maximum.accumulate(np.minimum(series[f"{ln.name}.length"], ln.l0))
+            cols[f"{ln.name}.paid_out"] = paid if keep is None else paid[keep]
             units[f"{ln.name}.paid_out"] = _u("m", "", "line paid out: running max of min(L, L0)")
 
 
-def concat_columns(pieces):
-    """Join the (columns, units) of successive blocks of rows into one (columns, units)."""
+def concat_pieces(pieces: list[Piece]) -> Piece:
+    """Join the Pieces of successive blocks of rows into one."""
     if len(pieces) == 1:
         return pieces[0]
-    names = list(pieces[0][0])
-    cols = {name: np.concatenate([p[0][name] for p in pieces]) for name in names}
-    return cols, pieces[0][1]
+    first = pieces[0]
+    cols = {name: np.concatenate([p.columns[name] for p in pieces]) for name in first.columns}
+    series = {
+        # a series that is a column (every row kept) stays that column
+        name: cols[name]
+        if all(p.series[name] is p.columns.get(name) for p in pieces)
+        else np.concatenate([p.series[name] for p in pieces])
+        for name in first.series
+    }
+    return Piece(cols, first.units, series)
+
+
+def row_extremes(series: dict) -> dict[str, tuple[float, float]]:
+    """The largest swing angle and total angle of attack of each 6DOF body over every
+    output row (``series`` of :class:`Piece`): ``{"<body>.swing_angle" |
+    "<body>.alpha_total": (value [rad], its first time [s])}``, (nan, nan) where every
+    value is nan."""
+    t = series["time"]
+    out = {}
+    for name, x in series.items():
+        if name.endswith((".swing_angle", ".alpha_total")) and len(x):
+            if np.all(np.isnan(x)):
+                out[name] = (float("nan"), float("nan"))
+            else:
+                i = int(np.nanargmax(x))
+                out[name] = (float(x[i]), float(t[i]))
+    return out

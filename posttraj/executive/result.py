@@ -114,6 +114,9 @@ class Trajectory:
     peaks: Peaks = field(default_factory=Peaks)
     touchdown: Touchdown | None = None
     warnings: tuple[str, ...] = ()  # e.g. a table's range left (executive.ranges)
+    # the largest swing angle and total angle of attack of each 6DOF body over every
+    # output row, kept or not: {"<body>.swing_angle" | "<body>.alpha_total": (rad, s)}
+    extremes: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]

@@ -283,18 +283,32 @@ def _initial_memory(P, t0, y0, h) -> Memory:
 
 
 def simulate(
-    run: RunSpec, *, max_steps: int = 50_000_000, on_chunk=None, chunk_s: float = 1.0
+    run: RunSpec,
+    *,
+    max_steps: int = 50_000_000,
+    on_chunk=None,
+    chunk_s: float = 1.0,
+    keep_rows=None,
 ) -> Trajectory:
     """Run ``run`` (a ``RunSpec``) through its phases and return its ``Trajectory``.
 
     ``on_chunk(columns, units, meta)``, if given, is called with each block of about
     ``chunk_s`` seconds of output rows as soon as it is computed (live viewers).
 
+    ``keep_rows(time)``, if given, chooses the output rows the trajectory keeps: from
+    the times (n,) [s] of every output row, the indices (increasing) of those to keep
+    (a Monte Carlo campaign's coarse grid).  The columns are then built at those rows
+    only, each the same bit for bit as with every row kept, and what is read from the
+    rows (table range exits, the largest swing and angle of attack, paid-out lengths)
+    is still read from every row.  Not with ``on_chunk``.
+
     Raises ValueError for a physically impossible model (mass <= 0, L0 <= 0, ...).
     Never raises for a failure during the run: the status and reason say what
     happened, and the trajectory holds everything computed until then.
     """
     wall0 = _time.perf_counter()
+    if keep_rows is not None and on_chunk is not None:
+        raise ValueError("simulate: keep_rows and on_chunk do not go together")
     system = run.system
     t = float(run.initial.time)
     phases = run.phases
@@ -313,12 +327,14 @@ def simulate(
 
     from posttraj.executive.columns import (
         assemble_columns,
-        concat_columns,
+        concat_pieces,
         deployment_columns,
+        row_extremes,
     )
 
     meta = describe(run)
     pieces = []  # assembled columns of each block of rows, with the parameters it ran with
+    blocks = []  # with keep_rows: each block's (model, parameters, rows, phase), assembled last
     events: list[EventRecord] = list(pending)
     stats = dict(steps=0, rhs_evals=0, ep_iterations=0, ep_iterations_max=0, ep_residual_max=0.0)
     status, reason = RunStatus.COMPLETED, ""
@@ -431,10 +447,13 @@ def simulate(
             n_rows, n_ev = res.n_rows, res.n_ev
             rows, ev_t, ev_i = buffers
             record_start = False
-            piece = assemble_columns(run, pm, P, [rows[:n_rows]], [phase.name])
-            pieces.append(piece)
-            if on_chunk is not None and n_rows:
-                on_chunk(piece[0], piece[1], meta)
+            if keep_rows is None:
+                piece = assemble_columns(pm, P, rows[:n_rows], phase.name)
+                pieces.append(piece)
+                if on_chunk is not None and n_rows:
+                    on_chunk(piece.columns, piece.units, meta)
+            else:
+                blocks.append((pm, P, rows[:n_rows], phase.name))
             fired = []  # armed canopy triggers whose event happened in this call
             ended = False  # the phase's end event (or the ground) happened
             for k in range(n_ev):
@@ -523,9 +542,20 @@ def simulate(
         events.append(EventRecord(t, "run_end", phase.name))
     else:
         events.append(EventRecord(t, "run_failed", phase.name, "", float("nan")))
-    columns, units = concat_columns(pieces)
-    deployment_columns(system, columns, units)
-    exits = range_exits(system, columns)
+    keep = None
+    if keep_rows is not None:
+        times = [
+            rows[:, RowLayout.of(b_pm.system).slice("time").start] for b_pm, _, rows, _ in blocks
+        ]
+        keep = np.asarray(keep_rows(np.concatenate(times)), dtype=np.int64)
+        start = 0
+        for b_pm, b_P, rows, name in blocks:
+            local = keep[(keep >= start) & (keep < start + len(rows))] - start
+            pieces.append(assemble_columns(b_pm, b_P, rows, name, keep=local))
+            start += len(rows)
+    columns, units, series = concat_pieces(pieces)
+    deployment_columns(system, columns, units, series, keep)
+    exits = range_exits(system, series)
     warnings = tuple(e.message() for e in exits)
     if exits:
         last = events.pop()  # run_end / run_failed stays last
@@ -550,6 +580,7 @@ def simulate(
         _peaks_of(system, peaks),
         touchdown,
         warnings,
+        row_extremes(series),
     )
 
 

@@ -189,16 +189,23 @@ def summarize(traj) -> dict:
             "final_longitude_deg": float(cols[f"{name}.longitude"][-1]),
         }
         if b.get("dof") == 6:
-            # the engine's swing_angle column [rad] (the same angle, computed with the rows)
-            # when present: swing_angle_deg re-derives it from q and latitude/longitude
-            # (~1 ms a body for 6000 rows, most of a Monte Carlo run's summary)
+            # over every output row: the engine's (Trajectory.extremes, also the rows a
+            # trajectory did not keep), else its columns [rad]; swing_angle_deg re-derives
+            # the swing from q and latitude/longitude (~1 ms a body for 6000 rows)
+            extremes = getattr(traj, "extremes", {})
             swing = cols.get(f"{name}.swing_angle")
-            if swing is not None and len(swing):
+            if f"{name}.swing_angle" in extremes:
+                rec["max_swing_deg"] = float(np.degrees(extremes[f"{name}.swing_angle"][0]))
+            elif swing is not None and len(swing):
                 rec["max_swing_deg"] = float(np.degrees(np.nanmax(swing)))
             else:
                 rec["max_swing_deg"] = float(np.nanmax(swing_angle_deg(traj, name)))
             alpha = cols.get(f"{name}.alpha_total")
-            if alpha is not None and len(alpha):
+            if f"{name}.alpha_total" in extremes:
+                value, time = extremes[f"{name}.alpha_total"]
+                rec["max_alpha_total_deg"] = float(np.degrees(value))
+                rec["max_alpha_total_time"] = time
+            elif alpha is not None and len(alpha):
                 i = int(np.nanargmax(alpha))
                 rec["max_alpha_total_deg"] = float(np.degrees(alpha[i]))
                 rec["max_alpha_total_time"] = float(t[i])

@@ -279,7 +279,7 @@ def run_one(
             row[f"input.{t}"] = v
         stage = "simulating"
         t1 = time.perf_counter()
-        traj = simulate(run)
+        traj = simulate(run, keep_rows=_rows_kept(plan.outputs, keep or full, run_id))
         engine_s = time.perf_counter() - t1
         stage = "summarising"
         with warnings.catch_warnings():
@@ -320,6 +320,25 @@ def run_one(
     if keep:
         out["traj"], out["run"] = traj, run
     return out
+
+
+def _rows_kept(outputs: OutputPolicy, every_row: bool, run_id: int):
+    """``simulate``'s ``keep_rows`` for a campaign run: the coarse grid's rows, or only the
+    last row without a coarse trajectory (the summary's final values); None (every row)
+    when the run's full trajectory is wanted or the coarse grid keeps every row.  The
+    kept rows, the summary and so the run's row of samples.parquet are the same bit for
+    bit as from every row."""
+    if every_row or outputs.full_during_run(run_id):
+        return None
+    if not outputs.coarse:
+        return _last_row
+    if outputs.coarse_dt <= 0:
+        return None
+    return functools.partial(coarse_rows, dt=outputs.coarse_dt)
+
+
+def _last_row(time_s: np.ndarray) -> np.ndarray:
+    return np.arange(max(0, len(time_s) - 1), len(time_s))
 
 
 def run_batch(plan: Plan, ids: Sequence[int]) -> dict:

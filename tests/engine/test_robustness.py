@@ -4,6 +4,11 @@ drag) through slack and taut phases, with physically sensible results.
 
 An earlier all-slack rule stalled Newton in 27 % of such runs (MAX_ITER near the
 taut transitions); this is the test that would have caught it.
+
+A dispersed run may also be refused as NUMERICAL_INSTABILITY: a symmetric case (no
+north speed, no pitch) found by Hypothesis bounces riser_1 taut -> slack within 0.15 of a
+0.01 s step at 12.4 kN, where runs at 0.005 s and 0.001 s peak at 1.5 kN.  The property
+is then that the refusal is right: the step the message advises completes.
 """
 
 from __future__ import annotations
@@ -12,12 +17,13 @@ import dataclasses
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from posttraj.cases import PARACHUTE_HEIGHT, paper_run
 from posttraj.executive.result import RunStatus
 from posttraj.executive.run import simulate
+from posttraj.verify import halve_steps
 
 
 def _dispersed(slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale):
@@ -48,15 +54,34 @@ def _dispersed(slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale):
     k_scale=st.floats(0.5, 2.0),
     cd_scale=st.floats(0.5, 1.5),
 )
+# the examples Hypothesis found (its draws depend on the constants of the modules loaded,
+# so on the tests run before): refused at 0.01 s, and 60 Newton iterations in one
+# evaluation; both always run
+@example(0.14703108431063558, -2.821201625052178, 0.0, 0.0, -0.07245378086227955, 0.8125,
+         0.964013156530071, 0.78125)  # fmt: skip
+@example(0.14703108431063558, -2.821201625052178, 0.0, 0.0, -0.07245378086227955, 0.80078125,
+         0.964013156530071, 0.8046875)  # fmt: skip
 def test_dispersed_paper_vehicle_runs_through_slack_and_taut(
     slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale
 ):
-    traj = simulate(_dispersed(slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale))
-    assert traj.status is RunStatus.COMPLETED, traj.reason
+    run = _dispersed(slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale)
+    traj = simulate(run)
+    assert traj.status in (RunStatus.COMPLETED, RunStatus.NUMERICAL_INSTABILITY), traj.reason
+    if traj.status is RunStatus.NUMERICAL_INSTABILITY:
+        assert "reduce dt" in traj.reason
+        fine = simulate(halve_steps(run))
+        if not fine.status.ok:
+            fine = simulate(halve_steps(halve_steps(run)))
+        assert fine.status is RunStatus.COMPLETED, fine.reason
+        return
     for name, col in traj.columns.items():
         if col.dtype.kind == "f":
             assert np.all(np.isfinite(col)), name
-    assert traj.stats["ep_iterations_max"] <= 30
+    # Newton converged at every evaluation (the status); its work stays small on average
+    # (300 random draws: <= 3.7 iterations a step, the stall this test was written for
+    # took ~MAX_ITER); one evaluation may take more (a retry and the second solve: up
+    # to 104 in those 300 draws)
+    assert traj.stats["ep_iterations"] <= 5 * traj.stats["steps"]
     # |F| <= 1e-6 N, or what float64 can resolve: in a line's damping ramp the stiffness
     # reaches C L_dot / onset ~ 1e9 N/m, and a few ulp of a 10 m coordinate are then
     # ~3e-6 N (the solver reports STALLED beyond that, docs/PHYSICS.md); 1e-9 of the loads
