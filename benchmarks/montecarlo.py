@@ -8,7 +8,8 @@ Prints (one JSON object with --json):
   median, max), runs/s, the warm-up (nominal run in the parent) apart;
 - the per-run cost outside the engine: in the worker (run wall time minus ``simulate``),
   and end to end (W x campaign wall after warm-up / N minus the mean engine time: sampling,
-  applying, summarising, encoding, pickling, the parent's writes, scheduling);
+  applying, summarising, encoding, pickling, the parent's writes, scheduling), and the
+  parent's own CPU time per run (it shares the cores with the workers);
 - parallel efficiency for W = 1, 2: runs/s on W workers / (W x runs/s on one), from
   campaigns of ``--efficiency-n`` runs;
 - the folder size (total and per 1000 runs) and what makes it up;
@@ -108,11 +109,16 @@ def folder_bytes(out: Path) -> dict:
     return dict(sorted(sizes.items(), key=lambda kv: -kv[1]))
 
 
+PARENT_CPU_S = float("nan")  # CPU time of the parent in the last campaign() [s]
+
+
 def campaign(deck, n, workers, out, batch_size, overrides, executor=None, progress=None):
     from posttraj.montecarlo.campaign import run_campaign
 
     if out.exists():
         shutil.rmtree(out)
+    global PARENT_CPU_S
+    cpu0 = time.process_time()
     t0 = time.perf_counter()
     res = run_campaign(
         deck,
@@ -125,7 +131,9 @@ def campaign(deck, n, workers, out, batch_size, overrides, executor=None, progre
         executor=executor,
         progress=progress,
     )
-    return res, time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    PARENT_CPU_S = time.process_time() - cpu0  # the parent's own CPU (its threads), not workers'
+    return res, wall
 
 
 def timings(out: Path) -> dict:
@@ -245,11 +253,12 @@ def main() -> None:
         result["stages_runs"] = args.stages
         result["stages_ms_per_run"] = stages(args.deck, args.overrides, args.stages, args.repeat)
     try:
-        walls, after, last = [], [], None
+        walls, after, parent_cpu, last = [], [], [], None
         for _ in range(args.repeat):
             res, wall = campaign(
                 args.deck, args.n, args.workers, tmp / "main", args.batch_size, args.overrides
             )
+            parent_cpu.append(PARENT_CPU_S)
             walls.append(wall)
             after.append(wall - res.warmup_s)
             last = res
@@ -275,6 +284,9 @@ def main() -> None:
             overhead_in_worker_mean_ms=round(tm["in_worker_overhead_mean_ms"], 3),
             overhead_in_worker_p50_ms=round(tm["in_worker_overhead_p50_ms"], 3),
             overhead_end_to_end_ms=round(e2e * 1e3, 3),
+            # the parent's CPU per run (nominal run, scheduling, writing parts, the merge):
+            # on 2 cores it competes with the workers
+            parent_cpu_ms_per_run=round(min(parent_cpu) * 1e3 / args.n, 3),
             counts=last.counts,
             folder_bytes=total,
             folder_mb_per_1000_runs=round(total / 1e6 * 1000 / args.n, 2),

@@ -139,18 +139,29 @@ def _cross(a0, a1, a2, b0, b1, b2):
 
 
 @jit
-def air_velocity_N(r_N, v_N, t, P):
-    """Air-relative velocity (3,) [m/s] and geodetic altitude [m] of a point."""
+def air_velocity(r_N, v_N, t, P):
+    """Air-relative velocity [m/s, N] and geodetic altitude [m] of a point at r_N (3,)
+    [m, N] moving at v_N (3,) [m/s, N]: the tuple (v0, v1, v2, alt), no array made."""
     w = P.omega_planet
-    v_air = v_N.copy()
-    v_air[0] += w * r_N[1]  # - omega x r, omega = (0, 0, w)
-    v_air[1] -= w * r_N[0]
+    va0 = v_N[0] + w * r_N[1]  # - omega x r, omega = (0, 0, w)
+    va1 = v_N[1] - w * r_N[0]
+    va2 = v_N[2]
     lat, lon, alt = geodetic_N(r_N, t, P.omega_planet, P.r_eq, P.r_pol)
     if P.wind_on:
         w_enu = wind_enu(alt, t, P)
         w_N = rotate_P_to_N(dcm_PL(lat, lon) @ w_enu, P.omega_planet, t)
-        v_air -= w_N
-    return v_air, alt
+        va0 -= w_N[0]
+        va1 -= w_N[1]
+        va2 -= w_N[2]
+    return va0, va1, va2, alt
+
+
+@jit
+def air_velocity_N(r_N, v_N, t, P):
+    """Air-relative velocity (3,) [m/s, N] and geodetic altitude [m] of a point
+    (:func:`air_velocity` as an array)."""
+    va0, va1, va2, alt = air_velocity(r_N, v_N, t, P)
+    return np.array((va0, va1, va2)), alt
 
 
 @jit
@@ -168,8 +179,7 @@ def cd_drag(t, y, P, i, still_air):
         rho = P.atm_rho0 * P.atm_scale
         alt = 0.0  # not needed: constant density and speed of sound
     else:
-        v_air, alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], t, P)
-        va0, va1, va2 = v_air[0], v_air[1], v_air[2]
+        va0, va1, va2, alt = air_velocity(y[o : o + 3], y[o + 3 : o + 6], t, P)
         rho = density(alt, P)
     speed = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
     if has_table:  # CD(Mach) table replaces CD

@@ -199,9 +199,12 @@ def coarse_columns(columns: dict, dt: float) -> dict:
     if dt <= 0:
         return dict(columns)
     idx = coarse_rows(columns["time"], dt)
+    every = len(idx) == len(columns["time"])  # (the engine kept only these rows)
     out = {}
     for name, quantum in _coarse_plan(tuple(columns)):
-        v = np.asarray(columns[name])[idx]
+        v = np.asarray(columns[name])
+        if not every:
+            v = v[idx]
         if v.dtype == np.float64:
             if quantum == 0.0:
                 v = v.astype(np.float32)

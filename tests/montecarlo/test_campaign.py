@@ -10,7 +10,7 @@ import subprocess
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from conftest import MC_DECK, POSTTRAJ, SHORT, sha
+from mc_common import MC_DECK, POSTTRAJ, SHORT, sha
 
 from posttraj.io.campaign import campaign_row, read_trajectory_table
 from posttraj.montecarlo.campaign import CampaignError, OutputPolicy, run_campaign

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from conftest import MC_DECK, POSTTRAJ, SHORT, sha
+from mc_common import MC_DECK, POSTTRAJ, SHORT, sha
 from mc_runners import CrashAt, GateFrom, alive, children, cli_with_runner, rows_in_parts, wait_for
 
 from posttraj.deck.spec import DispersionSpec

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from conftest import MC_DECK, POSTTRAJ, SHORT, sha
+from mc_common import MC_DECK, POSTTRAJ, SHORT, sha
 
 from posttraj.io.campaign import read_trajectory_table
 from posttraj.montecarlo.campaign import run_campaign

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from conftest import MC_DECK
+from mc_common import MC_DECK
 
 from posttraj.io.campaign import rows_to_columns
 from posttraj.io.parquet import encode_table

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import MC_DECK, POSTTRAJ, SHORT
+from mc_common import MC_DECK, POSTTRAJ, SHORT
 from mc_runners import BadDrawAt
 from scipy import stats as sps
 

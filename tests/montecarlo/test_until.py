@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import MC_DECK, POSTTRAJ, SHORT, sha
+from mc_common import MC_DECK, POSTTRAJ, SHORT, sha
 
 from posttraj.montecarlo import stats as st
 from posttraj.montecarlo.campaign import CampaignError
