@@ -48,6 +48,14 @@ def fmt(x) -> str:
     return f"{x:.6g}"
 
 
+def _shown(x) -> str:
+    """A dispersion parameter as shown (escaped with the row): a number by :func:`fmt`,
+    anything else (the nominal of a text target, e.g. an integrator's name) as text."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return str(x)
+    return fmt(x)
+
+
 def num(x, cls: str = "num") -> str:
     """A table cell with a number: shown to 6 digits, exact in ``data-v``."""
     if x is None or (isinstance(x, float) and math.isnan(x)):
@@ -189,6 +197,25 @@ def _footprint_html(foot: dict) -> str:
     )
 
 
+def dispersion_rows(dispersions: list[dict]) -> list[str]:
+    """One table row per dispersion of the manifest: target, distribution, parameters
+    (a text target's nominal, e.g. an integrator's name, shown as text), sampling."""
+    rows = []
+    for r in dispersions:
+        params = ", ".join(
+            f"{k} = {_shown(v)}"
+            for k, v in r.items()
+            if k not in ("target", "distribution", "lhs", "choices", "weights") and v is not None
+        )
+        if r.get("choices"):
+            params += f"; choices {r['choices']} weights {r.get('weights')}"
+        rows.append(
+            f"<tr><td>{esc(r['target'])}</td><td>{esc(r['distribution'])}</td>"
+            f"<td>{esc(params)}</td><td>{'LHS' if r.get('lhs') else 'random'}</td></tr>"
+        )
+    return rows
+
+
 def render(ctx: dict) -> str:
     """The report page from the analysed numbers (see ``report.write_report``)."""
     d = ctx["data"]
@@ -232,19 +259,7 @@ def render(ctx: dict) -> str:
         f'<tr data-run="{f["run_id"]}">{num(f["run_id"])}<td>{esc(f["status"])}</td><td>{esc(f["reason"])}</td></tr>'
         for f in fails
     ]
-    disp_rows = []
-    for r in man.get("dispersions", []):
-        params = ", ".join(
-            f"{k} = {fmt(v)}"
-            for k, v in r.items()
-            if k not in ("target", "distribution", "lhs", "choices", "weights") and v is not None
-        )
-        if r.get("choices"):
-            params += f"; choices {r['choices']} weights {r.get('weights')}"
-        disp_rows.append(
-            f"<tr><td>{esc(r['target'])}</td><td>{esc(r['distribution'])}</td>"
-            f"<td>{esc(params)}</td><td>{'LHS' if r.get('lhs') else 'random'}</td></tr>"
-        )
+    disp_rows = dispersion_rows(man.get("dispersions", []))
     figs = ctx["figures"]
 
     def fig(name, alt):

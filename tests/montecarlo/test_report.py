@@ -216,3 +216,17 @@ def test_every_metric_column_has_a_description(campaign):
         if generic:
             missing.append(f.name)
     assert not missing, missing
+
+
+def test_a_text_dispersion_is_shown_not_a_traceback():
+    """A 'choice' dispersion of a text value (run.integrator, a confluence model) has a
+    text nominal: the report's dispersion table raised ValueError (float('rk4'))."""
+    from posttraj.montecarlo.html import dispersion_rows
+
+    text = {"target": "run.integrator", "distribution": "choice", "nominal": "rk4",
+            "mean": None, "choices": ["rk4", "dp54"], "weights": [], "lhs": False}  # fmt: skip
+    num_ = {"target": "load.mass", "distribution": "uniform", "nominal": 190.0,
+            "low": 150.0, "high": 250.0, "choices": [], "weights": [], "lhs": True}  # fmt: skip
+    row_t, row_n = dispersion_rows([text, num_])
+    assert "nominal = rk4" in row_t and "dp54" in row_t and "random" in row_t
+    assert "nominal = 190, low = 150, high = 250" in row_n and "LHS" in row_n
