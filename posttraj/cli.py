@@ -502,7 +502,10 @@ def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
     "--seed", type=int, default=None, help="Root seed (default: the deck's $montecarlo seed)."
 )
 @click.option(
-    "--workers", type=int, default=None, help="Local worker processes (default: the cores)."
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Local worker processes (default: the cores).",
 )
 @click.option(
     "--scheduler",
@@ -562,7 +565,7 @@ def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
 )
 @click.option(
     "--batch-size",
-    type=int,
+    type=click.IntRange(min=1),
     default=None,
     help="Runs per task (default: about 10 tasks per worker).",
 )

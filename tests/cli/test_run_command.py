@@ -208,3 +208,18 @@ def test_deck_file_names_cannot_escape_the_output_folder(tmp_path):
     s1 = json.loads((out / "d1-same" / "summary.json").read_text())
     s2 = json.loads((out / "d2-same" / "summary.json").read_text())
     assert s1["deck_path"].endswith("d1/same.deck") and s2["deck_path"].endswith("d2/same.deck")
+
+
+@pytest.mark.parametrize("option", ["--workers", "--batch-size"])
+@pytest.mark.parametrize("value", ["0", "-2"])
+def test_mc_refuses_a_worker_or_batch_count_below_one(tmp_path, option, value):
+    """`--workers 0` silently meant "the cores" and `--batch-size 0` the default."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    deck = Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck"
+    out = tmp_path / "o"
+    r = CliRunner().invoke(main, ["mc", str(deck), "-n", "2", option, value, "-o", str(out)])
+    assert r.exit_code == 2 and "is not in the range x>=1" in r.output, r.output
+    assert not out.exists()
