@@ -56,9 +56,8 @@ def assemble_columns(pm, P, rows: np.ndarray, phase_name: str, keep=None) -> Pie
     rl = RowLayout.of(system)
     n_all = len(rows)
     rows_k = rows if keep is None else rows[keep]
-    rows_T = np.ascontiguousarray(
-        rows_k.T
-    )  # one copy; every column below is a contiguous row of it
+    # one copy; every column below is a contiguous row of it
+    rows_T = np.ascontiguousarray(rows_k.T)
     c_time = rl.slice("time").start
     t = rows_T[c_time]
     phase = np.full(len(t), phase_name)
@@ -105,7 +104,7 @@ def assemble_columns(pm, P, rows: np.ndarray, phase_name: str, keep=None) -> Pie
         geo[0, ib], geo[1, ib], geo[2, ib] = geodetic_rows(
             r, t_all, P.omega_planet, P.r_eq, P.r_pol
         )
-    whole = np.ones(n_all, dtype=np.bool_)
+    whole = np.ones(n_all, dtype=np.bool_)  # the rows body_aero_rows computes whole
     if keep is not None:
         whole[:] = False
         whole[keep] = True
