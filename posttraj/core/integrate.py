@@ -46,6 +46,7 @@ from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, speed_of_sound
 from posttraj.core.guard import guard_step
 from posttraj.core.params import (
+    AI_TABLE,
     ATM_CONSTANT,
     BI_DOF,
     BI_OFFSET,
@@ -64,6 +65,7 @@ from posttraj.core.planet import geodetic_N
 from posttraj.core.rhs import (
     Memory,
     RHSOut,
+    air_velocity,
     air_velocity_N,
     memory_after_step,
     rhs,
@@ -677,17 +679,10 @@ def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, 
 
 @jit
 def _dynamic_pressure(b, t, y, P):
-    """1/2 rho V^2 [Pa] of body b; in still air (constant density, no wind) without
-    the geodetic altitude, which the density does not need."""
+    """1/2 rho V^2 [Pa] of body b's CG (:func:`air_speed_qbar`, as its column)."""
     y, P = borrowed((y, P))
     o = P.body_i[b, BI_OFFSET]
-    if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
-        w = P.omega_planet
-        va0 = y[o + S_V] + w * y[o + S_R + 1]
-        va1 = y[o + S_V + 1] - w * y[o + S_R]
-        va2 = y[o + S_V + 2]
-        return 0.5 * P.atm_rho0 * P.atm_scale * (va0 * va0 + va1 * va1 + va2 * va2)
-    return _air_event_value(EV_DYNAMIC_PRESSURE, b, 0.0, t, y, P)
+    return air_speed_qbar(y[o + S_R : o + S_R + 3], y[o + S_V : o + S_V + 3], t, P)[1]
 
 
 @jit
@@ -695,7 +690,7 @@ def _track_peaks(peaks, t, y, f, P):
     """Raise the running peaks (in place) with the accepted point (t, y), evaluation f.
 
     ``peaks`` (n_lines + 3 n_bodies, 2): rows ``[0, n_lines)`` line tension [N],
-    then per body |specific force| [m/s^2], then per body dynamic pressure [Pa],
+    then per body |specific force| [m/s^2], then per body dynamic pressure at its CG [Pa],
     then per body its line load [N], the sum of the tensions of the lines with an end
     on it (a canopy's load; a cluster's canopies share the total); column 0 the value,
     column 1 its time [s].  Strictly greater replaces, so a tie keeps the earliest
@@ -715,7 +710,10 @@ def _track_peaks(peaks, t, y, f, P):
             peaks[nl + b, 0] = acc
             peaks[nl + b, 1] = t
         q = f.dynamic_pressure[b]
-        if np.isnan(q):  # a body without aerodynamics: the RHS did not need it
+        # at the CG, as the body's dynamic_pressure column: the RHS did not need it for a
+        # body without aerodynamics, and took it at the moment reference point for one
+        # with coefficient tables
+        if np.isnan(q) or P.aero_i[b, AI_TABLE] > 0:
             q = _dynamic_pressure(b, t, y, P)
         if q > peaks[nl + nb + b, 0]:
             peaks[nl + nb + b, 0] = q
@@ -1003,25 +1001,37 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
 
 
 @jit
+def air_speed_qbar(r_N, v_N, t, P):
+    """Air-relative speed [m/s], dynamic pressure 1/2 rho V^2 [Pa] and geodetic altitude
+    [m] of a point at r_N (3,) [m, N] moving at v_N (3,) [m/s, N]; in still air (constant
+    density, no wind) the altitude, which nothing then needs, is 0.  What the output
+    columns and the peaks of dynamic pressure both use (the same bits)."""
+    if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
+        w = P.omega_planet
+        rho = P.atm_rho0 * P.atm_scale
+        va0 = v_N[0] + w * r_N[1]
+        va1 = v_N[1] - w * r_N[0]
+        va2 = v_N[2]
+        speed = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+        return speed, 0.5 * rho * speed**2, 0.0
+    va0, va1, va2, alt = air_velocity(r_N, v_N, t, P)
+    speed = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+    return speed, 0.5 * density(alt, P) * speed**2, alt
+
+
+@jit
 def body_air_rows(r_N, v_N, t, P):
     """Air-relative speed [m/s], dynamic pressure [Pa] and Mach number (nan without a
-    speed of sound), each (n,), for rows r_N, v_N (n, 3)."""
+    speed of sound), each (n,), for rows r_N, v_N (n, 3) (:func:`air_speed_qbar`)."""
     n = r_N.shape[0]
     speed = np.empty(n)
     qbar = np.empty(n)
     mach = np.empty(n)
     still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
-    if still_air:  # no altitude needed: constant density and speed of sound
-        w = P.omega_planet
-        rho = P.atm_rho0 * P.atm_scale
-        for i in range(n):
-            va0 = v_N[i, 0] + w * r_N[i, 1]
-            va1 = v_N[i, 1] - w * r_N[i, 0]
-            va2 = v_N[i, 2]
-            speed[i] = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
-            qbar[i] = 0.5 * rho * speed[i] ** 2
-            mach[i] = speed[i] / P.atm_sound
-        return speed, qbar, mach
+    for i in range(n):
+        speed[i], qbar[i], alt = air_speed_qbar(r_N[i], v_N[i], t[i], P)
+        mach[i] = speed[i] / (P.atm_sound if still_air else speed_of_sound(alt, P))
+    return speed, qbar, mach
     for i in range(n):
         v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
         speed[i] = np.sqrt(np.sum(v_air * v_air))

@@ -193,7 +193,8 @@ def cd_drag(t, y, P, i, still_air):
     cds *= area_factor
     q = -0.5 * rho * speed * cds
     dx, dy, dz = q * va0, q * va1, q * va2
-    return dx, dy, dz, 0.5 * rho * speed * speed
+    # the dynamic pressure as core.integrate.air_speed_qbar forms it (the peaks')
+    return dx, dy, dz, 0.5 * rho * speed**2
 
 
 @jit

@@ -164,3 +164,30 @@ def test_peak_dynamic_pressure_and_acceleration_of_a_drag_drop():
     assert traj.peaks.dynamic_pressure["b"].value == pytest.approx(0.5 * rho * v * v, rel=1e-5)
     assert traj.peaks.dynamic_pressure["b"].time == pytest.approx(8.0)
     assert traj.peaks.acceleration["b"].value == pytest.approx(g * (v / v_t) ** 2, rel=1e-5)
+
+
+@pytest.mark.parametrize("deck", ["mars_dgb_aero.deck", "case3_montecarlo.deck"])
+def test_peak_dynamic_pressure_is_the_columns_quantity(deck):
+    """A body's peak dynamic pressure is 1/2 rho V^2 at its CG, the quantity of its
+    ``dynamic_pressure`` column, for a body with coefficient tables too (whose forces see
+    the moment reference point's velocity: its peak was taken there, 1.3e-4 below the
+    column's maximum): with a row at every step the peak is the column's maximum, bit for
+    bit, at that row's time."""
+    import dataclasses
+    from pathlib import Path
+
+    from posttraj.deck.load import load_deck
+
+    path = Path(__file__).resolve().parents[2] / "decks" / deck
+    run = load_deck(path, overrides=("phase.descent.value=3.0", "run.t_max=4.0")).run
+    run = dataclasses.replace(run, output_dt=run.dt)
+    run = dataclasses.replace(
+        run, phases=tuple(dataclasses.replace(p, output_dt=None) for p in run.phases)
+    )
+    traj = simulate(run)
+    assert traj.status.ok, traj.reason
+    assert traj.peaks.dynamic_pressure
+    for body, peak in traj.peaks.dynamic_pressure.items():
+        col = traj[f"{body}.dynamic_pressure"]
+        i = int(np.argmax(col))
+        assert peak.value == col[i] and peak.time == traj.time[i], body
