@@ -1023,14 +1023,27 @@ def air_speed_qbar(r_N, v_N, t, P):
 def body_air_rows(r_N, v_N, t, P):
     """Air-relative speed [m/s], dynamic pressure [Pa] and Mach number (nan without a
     speed of sound), each (n,), for rows r_N, v_N (n, 3) (:func:`air_speed_qbar`)."""
+    r_N, v_N, t, P = borrowed((r_N, v_N, t, P))  # no reference counting per row
     n = r_N.shape[0]
     speed = np.empty(n)
     qbar = np.empty(n)
     mach = np.empty(n)
-    still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
+    if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
+        # air_speed_qbar's still-air branch, inline (a call per row passes P by value:
+        # 15x the time of this loop)
+        w = P.omega_planet
+        rho = P.atm_rho0 * P.atm_scale
+        for i in range(n):
+            va0 = v_N[i, 0] + w * r_N[i, 1]
+            va1 = v_N[i, 1] - w * r_N[i, 0]
+            va2 = v_N[i, 2]
+            speed[i] = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+            qbar[i] = 0.5 * rho * speed[i] ** 2
+            mach[i] = speed[i] / P.atm_sound
+        return speed, qbar, mach
     for i in range(n):
         speed[i], qbar[i], alt = air_speed_qbar(r_N[i], v_N[i], t[i], P)
-        mach[i] = speed[i] / (P.atm_sound if still_air else speed_of_sound(alt, P))
+        mach[i] = speed[i] / speed_of_sound(alt, P)
     return speed, qbar, mach
     for i in range(n):
         v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
