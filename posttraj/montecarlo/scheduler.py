@@ -21,6 +21,8 @@ Faults
 from __future__ import annotations
 
 import os
+import signal
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
@@ -49,6 +51,45 @@ def worker_died_result(run_id: int, seed: int, exc: BaseException) -> dict:
         "files": {},
     }
     return {"first_id": int(run_id), "runs": [run], "trajectories": None}
+
+
+class _DeferredInterrupt:
+    """Ctrl-C (SIGINT) while tasks are in flight, raised at a safe point.
+
+    A KeyboardInterrupt raised wherever the main thread happens to be can land inside
+    ``concurrent.futures`` between a lock's acquire and its ``with`` block, and the kill
+    path then waits on that lock forever (a campaign hung after Ctrl-C, printing nothing,
+    once in a full test-suite run).  The handler only records the signal; ``check`` raises
+    KeyboardInterrupt in the scheduler's own loop.  A second Ctrl-C raises at once.  Only in
+    the main thread, and not where SIGINT is ignored.
+    """
+
+    def __init__(self) -> None:
+        self.hit = False
+        self.previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame) -> None:
+        if self.hit:
+            raise KeyboardInterrupt
+        self.hit = True
+
+    def check(self) -> None:
+        if self.hit:
+            raise KeyboardInterrupt
+
+    def __exit__(self, exc_type, exc, tb):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+        if exc_type is None:
+            self.check()  # a Ctrl-C just as the last task finished is not lost
+        return False
 
 
 class _OwnPool:
@@ -200,51 +241,59 @@ class Scheduler:
             else:
                 on_results(worker_died_result(ids[0], plan.seed, exc))
 
+        interrupt = _DeferredInterrupt()
         try:
-            while queue or inflight:
-                while queue and len(inflight) < self.limit:
-                    mode, ids = queue[0]
-                    if any(m == "alone" for m, _ in inflight.values()) or (
-                        mode == "alone" and inflight
-                    ):
-                        break
-                    try:
-                        fut = self._executor(plan).submit(run_packed, self.runner, packed, ids)
-                    except BrokenProcessPool:
-                        self._broken()
-                        continue
-                    queue.popleft()
-                    inflight[fut] = (mode, ids)
-                    if mode == "alone":
-                        break
-                if not inflight:
-                    continue
-                finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-                broken = False
-                for fut in finished:
-                    mode, ids = inflight.pop(fut)
-                    try:
-                        results = fut.result()
-                    except Exception as exc:  # noqa: BLE001 - a task failed as a whole
-                        broken |= isinstance(exc, BrokenProcessPool)
-                        failed(mode, ids, exc)
-                        continue
-                    on_results(results)
-                if broken:  # every other task of that pool fails too: collect, renew the pool
-                    for fut in list(inflight):
-                        mode, ids = inflight.pop(fut)
-                        try:
-                            results = fut.result()
-                        except Exception as exc:  # noqa: BLE001
-                            failed(mode, ids, exc)
-                            continue
-                        on_results(results)
-                    self._broken()
+            with interrupt:
+                self._loop(plan, packed, queue, inflight, failed, on_results, interrupt)
         except BaseException:
             for fut in inflight:
                 fut.cancel()
             self.kill()
             raise
+
+    def _loop(self, plan, packed, queue, inflight, failed, on_results, interrupt) -> None:
+        """The body of :meth:`run`: submit, wait (a Ctrl-C is raised between waits)."""
+        while queue or inflight:
+            interrupt.check()
+            while queue and len(inflight) < self.limit:
+                mode, ids = queue[0]
+                if any(m == "alone" for m, _ in inflight.values()) or (
+                    mode == "alone" and inflight
+                ):
+                    break
+                try:
+                    fut = self._executor(plan).submit(run_packed, self.runner, packed, ids)
+                except BrokenProcessPool:
+                    self._broken()
+                    continue
+                queue.popleft()
+                inflight[fut] = (mode, ids)
+                if mode == "alone":
+                    break
+            if not inflight:
+                continue
+            finished, _ = wait(list(inflight), timeout=0.2, return_when=FIRST_COMPLETED)
+            interrupt.check()
+            broken = False
+            for fut in finished:
+                mode, ids = inflight.pop(fut)
+                try:
+                    results = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a task failed as a whole
+                    broken |= isinstance(exc, BrokenProcessPool)
+                    failed(mode, ids, exc)
+                    continue
+                on_results(results)
+            if broken:  # every other task of that pool fails too: collect, renew the pool
+                for fut in list(inflight):
+                    mode, ids = inflight.pop(fut)
+                    try:
+                        results = fut.result()
+                    except Exception as exc:  # noqa: BLE001
+                        failed(mode, ids, exc)
+                        continue
+                    on_results(results)
+                self._broken()
 
     def kill(self) -> None:
         if self.own is not None:

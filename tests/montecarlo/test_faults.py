@@ -234,3 +234,27 @@ def test_second_campaign_on_a_locked_folder(tmp_path):
             Campaign.prepare(MC_DECK, 4, 5, out, overrides=SHORT).open()
     # released: the same folder opens again
     Campaign.prepare(MC_DECK, 4, 5, out, overrides=SHORT).open().close()
+
+
+def test_ctrl_c_in_the_scheduler_is_taken_at_a_safe_point():
+    """SIGINT while tasks are in flight only marks the interrupt; the scheduler's loop
+    raises it between its waits (never inside concurrent.futures, where it could leave a
+    lock held and hang the kill path); a second Ctrl-C raises at once; the handler is
+    restored after."""
+    from posttraj.montecarlo.scheduler import _DeferredInterrupt
+
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        with _DeferredInterrupt() as intr:
+            signal.raise_signal(signal.SIGINT)  # no exception here
+            assert intr.hit
+            intr.check()
+    assert signal.getsignal(signal.SIGINT) is before
+    with pytest.raises(KeyboardInterrupt):
+        with _DeferredInterrupt():
+            signal.raise_signal(signal.SIGINT)
+            signal.raise_signal(signal.SIGINT)  # the second one raises
+    with pytest.raises(KeyboardInterrupt):  # a Ctrl-C just before the end is not lost
+        with _DeferredInterrupt():
+            signal.raise_signal(signal.SIGINT)
+    assert signal.getsignal(signal.SIGINT) is before
