@@ -51,6 +51,12 @@ def jit(func):
     return numba.njit(cache=True, fastmath=False, error_model="numpy")(func)
 
 
+def jit_inline(func):
+    """:func:`jit`, the function inlined into its compiled callers (numba's
+    ``inline="always"``: no call, no copy of a NamedTuple argument)."""
+    return numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(func)
+
+
 def cache_dir() -> str:
     """The folder of numba's on-disk cache for this version of the core sources."""
     return os.environ["NUMBA_CACHE_DIR"]

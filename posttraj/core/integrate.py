@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit
+from posttraj.core._jit import borrowed, jit, jit_inline
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, speed_of_sound
 from posttraj.core.guard import guard_step
@@ -1000,12 +1000,13 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
             h = min(h_nominal, hh * min(5.0, 0.9 * max(err, 1e-10) ** -0.2))
 
 
-@jit
+@jit_inline
 def air_speed_qbar(r_N, v_N, t, P):
     """Air-relative speed [m/s], dynamic pressure 1/2 rho V^2 [Pa] and geodetic altitude
     [m] of a point at r_N (3,) [m, N] moving at v_N (3,) [m/s, N]; in still air (constant
     density, no wind) the altitude, which nothing then needs, is 0.  What the output
-    columns and the peaks of dynamic pressure both use (the same bits)."""
+    columns and the peaks of dynamic pressure both use (the same bits).  Inlined into its
+    callers: a call per output row passed P by value, 15x the time of the loop."""
     if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
         w = P.omega_planet
         rho = P.atm_rho0 * P.atm_scale
@@ -1028,26 +1029,8 @@ def body_air_rows(r_N, v_N, t, P):
     speed = np.empty(n)
     qbar = np.empty(n)
     mach = np.empty(n)
-    if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
-        # air_speed_qbar's still-air branch, inline (a call per row passes P by value:
-        # 15x the time of this loop)
-        w = P.omega_planet
-        rho = P.atm_rho0 * P.atm_scale
-        for i in range(n):
-            va0 = v_N[i, 0] + w * r_N[i, 1]
-            va1 = v_N[i, 1] - w * r_N[i, 0]
-            va2 = v_N[i, 2]
-            speed[i] = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
-            qbar[i] = 0.5 * rho * speed[i] ** 2
-            mach[i] = speed[i] / P.atm_sound
-        return speed, qbar, mach
+    still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
     for i in range(n):
         speed[i], qbar[i], alt = air_speed_qbar(r_N[i], v_N[i], t[i], P)
-        mach[i] = speed[i] / speed_of_sound(alt, P)
-    return speed, qbar, mach
-    for i in range(n):
-        v_air, alt = air_velocity_N(r_N[i], v_N[i], t[i], P)
-        speed[i] = np.sqrt(np.sum(v_air * v_air))
-        qbar[i] = 0.5 * density(alt, P) * speed[i] ** 2
-        mach[i] = speed[i] / speed_of_sound(alt, P)
+        mach[i] = speed[i] / (P.atm_sound if still_air else speed_of_sound(alt, P))
     return speed, qbar, mach

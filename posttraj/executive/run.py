@@ -32,7 +32,13 @@ from posttraj.core.params import (
     S_R,
     S_V,
 )
-from posttraj.core.planet import dcm_PL, geodetic_from_P, rotate_N_to_P, rotate_P_to_N
+from posttraj.core.planet import (
+    dcm_PL,
+    geodetic_from_P,
+    geodetic_N,
+    rotate_N_to_P,
+    rotate_P_to_N,
+)
 from posttraj.core.rhs import TRAPEZOID, Memory, advance_memory, rhs
 from posttraj.executive import canopy
 from posttraj.executive.ranges import altitude_tolerance, range_exits
@@ -696,9 +702,8 @@ def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -
     and end OK (a dispersed or ``--set`` ground level above the start, or an offset)."""
     planet = pm.system.planet
     for body in pm.system.bodies:
-        r_N = y[pm.layout.slice(f"{body.name}.r_BN_N")]
-        r_P = rotate_N_to_P(np.asarray(r_N, dtype=float), planet.omega, t)
-        alt = float(geodetic_from_P(r_P, planet.r_equator, planet.r_polar)[2])
+        r_N = np.ascontiguousarray(y[pm.layout.slice(f"{body.name}.r_BN_N")])
+        alt = float(geodetic_N(r_N, t, planet.omega, planet.r_equator, planet.r_polar)[2])
         if alt < run.ground_altitude - altitude_tolerance(planet.r_equator):
             raise ValueError(
                 f"body {body.name!r} starts at altitude {alt:.6g} m, "
