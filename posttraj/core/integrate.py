@@ -43,11 +43,17 @@ import numpy as np
 
 from posttraj.core._jit import borrowed, jit, jit_inline
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
-from posttraj.core.environment import density, speed_of_sound
+from posttraj.core.canopy import canopy_cds
+from posttraj.core.environment import density, drag_coefficient, speed_of_sound
 from posttraj.core.guard import guard_step
 from posttraj.core.params import (
     AI_TABLE,
     ATM_CONSTANT,
+    BF_CDS,
+    BF_SREF,
+    BI_CAN_LEN,
+    BI_CANOPY,
+    BI_CDT_LEN,
     BI_DOF,
     BI_OFFSET,
     LF_L0,
@@ -686,15 +692,48 @@ def _dynamic_pressure(b, t, y, P):
 
 
 @jit
+def _canopy_drag(b, t, y, P):
+    """Drag force magnitude [N] of canopy body b at its CG, as its ``drag`` column:
+    1/2 rho V^2 times the canopy's drag area at nominal CD (``core.canopy.canopy_cds``),
+    scaled by CD(Mach) / CD with a CD(Mach) table."""
+    y, P = borrowed((y, P))
+    o = P.body_i[b, BI_OFFSET]
+    speed, q, alt = air_speed_qbar(y[o + S_R : o + S_R + 3], y[o + S_V : o + S_V + 3], t, P)
+    cds = canopy_cds(t, P, b)
+    if P.body_i[b, BI_CDT_LEN] > 0:
+        still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
+        mach = speed / (P.atm_sound if still_air else speed_of_sound(alt, P))
+        cd = P.body_f[b, BF_CDS] / P.body_f[b, BF_SREF]
+        cds = cds * (drag_coefficient(mach, P, b) / cd)
+    return q * cds
+
+
+@jit
+def _line_load(b, f, P):
+    """Sum [N] of the tensions of the lines with an end on body b (its line load)."""
+    f, P = borrowed((f, P))
+    load = 0.0
+    for li in range(f.tensions.shape[0]):
+        pa, pb = P.line_topo[li, LT_A], P.line_topo[li, LT_B]
+        on_a = P.pt_i[pa, PI_KIND] == POINT_BODY and P.pt_i[pa, PI_INDEX] == b
+        on_b = P.pt_i[pb, PI_KIND] == POINT_BODY and P.pt_i[pb, PI_INDEX] == b
+        if on_a or on_b:
+            load += f.tensions[li]
+    return load
+
+
+@jit
 def _track_peaks(peaks, t, y, f, P):
     """Raise the running peaks (in place) with the accepted point (t, y), evaluation f.
 
-    ``peaks`` (n_lines + 3 n_bodies, 2): rows ``[0, n_lines)`` line tension [N],
-    then per body |specific force| [m/s^2], then per body dynamic pressure at its CG [Pa],
-    then per body its line load [N], the sum of the tensions of the lines with an end
-    on it (a canopy's load; a cluster's canopies share the total); column 0 the value,
-    column 1 its time [s].  Strictly greater replaces, so a tie keeps the earliest
-    time.
+    ``peaks`` (n_peaks(n_lines, n_bodies), 2), column 0 the value, column 1 its time [s]:
+    rows ``[0, n_lines)`` line tension [N], then per body |specific force| [m/s^2], then
+    per body dynamic pressure at its CG [Pa], then per body its line load [N], the sum of
+    the tensions of the lines with an end on it (a canopy's load); then (``PK_*``
+    offsets, :func:`peak_rows`) the total line load of the canopies (``BI_CANOPY``) [N],
+    per body its line load at that total's peak [N], and per body with a canopy model
+    its drag force (:func:`_canopy_drag`) [N].  Strictly greater replaces, so a tie
+    keeps the earliest time.
     """
     peaks, y, f, P = borrowed((peaks, y, f, P))
     nl = f.tensions.shape[0]
@@ -718,17 +757,33 @@ def _track_peaks(peaks, t, y, f, P):
         if q > peaks[nl + nb + b, 0]:
             peaks[nl + nb + b, 0] = q
             peaks[nl + nb + b, 1] = t
+    total = 0.0
+    canopies = False
     for b in range(nb):
-        load = 0.0
-        for li in range(nl):
-            pa, pb = P.line_topo[li, LT_A], P.line_topo[li, LT_B]
-            on_a = P.pt_i[pa, PI_KIND] == POINT_BODY and P.pt_i[pa, PI_INDEX] == b
-            on_b = P.pt_i[pb, PI_KIND] == POINT_BODY and P.pt_i[pb, PI_INDEX] == b
-            if on_a or on_b:
-                load += f.tensions[li]
+        load = _line_load(b, f, P)
         if load > peaks[nl + 2 * nb + b, 0]:
             peaks[nl + 2 * nb + b, 0] = load
             peaks[nl + 2 * nb + b, 1] = t
+        if P.body_i[b, BI_CANOPY]:
+            total += load
+            canopies = True
+        if P.body_i[b, BI_CAN_LEN] > 0:
+            drag = _canopy_drag(b, t, y, P)
+            if drag > peaks[nl + 4 * nb + 1 + b, 0]:
+                peaks[nl + 4 * nb + 1 + b, 0] = drag
+                peaks[nl + 4 * nb + 1 + b, 1] = t
+    k = nl + 3 * nb
+    if canopies and total > peaks[k, 0]:
+        peaks[k, 0] = total
+        peaks[k, 1] = t
+        for b in range(nb):  # the share of each canopy at the total's peak
+            peaks[k + 1 + b, 0] = _line_load(b, f, P)
+            peaks[k + 1 + b, 1] = t
+
+
+def n_peaks(n_lines: int, n_bodies: int) -> int:
+    """Rows of the peaks array of :func:`run_phase` (see :func:`_track_peaks`)."""
+    return n_lines + 5 * n_bodies + 1
 
 
 @jit
@@ -775,7 +830,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     record_start : bool, write a row at t0
     buf : Buffers: rows on the absolute ``ctl.out_dt`` grid and at events, and
         every event crossing;  ro : RowOffsets of a row
-    peaks : ndarray (n_lines + 3 n_bodies, 2), raised in place at t0 and at every
+    peaks : ndarray (n_peaks(n_lines, n_bodies), 2), raised in place at t0 and at every
         accepted point (each located event is one), never at interpolated output
         rows, so the peaks do not depend on ``out_dt`` (see :func:`_track_peaks`)
     guard : ndarray (n_lines + 2 n_bodies, core.guard.GC_WIDTH), the instability

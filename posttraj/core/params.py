@@ -42,7 +42,8 @@ BODY6_SIZE, BODY3_SIZE, CONF_PM_SIZE = 13, 6, 6
 # body_i columns: dof, state offset, first row and rows of its CD(Mach) table in cd_table,
 # first row and rows of its canopy stages in canopy_f (0 rows: no canopy model)
 BI_DOF, BI_OFFSET, BI_CDT_START, BI_CDT_LEN, BI_CAN_START, BI_CAN_LEN = 0, 1, 2, 3, 4, 5
-BI_WIDTH = 6
+BI_CANOPY = 6  # 1: a canopy (shape 'canopy' or a canopy model): its line load counts in the total
+BI_WIDTH = 7
 # body_f columns: mass [kg], CD*S [m^2], cp (3) [m, B], fill start [s], fill time [s],
 # fill fraction, Sref [m^2]
 BF_MASS, BF_CDS, BF_CP, BF_FILL_T0, BF_FILL_TIME, BF_FILL_FRAC0, BF_SREF = 0, 1, 2, 5, 6, 7, 8

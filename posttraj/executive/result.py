@@ -57,7 +57,11 @@ class Peaks:
     the non-gravitational specific force (aerodynamics + lines: what an
     accelerometer at the CG reads); ``dynamic_pressure`` [Pa] per body, 1/2 rho V^2
     with the air-relative speed; ``line_load`` [N] per body, the sum of the tensions
-    of the lines with an end on it (a canopy's load).  ``g_load(body)`` is the acceleration in units of
+    of the lines with an end on it (a canopy's load); ``canopy_load`` [N] the sum of
+    the line loads of the canopies (bodies of shape 'canopy' or with a canopy model),
+    ``canopy_load_at_peak`` [N] each canopy's line load at that sum's peak; ``drag``
+    [N] per body with a canopy model, its drag force (its ``drag`` column's quantity).
+    ``g_load(body)`` is the acceleration in units of
     standard gravity ``G0``.
     """
 
@@ -65,6 +69,9 @@ class Peaks:
     acceleration: dict[str, Peak] = field(default_factory=dict)
     dynamic_pressure: dict[str, Peak] = field(default_factory=dict)
     line_load: dict[str, Peak] = field(default_factory=dict)
+    canopy_load: Peak | None = None
+    canopy_load_at_peak: dict[str, float] = field(default_factory=dict)
+    drag: dict[str, Peak] = field(default_factory=dict)
 
     def g_load(self, body: str) -> float:
         return self.acceleration[body].value / G0

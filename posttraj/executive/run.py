@@ -347,8 +347,8 @@ def simulate(
     touchdown = None
     t_start = t
     # running peaks: value, time, phase of every line tension, then per body
-    # |specific force| and dynamic pressure (the rows of core.integrate._track_peaks)
-    n_peaks = len(system.lines) + 3 * len(system.bodies)
+    # |specific force|, dynamic pressure, ... (the rows of core.integrate._track_peaks)
+    n_peaks = ci.n_peaks(len(system.lines), len(system.bodies))
     peaks = [(-math.inf, math.nan, "")] * n_peaks
     integrator = run.integrator
     output_dt = run.output_dt
@@ -478,7 +478,7 @@ def simulate(
                     ended = True
                 name = lab[0] if rising else lab[1]
                 events.append(EventRecord(float(ev_t[k]), name, phase.name, lab[3], lab[4]))
-            _merge_peaks(peaks, phase_peaks, phase.name)
+            _merge_peaks(peaks, phase_peaks, phase.name, len(system.lines), len(system.bodies))
             stats["steps"] += st.n_steps
             stats["rhs_evals"] += st.n_rhs
             stats["ep_iterations"] += st.ep_iterations
@@ -629,11 +629,18 @@ def touchdown_conditions(run, pm, body, t, y, y0, t0) -> Touchdown:
     )
 
 
-def _merge_peaks(peaks: list, phase_peaks: np.ndarray, phase: str) -> None:
-    """Raise the run's peaks (in place) with those of one ``run_phase`` call."""
+def _merge_peaks(peaks: list, phase_peaks: np.ndarray, phase: str, nl: int, nb: int) -> None:
+    """Raise the run's peaks (in place) with those of one ``run_phase`` call.  The rows
+    of each body's load at the canopies' total peak follow that total's row."""
+    k = nl + 3 * nb  # the total canopy load, then each body's load at its peak
     for i, (value, time) in enumerate(phase_peaks):
+        if k < i <= k + nb:
+            continue
         if value > peaks[i][0]:
             peaks[i] = (float(value), float(time), phase)
+            if i == k:
+                for b in range(k + 1, k + 1 + nb):
+                    peaks[b] = (float(phase_peaks[b, 0]), float(phase_peaks[b, 1]), phase)
 
 
 def _peaks_of(system, peaks: list) -> Peaks:
@@ -647,12 +654,27 @@ def _peaks_of(system, peaks: list) -> Peaks:
         }
 
     bodies = [b.name for b in system.bodies]
+    k = nl + 3 * nb
+    total = Peak(*peaks[k]) if math.isfinite(peaks[k][0]) else None
     return Peaks(
         tension=pick(0, [ln.name for ln in system.lines]),
         acceleration=pick(nl, bodies),
         dynamic_pressure=pick(nl + nb, bodies),
         line_load=pick(nl + 2 * nb, bodies),
+        canopy_load=total,
+        canopy_load_at_peak={
+            b: v.value for b, v in pick(k + 1, bodies).items() if b in _canopy_names(system)
+        }
+        if total
+        else {},
+        drag=pick(nl + 4 * nb + 1, bodies),
     )
+
+
+def _canopy_names(system) -> set[str]:
+    """The bodies whose line loads add up to the canopies' total (``BI_CANOPY``)."""
+    models = {c.body for c in system.canopies}
+    return {b.name for b in system.bodies if b.shape == "canopy" or b.name in models}
 
 
 def _added_mass_fill_ends(pm: PhaseModel) -> list[float]:

@@ -94,10 +94,12 @@ TOUCHDOWN_KEYS = (
 
 def canopy_summary(traj) -> dict:
     """Per canopy body (shape 'canopy' or a canopy model): its load, the sum of the
-    tensions of the lines attached to it [N] (peak and its time from every step, as the
-    line peaks; final), its share of the total load of all canopies at the total's peak
-    and at the last row (steady descent; output rows), the peak drag force [N] (output
-    rows) and its canopy events (line stretch, disreefs) [s]."""
+    tensions of the lines attached to it [N] (peak and its time from every step and
+    event, as the line peaks; final), its share of the total load of all canopies at the
+    total's peak (every step) and at the last row (steady descent), the peak drag force
+    [N] (every step) and its canopy events (line stretch, disreefs) [s]; and the total's
+    peak and final load.  A trajectory without true peaks (one read back from rows)
+    gives the rows' maxima instead."""
     cols = traj.columns
     t = traj.time
     bodies = traj.meta.get("bodies", [])
@@ -114,28 +116,35 @@ def canopy_summary(traj) -> dict:
         loads[name] = sum((cols[f"{ln}.tension"] for ln in lines), np.zeros(len(t)))
     total: np.ndarray = sum(loads.values(), np.zeros(len(t)))
     i_peak = int(np.argmax(total))
+    peaks = getattr(traj, "peaks", None)
+    true_total = getattr(peaks, "canopy_load", None)
+    at_peak = getattr(peaks, "canopy_load_at_peak", {}) if true_total else {}
+    true_load = getattr(peaks, "line_load", {})
+    true_drag = getattr(peaks, "drag", {})
 
-    def share(name, i):
-        return float(loads[name][i] / total[i]) if total[i] > 0 else None
+    def ratio(a, b):
+        return float(a / b) if b > 0 else None
 
     out = {}
-    true_peak = getattr(getattr(traj, "peaks", None), "line_load", {})
     for name in names:
         load = loads[name]
         i = int(np.argmax(load))
-        # every accepted step and event (Peaks.line_load); the rows only bound it from below
-        p = true_peak.get(name)
+        # every accepted step and event (Peaks); the rows only bound it from below
+        p = true_load.get(name)
         rec = {
             "peak_load": float(p.value) if p else float(load[i]),
             "peak_load_time": float(p.time) if p else float(t[i]),
             "final_load": float(load[-1]),
-            "load_share_at_total_peak": share(name, i_peak),
-            "load_share_final": share(name, -1),
+            "load_share_at_total_peak": ratio(at_peak[name], true_total.value)
+            if name in at_peak
+            else ratio(load[i_peak], total[i_peak]),
+            "load_share_final": ratio(load[-1], total[-1]),
         }
         if f"{name}.drag" in cols:
+            d = true_drag.get(name)
             j = int(np.argmax(cols[f"{name}.drag"]))
-            rec["peak_drag"] = float(cols[f"{name}.drag"][j])
-            rec["peak_drag_time"] = float(t[j])
+            rec["peak_drag"] = float(d.value) if d else float(cols[f"{name}.drag"][j])
+            rec["peak_drag_time"] = float(d.time) if d else float(t[j])
             stretch = [e.time for e in traj.events if e.event == f"{name}.line_stretch"]
             rec["line_stretch_time"] = stretch[0] if stretch else None
             rec["disreef_times"] = {
@@ -143,8 +152,8 @@ def canopy_summary(traj) -> dict:
             }
         out[name] = rec
     out["total"] = {
-        "peak_load": float(total[i_peak]),
-        "peak_load_time": float(t[i_peak]),
+        "peak_load": float(true_total.value) if true_total else float(total[i_peak]),
+        "peak_load_time": float(true_total.time) if true_total else float(t[i_peak]),
         "final_load": float(total[-1]),
     }
     return out

@@ -446,7 +446,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         gust_u=float(gust.amplitude_enu[2]) if gust else 0.0,
         body_i=i64(
             [
-                [b.dof, off, s0, n0, *can]
+                [b.dof, off, s0, n0, *can, int(b.shape == "canopy" or can[1] > 0)]
                 for b, off, (s0, n0), can in zip(bodies, offsets, body_cdt, body_can, strict=True)
             ]
         ).reshape(nb, cp.BI_WIDTH),

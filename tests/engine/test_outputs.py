@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from posttraj.cases import paper_run
-from posttraj.executive.result import G0
+from posttraj.executive.result import G0, RunStatus
 from posttraj.executive.run import simulate
 from posttraj.io.results import summarize
 from posttraj.model.spec import Body, BodyInitial, ConstantAtmosphere, Planet, System
@@ -191,3 +191,68 @@ def test_peak_dynamic_pressure_is_the_columns_quantity(deck):
         col = traj[f"{body}.dynamic_pressure"]
         i = int(np.argmax(col))
         assert peak.value == col[i] and peak.time == traj.time[i], body
+
+
+
+def _canopy_run(deck, phase, output_dt):
+    """The first 8 s of a bundled canopy deck, every phase at the run's step, rows every
+    ``output_dt`` [s] (None: a row at every step)."""
+    from pathlib import Path
+
+    from posttraj.deck.load import load_deck
+
+    path = Path(__file__).resolve().parents[2] / "decks" / deck
+    run = load_deck(path, overrides=(f"phase.{phase}.value=8.0", "run.t_max=8.0")).run
+    run = dataclasses.replace(run, output_dt=output_dt or run.dt)
+    return dataclasses.replace(
+        run, phases=tuple(dataclasses.replace(p, output_dt=None, dt=None) for p in run.phases)
+    )
+
+
+def _row_loads(traj, canopies):
+    """Each canopy's load at the rows, the sum of its lines' tension columns [N]."""
+    out = {}
+    for name in canopies:
+        lines = [
+            ln["name"]
+            for ln in traj.meta["lines"]
+            if name in (ln["end_a"].partition(".")[0], ln["end_b"].partition(".")[0])
+        ]
+        out[name] = sum((traj[f"{ln}.tension"] for ln in lines), np.zeros(len(traj.time)))
+    return out
+
+
+@pytest.mark.parametrize(
+    "deck, phase", [("cluster_3mains.deck", "inflation"), ("earth_droptest.deck", "deployment")]
+)
+def test_canopy_total_load_and_drag_peaks_come_from_every_step(deck, phase):
+    """The canopies' total load, each canopy's share of it at its peak and each canopy's
+    peak drag come from every step and event (they were the output rows' maxima: the
+    cluster's total 2.2 % and the drop test's 6.2 % low with rows every 0.25 s).  With a
+    row at every step they are the rows' own sums and columns' maxima; with rows every
+    0.25 s they are the same numbers, above what the rows show."""
+    from posttraj.io.results import canopy_summary
+
+    fine = simulate(_canopy_run(deck, phase, None))
+    coarse = simulate(_canopy_run(deck, phase, 0.25))
+    assert fine.status == coarse.status == RunStatus.MAX_TIME  # stopped at 8 s, no failure
+    cs_fine, cs_coarse = canopy_summary(fine), canopy_summary(coarse)
+    canopies = [k for k in cs_fine if k != "total"]
+    assert canopies
+    loads = _row_loads(fine, canopies)
+    total = sum(loads.values(), np.zeros(len(fine.time)))
+    i = int(np.argmax(total))
+    assert cs_fine["total"]["peak_load"] == total[i]
+    assert cs_fine["total"]["peak_load_time"] == fine.time[i]
+    for name in canopies:
+        share = loads[name][i] / total[i]
+        assert cs_fine[name]["load_share_at_total_peak"] == pytest.approx(share, rel=1e-14)
+        drag = fine[f"{name}.drag"]
+        j = int(np.argmax(drag))
+        assert cs_fine[name]["peak_drag"] == pytest.approx(drag[j], rel=1e-12)
+        assert cs_fine[name]["peak_drag_time"] == fine.time[j]
+    # the output grid changes the rows, never the peaks
+    for name in [*canopies, "total"]:
+        assert cs_coarse[name] == cs_fine[name] | {"final_load": cs_coarse[name]["final_load"]}
+    coarse_total = sum(_row_loads(coarse, canopies).values(), np.zeros(len(coarse.time)))
+    assert np.max(coarse_total) < cs_coarse["total"]["peak_load"]
