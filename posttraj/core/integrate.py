@@ -42,8 +42,8 @@ from typing import NamedTuple
 import numpy as np
 
 from posttraj.core._jit import borrowed, jit, jit_inline
-from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.canopy import canopy_cds
+from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, drag_coefficient, speed_of_sound
 from posttraj.core.guard import guard_step
 from posttraj.core.params import (
@@ -66,6 +66,7 @@ from posttraj.core.params import (
     S_Q,
     S_R,
     S_V,
+    TAUT_STRETCH,
 )
 from posttraj.core.planet import geodetic_N
 from posttraj.core.rhs import (
@@ -73,6 +74,7 @@ from posttraj.core.rhs import (
     RHSOut,
     air_velocity,
     air_velocity_N,
+    line_is_loose,
     memory_after_step,
     rhs,
     rhs_into,
@@ -119,11 +121,6 @@ EV_LINE_LENGTH = 6  # g = L - L0 - TAUT_STRETCH: taut (rising), slack (falling)
 EV_DAMPING_ONSET = 7  # g = L - L0 - damping_onset: the end of the damping ramp (rising)
 EV_DISTANCE = 8  # g = |r_a - r_b| - value, CGs of bodies a, b; target = a * n_bodies + b
 
-# A line counts as taut once stretched by more than this [m].  Without it a line
-# resting exactly at its free length (the three risers of the paper's case at the
-# apex) would flip state on 1e-16 m rounding noise; the kink of the tension law
-# then lies within 1 nm (~1e-8 s at the case-2 snatch speed) of the event.
-TAUT_STRETCH = 1e-9
 # A side carried over a phase boundary survives a change of g smaller than this (SI of
 # the event's quantity: 1e-7 m for a line, 6 mN at 6e4 N/m): what a model switch moves by
 # rounding (a point-mass confluence holds its position to 5e-10 m at a planet radius)
@@ -197,7 +194,9 @@ class RowOffsets(NamedTuple):
     A row is: time; the body states (n_state); tensions (n_lines); lengths
     (n_lines); confluence positions (3 n_conf, N [m]); Newton iterations; residual
     [N]; each line's two end points (6 n_lines: end a then end b, N [m]); each line's
-    peak strain (n_lines, the hysteresis memory including this point).
+    peak strain (n_lines, the hysteresis memory including this point); each line's taut
+    flag (n_lines: 1 if stretched by more than ``TAUT_STRETCH`` and not loose, as its
+    taut/slack event reads it; ``core.rhs.line_is_loose``).
     """
 
     time: int
@@ -210,6 +209,7 @@ class RowOffsets(NamedTuple):
     ep_residual: int
     line_ends_N: int
     peak_strain: int
+    taut: int
     width: int
 
 
@@ -373,18 +373,22 @@ def _air_event_value(kind, target, value, t, y, P):
 
 
 @jit
-def _all_events(ev, t, t_phase0, y, P, tensions, lengths, g):
+def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
     """g = quantity - value of every event, zero at the event, written into ``g``
     (n_events,) and returned.  The cheap kinds are evaluated here, so that the
     parameter tuple is passed on to a function only for speed and dynamic pressure."""
-    ev, y, P, tensions, lengths, g = borrowed((ev, y, P, tensions, lengths, g))
+    ev, y, P, tensions, lengths, points, g = borrowed((ev, y, P, tensions, lengths, points, g))
     n = ev.value.shape[0]
     for i in range(n):
         kind = ev.i[i, EVC_KIND]
         target = ev.i[i, EVC_TARGET]
         value = ev.value[i]
         if kind == EV_LINE_LENGTH:
-            g[i] = lengths[target] - P.line_f[target, LF_L0] - TAUT_STRETCH
+            # a loose line (core.rhs.line_is_loose) reads as slack
+            stretch = lengths[target] - P.line_f[target, LF_L0]
+            if stretch > 0.0 and line_is_loose(target, P, lengths, tensions, points):
+                stretch = 0.0
+            g[i] = stretch - TAUT_STRETCH
         elif kind == EV_DAMPING_ONSET:
             g[i] = lengths[target] - P.line_f[target, LF_L0] - P.damping_onset
         elif kind == EV_TENSION:
@@ -518,6 +522,10 @@ def _record(rows, n_rows, ro, t, y, f, P):
             r[ro.line_ends_N + 6 * li + a] = y[o0 + a] + f.points_rel_N[pa, a]
             r[ro.line_ends_N + 6 * li + 3 + a] = y[o0 + a] + f.points_rel_N[pb, a]
         r[ro.peak_strain + li] = f.peaks[li]
+        taut = f.lengths[li] - P.line_f[li, LF_L0] > TAUT_STRETCH
+        if taut and line_is_loose(li, P, f.lengths, f.tensions, f.points_rel_N):
+            taut = False
+        r[ro.taut + li] = 1.0 if taut else 0.0
     return n_rows + 1
 
 
@@ -527,7 +535,7 @@ def _evaluate(t_new, y_new, hh, h, P, mem, mem_next, ev, t_phase0, slot):
     leaves) and every event function, into the buffers of ``slot`` -> Point."""
     m = _memory_after(hh, h, mem, mem_next)
     f = rhs_into(t_new, y_new, P, m, slot.w)
-    g = _all_events(ev, t_new, t_phase0, y_new, P, f.tensions, f.lengths, slot.g)
+    g = _all_events(ev, t_new, t_phase0, y_new, P, f.tensions, f.lengths, f.points_rel_N, slot.g)
     return Point(t_new, y_new, f, g, m)
 
 
@@ -887,7 +895,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
     _track_peaks(peaks, t, y, cur, P)
-    g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, sg[i_cur])
+    g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, cur.points_rel_N, sg[i_cur])
     side = side0.copy()
     locate = np.zeros(n_events, dtype=np.bool_)
     last_fire = np.full(n_events, -np.inf)

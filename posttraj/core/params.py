@@ -81,6 +81,11 @@ LAW_EXPONENT, LAW_TABLE, LAW_INSTANT = 0, 1, 2
 PI_KIND, PI_INDEX = 0, 1
 # line_topo columns: point a, point b, EP slot of a, EP slot of b (-1 if known), active
 LT_A, LT_B, LT_EPA, LT_EPB, LT_ACTIVE = 0, 1, 2, 3, 4
+# A line counts as taut once stretched by more than this [m].  Without it a line
+# resting exactly at its free length (the three risers of the paper's case at the
+# apex) would flip state on 1e-16 m rounding noise; the kink of the tension law
+# then lies within 1 nm (~1e-8 s at the case-2 snatch speed) of the event.
+TAUT_STRETCH = 1e-9
 # line_f columns: free length L0 [m], stiffness K [N/m] (EA / L0 for an EA material),
 # damping C [N s/m]; the material (core.confluence.elastic_tension): model (0 linear K x,
 # 1 load-strain table), loss factor [-] (0: none), numbers of loading and unloading nodes,

@@ -81,6 +81,7 @@ from posttraj.core.params import (
     S_Q,
     S_R,
     S_V,
+    TAUT_STRETCH,
 )
 from posttraj.core.planet import (
     dcm_PL,
@@ -708,6 +709,135 @@ def kinematic_ref_stretch(x_ep, pos, vel, phat, c0, P, mem_len, kappa):
             k = min(k, le - P.line_f[li, LF_L0])
         kappa[li] = k
     return damped
+
+
+@jit
+def _slack_penalty(j, P, pos, p0, p1, p2):
+    """Phi = sum over the active lines at equilibrium point j of s^2 / 2, s = the stretch
+    beyond L0 [m] with the point at p (local frame), its gradient and Hessian (upper
+    triangle), and the largest stretch: (phi, g0, g1, g2, h00, h01, h02, h11, h12, h22,
+    s_max).  ``pos`` (n_points, 3) holds every line end, the point's own row ignored."""
+    topo = P.line_topo
+    phi = g0 = g1 = g2 = 0.0
+    h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+    s_max = -np.inf
+    for li in range(topo.shape[0]):
+        if topo[li, LT_ACTIVE] == 0:
+            continue
+        if topo[li, LT_EPA] == j:
+            other = topo[li, LT_B]
+        elif topo[li, LT_EPB] == j:
+            other = topo[li, LT_A]
+        else:
+            continue
+        d0 = p0 - pos[other, 0]
+        d1 = p1 - pos[other, 1]
+        d2 = p2 - pos[other, 2]
+        d = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        s = d - P.line_f[li, LF_L0]
+        s_max = max(s_max, s)
+        if s <= 0.0 or d <= 0.0:
+            continue
+        u0, u1, u2 = d0 / d, d1 / d, d2 / d
+        phi += 0.5 * s * s
+        g0 += s * u0
+        g1 += s * u1
+        g2 += s * u2
+        r = s / d  # (I - u u^T) s / d + u u^T
+        c = 1.0 - r
+        h00 += c * u0 * u0 + r
+        h11 += c * u1 * u1 + r
+        h22 += c * u2 * u2 + r
+        h01 += c * u0 * u1
+        h02 += c * u0 * u2
+        h12 += c * u1 * u2
+    return phi, g0, g1, g2, h00, h01, h02, h11, h12, h22, s_max
+
+
+@jit
+def slack_reachable(j, P, pos, p0, p1, p2):
+    """True if equilibrium point j could sit where none of its lines is stretched by more
+    than ``TAUT_STRETCH`` [m], the other ends held (``pos`` (n_points, 3), local frame):
+    Newton with backtracking on the penalty of :func:`_slack_penalty` from (p0, p1, p2),
+    whose minimum is 0 exactly where the balls of radius L0 about the other ends meet."""
+    for _ in range(40):
+        phi, g0, g1, g2, a00, a01, a02, a11, a12, a22, s_max = _slack_penalty(j, P, pos, p0, p1, p2)
+        if s_max <= TAUT_STRETCH:
+            return True
+        lev = 1e-12 * (a00 + a11 + a22)
+        a00 += lev
+        a11 += lev
+        a22 += lev
+        # Newton step: solve A dp = -g (A symmetric 3x3, Cramer)
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        if not (det > 0.0) or not np.isfinite(det):
+            return False
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        q0 = -(c00 * g0 + c01 * g1 + c02 * g2) / det
+        q1 = -(c01 * g0 + c11 * g1 + c12 * g2) / det
+        q2 = -(c02 * g0 + c12 * g1 + c22 * g2) / det
+        alpha = 1.0
+        moved = False
+        for _ls in range(30):
+            t0, t1, t2 = p0 + alpha * q0, p1 + alpha * q1, p2 + alpha * q2
+            if _slack_penalty(j, P, pos, t0, t1, t2)[0] < phi:
+                p0, p1, p2 = t0, t1, t2
+                moved = True
+                break
+            alpha *= 0.5
+        if not moved:
+            return False  # at the penalty's minimum, some line still stretched
+    return False
+
+
+# An equilibrium point's lines are looked at for looseness only while each holds at most
+# this many times the solve's force tolerance P.ep_f_tol (1e-4 N by default): a point
+# that some line really loads is never loose, and the check costs nothing then.
+LOOSE_TENSION = 100.0
+
+
+@jit
+def line_is_loose(li, P, lengths, tensions, pos):
+    """True if line li's stretch is the equilibrium-point solve's choice, not a load path:
+    li ends at an equilibrium point where some line is stretched (by more than
+    ``TAUT_STRETCH``) but the point could sit where none is (:func:`slack_reachable`),
+    each of its lines holding no more than the solve's tolerance (``LOOSE_TENSION``).
+    ``lengths``, ``tensions`` (n_lines,) and ``pos`` (n_points, 3; local frame, the
+    equilibrium points' solved positions in: ``RHSOut.points_rel_N``) of one evaluation.
+
+    Where such a slack region exists, every equilibrium has zero tension (each line's
+    energy is least when it is slack, so a point with a line in tension is not a minimum
+    of the convex line energy) and any point of the region is one: the solve leaves the
+    point at its warm start (extrapolated from the last steps) or at its force tolerance
+    from it, which can lie just outside: a riser there read 1 nm 'taut' for 2-4 ms at
+    zero tension (1e-10 N).  A loose line's taut/slack event and ``taut`` column read it
+    as slack."""
+    P, lengths, tensions, pos = borrowed((P, lengths, tensions, pos))
+    topo = P.line_topo
+    nl = topo.shape[0]
+    for end in range(2):
+        j = topo[li, LT_EPA + end]
+        if j < 0:
+            continue
+        stretched = False
+        for lk in range(nl):
+            if topo[lk, LT_ACTIVE] == 0 or (topo[lk, LT_EPA] != j and topo[lk, LT_EPB] != j):
+                continue
+            if tensions[lk] > LOOSE_TENSION * P.ep_f_tol:
+                return False  # a point that some line loads
+            stretched = stretched or lengths[lk] - P.line_f[lk, LF_L0] > TAUT_STRETCH
+        if not stretched:
+            continue
+        # the point's own row of pos: an end of li
+        i = topo[li, LT_A] if end == 0 else topo[li, LT_B]
+        if slack_reachable(j, P, pos, pos[i, 0], pos[i, 1], pos[i, 2]):
+            return True
+    return False
 
 
 @jit

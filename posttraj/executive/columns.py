@@ -9,7 +9,7 @@ import numpy as np
 from posttraj.core import rhs as cr
 from posttraj.core.canopy import canopy_rows
 from posttraj.core.confluence import line_energy_rows
-from posttraj.core.integrate import TAUT_STRETCH, body_air_rows
+from posttraj.core.integrate import body_air_rows
 from posttraj.core.planet import geodetic_rows
 from posttraj.model.system import RowLayout, build_layout
 
@@ -148,6 +148,7 @@ def assemble_columns(pm, P, rows: np.ndarray, phase_name: str, keep=None) -> Pie
     c_l = rl.slice("length").start
     c_e = rl.slice("line_ends_N").start
     c_p = rl.slice("peak_strain").start
+    c_taut = rl.slice("taut").start
     for i, ln in enumerate(system.lines):
         cols[f"{ln.name}.tension"] = rows_T[c_t + i]
         units[f"{ln.name}.tension"] = _u("N", "", "line tension")
@@ -156,8 +157,10 @@ def assemble_columns(pm, P, rows: np.ndarray, phase_name: str, keep=None) -> Pie
             rows_T[c_l + i] if keep is None else np.ascontiguousarray(rows[:, c_l + i])
         )
         units[f"{ln.name}.length"] = _u("m", "", "end-to-end length")
-        cols[f"{ln.name}.taut"] = rows_k[:, c_l + i] > ln.l0 + TAUT_STRETCH
-        units[f"{ln.name}.taut"] = _u("", "", "L > L0 + 1 nm")
+        cols[f"{ln.name}.taut"] = rows_k[:, c_taut + i] > 0.5
+        units[f"{ln.name}.taut"] = _u(
+            "", "", "L > L0 + 1 nm, at an equilibrium point that some line loads"
+        )
         stretch = rows_T[c_l + i] - ln.l0
         cols[f"{ln.name}.strain"] = stretch / ln.l0
         units[f"{ln.name}.strain"] = _u("1", "", "engineering strain (L - L0) / L0")

@@ -136,7 +136,7 @@ def canopy_summary(traj) -> dict:
             "peak_load_time": float(p.time) if p else float(t[i]),
             "final_load": float(load[-1]),
             "load_share_at_total_peak": ratio(at_peak[name], true_total.value)
-            if name in at_peak
+            if true_total and name in at_peak
             else ratio(load[i_peak], total[i_peak]),
             "load_share_final": ratio(load[-1], total[-1]),
         }

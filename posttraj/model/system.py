@@ -96,6 +96,7 @@ class RowLayout:
             ("ep_residual", 1),
             ("line_ends_N", 6 * self.n_lines),
             ("peak_strain", self.n_lines),
+            ("taut", self.n_lines),
         )
         out, pos = [], 0
         for name, size in sizes:
@@ -129,6 +130,7 @@ class RowLayout:
             ep_residual=start["ep_residual"],
             line_ends_N=start["line_ends_N"],
             peak_strain=start["peak_strain"],
+            taut=start["taut"],
             width=self.width,
         )
 

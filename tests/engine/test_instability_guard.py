@@ -59,12 +59,15 @@ def test_stiff_risers_forced_through_stop_numerically_unstable(stiff_case3):
     assert 1.0 < t_flag < 60.0  # after the first snatch at 1.4 s, before the phase's end
     assert traj.time[-1] == pytest.approx(t_flag, abs=1e-6)  # the flagged point is a row
     assert "reduce dt" in traj.reason
-    # The bounce test fires at the first snatch above the weight: the symmetric risers
-    # taut for 0.54 of a step at 6.6 kN (2.96 s; the first snatch, 0.64 of a step, carries
+    # The bounce test fires at a snatch above the weight: the single riser taut for 0.54
+    # of a step at 25 kN (5.08 s; the first snatch at 1.42 s, 0.64 of a step, carries
     # 2.6 kN < 2875 N).  Without it the chatter ran on to the energy test (7.62 s) or the
-    # lander's spin oscillation (8.34 s), which is chaotic, as is any later flag.
+    # lander's spin oscillation (8.34 s).  The chatter is chaotic: which bounce is flagged
+    # moves with any change of the steps (until loose lines read as slack, spurious
+    # taut/slack events cut steps at 0.02 s and 1.10 s, and the risers were flagged at
+    # 2.96 s); that the bounce test flags it, before the energy test would, does not.
     assert "bounced taut -> slack within" in traj.reason, traj.reason
-    assert t_flag < 3.0
+    assert t_flag < 7.6
     frac = float(traj.reason.split("within ")[1].split(" of a step")[0])
     assert frac < cg.BOUNCE_STEPS
     flagged = traj.reason.split("line '")[1].split("'")[0]

@@ -74,7 +74,8 @@ def test_row_layout_blocks_tile_the_row():
     for _, start, size in rl.blocks:
         assert start == pos
         pos += size
-    assert rl.width == pos == 1 + 13 * 2 + 2 * 4 + 3 + 2 + 6 * 4 + 4  # + peak strain per line
+    # + peak strain and taut flag per line
+    assert rl.width == pos == 1 + 13 * 2 + 2 * 4 + 3 + 2 + 6 * 4 + 4 + 4
     off = rl.offsets
     assert off.line_ends_N == rl.slice("line_ends_N").start and off.width == rl.width
 
@@ -191,7 +192,6 @@ def test_peak_dynamic_pressure_is_the_columns_quantity(deck):
         col = traj[f"{body}.dynamic_pressure"]
         i = int(np.argmax(col))
         assert peak.value == col[i] and peak.time == traj.time[i], body
-
 
 
 def _canopy_run(deck, phase, output_dt):
