@@ -6,6 +6,7 @@ import math
 
 from posttraj.model import paths
 from posttraj.model.checks import (  # noqa: F401
+    GUST_STEPS,
     _finite,
     check_run_choices,
     check_system,
@@ -179,6 +180,19 @@ def check_times(run: RunSpec) -> list[tuple[str, str]]:
                         f"cannot be resolved (use {name} >= {small:.3g} s)",
                     )
                 )
+    gust = run.system.wind.gust
+    finest = min([run.dt, *(ph.dt for ph in run.phases if ph.dt is not None)])
+    if gust is not None and _finite(gust.duration) and gust.duration > 0 and _finite(finest):
+        if finest > gust.duration / GUST_STEPS:
+            out.append(
+                (
+                    "gust.duration",
+                    f"the gust lasts {gust.duration!r} s, but the finest step is {finest!r} s: "
+                    f"the run would step over it (a step resolves a gust of at least "
+                    f"{GUST_STEPS} steps); use dt <= {gust.duration / GUST_STEPS:.3g} s in "
+                    f"the phases it spans, or a longer gust",
+                )
+            )
     if out:
         return out  # the row count below would only repeat it
     if run.dt > 0 and _finite(run.dt) and run.dt > t_max - t0:

@@ -50,7 +50,7 @@ from posttraj.executive.result import (
     Touchdown,
     Trajectory,
 )
-from posttraj.model.checks import check_run_choices, require_valid
+from posttraj.model.checks import GUST_STEPS, check_run_choices, require_valid
 from posttraj.model.paths import set_system_value
 from posttraj.model.spec import Phase, RunSpec
 from posttraj.model.system import (
@@ -422,6 +422,9 @@ def simulate(
             )
             timers = [a.time for a in trig if a.event is None and a.time > t]
             t_call = min([seg_stop, *timers])
+            gust_stop = _unresolved_gust(system, phase.name, float(dt), t, t_call)
+            if gust_stop is not None:
+                t_call = gust_stop[0]  # stop where the step would start stepping over it
             control = control._replace(
                 max_steps=int(max_steps - stats["steps"]), t_stop=float(t_call)
             )
@@ -488,6 +491,8 @@ def simulate(
                 continue
             if code not in (ci.LOOP_STOP_TIME, ci.LOOP_TERMINAL_EVENT):
                 break  # a failure
+            if gust_stop is not None and code == ci.LOOP_STOP_TIME and t >= gust_stop[0]:
+                break
             # canopy stages that start (or fills that end) now: new parameters
             for a in fired:
                 pm, recs = canopy.start_stage(pm, P, t, y, a, phase.name)
@@ -508,6 +513,9 @@ def simulate(
         for lab, sign in zip(labels, side, strict=True):
             if lab[2] in ("ground", "line"):
                 carried_sides[(lab[2], lab[3])] = int(sign)
+        if gust_stop is not None and code == ci.LOOP_STOP_TIME and t >= gust_stop[0]:
+            status, reason = RunStatus.ERROR, gust_stop[1]
+            break
         if code == ci.LOOP_TERMINAL_EVENT:  # the phase's end event, or a body at the ground
             ground = [e for e in events if e.event == "ground" and e.time == t]
             if ground:
@@ -626,6 +634,24 @@ def touchdown_conditions(run, pm, body, t, y, y0, t0) -> Touchdown:
         drift_east=float(drift[0]),
         drift_north=float(drift[1]),
         drift=float(math.hypot(drift[0], drift[1])),
+    )
+
+
+def _unresolved_gust(system, phase: str, dt: float, t: float, t_call: float):
+    """(t_stop, reason) if the integration from t to t_call would reach into the gust with
+    a step dt longer than its duration / ``GUST_STEPS`` (it could step over it: a run
+    that says nothing of a gust it never felt); t_stop is where to stop (the gust's
+    start, or t inside it).  None if the gust is resolved or not reached."""
+    gust = system.wind.gust
+    if gust is None or not gust.duration > 0 or dt <= gust.duration / GUST_STEPS:
+        return None
+    g0, g1 = gust.start_time, gust.start_time + gust.duration
+    if t_call <= g0 or t >= g1:
+        return None
+    return max(t, g0), (
+        f"phase {phase!r} steps at dt = {dt!r} s into the gust at t = {g0!r}-{g1!r} s, "
+        f"which lasts {gust.duration!r} s: it needs dt <= {gust.duration / GUST_STEPS:.3g} s "
+        f"({GUST_STEPS} steps a gust) or it can be stepped over; stopped at its start"
     )
 
 

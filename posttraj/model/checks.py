@@ -23,6 +23,10 @@ from posttraj.model.spec import (
     TabulatedAtmosphere,
 )
 
+# A 1-cosine gust needs a step of at most its duration / GUST_STEPS: a step longer than
+# the gust can step over it entirely (its stages sample the wind before and after it).
+GUST_STEPS = 10
+
 
 def _finite(x) -> bool:
     return isinstance(x, float | int) and math.isfinite(x)

@@ -111,3 +111,19 @@ def test_line_shorter_than_a_micrometre():
     """Found by the fuzz: l0 = 5e-324 passed check, then the strain column overflowed."""
     p = only_problem(overrides=["riser_1.l0=5e-324"])
     assert "l0 of line 'riser_1' is 5e-324 m, shorter than 1e-06 m" in p.message
+
+
+def test_gust_shorter_than_the_steps_resolve_is_refused_where_it_is_given():
+    """A 5 ms gust at dt = 0.01 s was accepted and stepped over (the stages sampled the
+    wind before and after it): the run said OK and never felt it."""
+    text = edit(
+        CASE2,
+        "$atmosphere",
+        "$gust start_time = 1.0,\n  duration = 0.005, east = 8.0 $end\n$atmosphere",
+    )
+    p = only_problem(text)
+    assert "the gust lasts 0.005 s, but the finest step is 0.01 s" in p.message
+    assert "use dt <= 0.0005 s" in p.message
+    assert "duration" in p.source_line and p.line == text[: text.index("duration")].count("\n") + 1
+    # ten steps a gust is accepted
+    loads_deck(edit(text, "duration = 0.005", "duration = 0.1"), source="x.deck")
