@@ -70,6 +70,7 @@ from posttraj.core.params import (
 )
 from posttraj.core.planet import geodetic_N
 from posttraj.core.rhs import (
+    LOOSE_TENSION,
     Memory,
     RHSOut,
     air_velocity,
@@ -386,7 +387,8 @@ def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
         if kind == EV_LINE_LENGTH:
             # a loose line (core.rhs.line_is_loose) reads as slack
             stretch = lengths[target] - P.line_f[target, LF_L0]
-            if stretch > 0.0 and line_is_loose(target, P, lengths, tensions, points):
+            held = tensions[target] > LOOSE_TENSION * P.ep_f_tol  # then never loose
+            if stretch > 0.0 and not held and line_is_loose(target, P, lengths, tensions, points):
                 stretch = 0.0
             g[i] = stretch - TAUT_STRETCH
         elif kind == EV_DAMPING_ONSET:
@@ -523,7 +525,8 @@ def _record(rows, n_rows, ro, t, y, f, P):
             r[ro.line_ends_N + 6 * li + 3 + a] = y[o0 + a] + f.points_rel_N[pb, a]
         r[ro.peak_strain + li] = f.peaks[li]
         taut = f.lengths[li] - P.line_f[li, LF_L0] > TAUT_STRETCH
-        if taut and line_is_loose(li, P, f.lengths, f.tensions, f.points_rel_N):
+        held = f.tensions[li] > LOOSE_TENSION * P.ep_f_tol  # then never loose
+        if taut and not held and line_is_loose(li, P, f.lengths, f.tensions, f.points_rel_N):
             taut = False
         r[ro.taut + li] = 1.0 if taut else 0.0
     return n_rows + 1
