@@ -391,6 +391,15 @@ def simulate(
             time_end = float(phase.end.value)
         elif phase.end.kind == "phase_time":
             time_end = t + float(phase.end.value)
+        if phase.end.kind == "time" and time_end is not None and not time_end > t:
+            # an absolute end time already past (an earlier phase ended later than the
+            # check could know): integrating "to" it would step backwards in time
+            status = RunStatus.ERROR
+            reason = (
+                f"phase {phase.name!r} starts at t = {t:.6f} s, at or after its end time "
+                f"t = {time_end!r} s (end = 'time' is absolute; 'phase_time' gives a duration)"
+            )
+            break
         if time_end is not None and time_end < t_stop:
             t_stop = time_end
         # the side of each ground and line event carries over from the previous phase

@@ -124,3 +124,24 @@ def test_no_duplicate_taut_event_at_a_confluence_model_switch():
     t_switch = next(e.time for e in traj.events if e.event == "phase_end")
     at_switch = [e for e in traj.events if e.time == t_switch and e.event.startswith("riser_1.")]
     assert [e.event for e in at_switch] == ["riser_1.taut"], at_switch
+
+
+def test_an_absolute_end_time_already_past_is_refused_not_integrated_backwards():
+    """A phase `end = 'time'` that a preceding event-ended phase has already overtaken
+    (the deck check cannot know when an altitude phase ends) once made the run step
+    backwards to the end time and say COMPLETED with a time column going back 2 s.
+    Galileo: the drag-free drop from 100 m passes 80 m at t = sqrt(2 * 20 / g)."""
+    run = _drop(100.0)
+    t_80 = math.sqrt(2 * 20.0 / G)  # 3.29 s
+    run = dataclasses.replace(
+        run,
+        phases=(
+            Phase("fall", end=Event("altitude", 80.0, "b", -1)),
+            Phase("late", end=Event("time", 1.0)),  # 1 s: long past at 3.29 s
+        ),
+    )
+    traj = simulate(run)
+    assert traj.status is RunStatus.ERROR and not traj.status.ok
+    assert "'late'" in traj.reason and "phase_time" in traj.reason
+    assert np.all(np.diff(traj.time) >= 0.0)
+    assert traj.time[-1] == pytest.approx(t_80, abs=1e-6)
