@@ -271,6 +271,12 @@ class Campaign:
             )
             outdir = Path("outputs") / f"{stem}-mc"
         outputs = outputs or OutputPolicy()
+        outside = sorted(i for i in outputs.full_ids if i >= n) if outputs.full == "ids" else []
+        if outside:
+            raise CampaignError(
+                f"--trajectories ids: run id {', '.join(map(str, outside))} is not in this "
+                f"campaign of {n} runs (ids 0 to {n - 1}); raise -n or choose ids below {n}"
+            )
         disp = tuple(spec.dispersions)
         base_text = runspec_to_deck(
             spec.run,
@@ -535,17 +541,44 @@ class Campaign:
         from posttraj.io.results import summarize, write_summary, write_trajectory
 
         t0 = time.perf_counter()
+        summary = None
         try:
             traj = simulate(self.spec.run)
             nom = self.outdir / "nominal"
             write_trajectory(
                 nom / "trajectory.parquet", traj, self.spec.sha256, None, {"nominal": True}
             )
-            write_summary(nom / "summary.json", summarize(traj))
+            summary = summarize(traj)
+            write_summary(nom / "summary.json", summary)
         except Exception as exc:  # noqa: BLE001 - the nominal run is only for the report
             fio.write_text(self.outdir / "nominal" / "error.txt", f"{type(exc).__name__}: {exc}\n")
         self.warmup_s += time.perf_counter() - t0
+        if summary is not None:
+            self.check_worst_metric(summary)
         return self.warmup_s
+
+    def check_worst_metric(self, summary: dict) -> None:
+        """Refuse a ``worst:K:METRIC`` that no run's row will hold, before the runs (it was
+        found only after the whole campaign).  The row's columns are the nominal run's
+        summary metrics (the same for every run of the model) plus the inputs; the
+        ``event_time.*`` columns depend on the events each run has, so they pass."""
+        import difflib
+
+        from posttraj.montecarlo.worker import summary_row
+
+        metric = self.plan.outputs.worst_metric
+        if self.plan.outputs.full != "worst" or not metric or metric.startswith("event_time."):
+            return
+        names = [*summary_row(summary), *(f"input.{d.target}" for d in self.plan.dispersions)]
+        names.append("trajectory.rows")
+        if metric in names:
+            return
+        close = difflib.get_close_matches(metric, names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise CampaignError(
+            f"--trajectories worst:{self.plan.outputs.worst_k}:{metric}: the runs' rows have no "
+            f"column {metric!r}{hint} (numeric samples.parquet columns: {', '.join(names[:6])}, ...)"
+        )
 
     # ---------------------------------------------------------------- ending
     def worst_ids(self, table, k: int, metric: str = "") -> list[int]:
