@@ -564,8 +564,6 @@ class Campaign:
         ``event_time.*`` columns depend on the events each run has, so they pass."""
         import difflib
 
-        from posttraj.montecarlo.worker import summary_row
-
         metric = self.plan.outputs.worst_metric
         if self.plan.outputs.full != "worst" or not metric or metric.startswith("event_time."):
             return
