@@ -136,6 +136,12 @@ def _read_stage(ctx, g, names, read_table, table_source):
         if table is None:
             return None
         tau, frac = tuple(table["tau"]), tuple(table["cds_fraction"])
+        if r.has("n"):
+            ctx.error(
+                r.loc("n"),
+                "'n' does not apply to law = 'table' (the curve gives the fill); "
+                "it is the exponent of law = 'exponent'",
+            )
     else:
         for key in ("tau", "cds_fraction", "curve_file"):
             if r.has(key):
@@ -240,8 +246,9 @@ def canopy_group_items(system) -> list[tuple[str, list]]:
             items = [("canopy", can.body), ("name", st.name), ("law", inf.law)]
             if st.cds is not None:
                 items.append(("cds", st.cds))
-            if inf.law != "instant":
+            if inf.law == "exponent":
                 items.append(("n", inf.n))
+            if inf.law != "instant":
                 items.append(
                     ("fill_time", inf.fill_time)
                     if inf.fill_time > 0

@@ -96,6 +96,12 @@ def test_disreef_event_and_table_curve_with_units():
             "'vehicl' is not a body",
         ),
         ("speed = 35.0,", "speed_km = 35.0,", "speed_km", "unit 'km' does not fit 'speed'"),
+        (  # an exponent the table law ignores (it was accepted silently)
+            "law = 'exponent', n = 2, fill_time",
+            "law = 'table', tau = 0, 1, cds_fraction = 0, 1, n = 2, fill_time",
+            "law = 'table'",
+            "'n' does not apply to law = 'table'",
+        ),
         (
             "$phase  name = 'deployment', end = 'phase_time', value = 15.0",
             "$phase  name = 'deployment', end = 'phase_time', value = 15.0,\n"
