@@ -30,7 +30,7 @@ def main() -> None:
     "--port",
     default=8080,
     show_default=True,
-    type=int,
+    type=click.IntRange(0, 65535),
     help="Port; if busy the next free one is used (0: any free port).",
 )
 @click.option(
@@ -64,11 +64,23 @@ def view(outdir: str, host: str, port: int, run: str | None) -> None:
             signal.signal(sig, signal.SIG_IGN if stop.is_set() else handler)
 
 
+def _run_choice(run: str | None, worst: str) -> str:
+    """``--run``: ``worst`` (or not given) or a run id (digits), else a usage error."""
+    if run in (None, "worst"):
+        return worst
+    assert run is not None
+    if not run.strip().isdigit():
+        raise click.BadParameter(
+            f"{run!r}: give a run id (an integer >= 0) or 'worst'", param_hint="--run"
+        )
+    return run
+
+
 def _view(outdir: str, host: str, port: int, run: str | None, stop) -> None:
     from viewer.source import WORST
     from viewer.viser_app import serve
 
-    choice = WORST if run in (None, "worst") else run
+    choice = _run_choice(run, WORST)
     try:
         app = serve(outdir, host=host, port=port, run=choice)
     except (FileNotFoundError, ValueError) as exc:
@@ -126,7 +138,7 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
         raise click.UsageError("give --rrd FILE and/or --viser FILE")
     from viewer.source import WORST
 
-    choice = WORST if run in (None, "worst") else run
+    choice = _run_choice(run, WORST)
     if rrd:
         try:
             import rerun  # noqa: F401

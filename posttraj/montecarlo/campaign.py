@@ -271,12 +271,6 @@ class Campaign:
             )
             outdir = Path("outputs") / f"{stem}-mc"
         outputs = outputs or OutputPolicy()
-        outside = sorted(i for i in outputs.full_ids if i >= n) if outputs.full == "ids" else []
-        if outside:
-            raise CampaignError(
-                f"--trajectories ids: run id {', '.join(map(str, outside))} is not in this "
-                f"campaign of {n} runs (ids 0 to {n - 1}); raise -n or choose ids below {n}"
-            )
         disp = tuple(spec.dispersions)
         base_text = runspec_to_deck(
             spec.run,

@@ -223,3 +223,23 @@ def test_mc_refuses_a_worker_or_batch_count_below_one(tmp_path, option, value):
     r = CliRunner().invoke(main, ["mc", str(deck), "-n", "2", option, value, "-o", str(out)])
     assert r.exit_code == 2 and "is not in the range x>=1" in r.output, r.output
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        # viser's server thread died on bind() and the command waited for it forever
+        (["view", "{out}", "--port", "70000"], "70000 is not in the range 0<=x<=65535"),
+        (["view", "{out}", "--run", "abc"], "'abc': give a run id (an integer >= 0) or 'worst'"),
+        (["export", "{out}", "--run", "-3", "--viser", "{out}/x.viser"], "'-3': give a run id"),
+    ],
+)
+def test_viewer_options_out_of_range_are_usage_errors(tmp_path, args, message):
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    r = CliRunner().invoke(main, [a.format(out=tmp_path) for a in args])
+    assert r.exit_code == 2, r.output
+    assert message in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "x.viser").exists()

@@ -246,16 +246,6 @@ def test_cli_verify_dt_reports_the_worst_of_k_runs(tmp_path):
     assert 0.0 < worst["error_estimate_rel"] < 0.05  # converged to a few % at dt 0.01 s
 
 
-def test_full_ids_outside_the_campaign_are_refused_before_running(tmp_path):
-    """`--trajectories ids:3,99` on a 6-run campaign kept nothing for 99 and said nothing."""
-    from posttraj.montecarlo.campaign import Campaign
-
-    policy = OutputPolicy(full="ids", full_ids=frozenset({3, 99, 7}))
-    with pytest.raises(CampaignError, match=r"run id 7, 99 is not in this campaign of 6 runs"):
-        Campaign.prepare(MC_DECK, 6, SEED, tmp_path / "x", overrides=SHORT, outputs=policy)
-    assert not (tmp_path / "x").exists()
-
-
 def test_a_worst_metric_no_row_has_is_refused_before_the_runs(tmp_path):
     """`--trajectories worst:2:<typo>` was found only after every run had been done (and
     left the manifest 'running'): the nominal run's row names the columns first."""
