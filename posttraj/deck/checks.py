@@ -166,6 +166,18 @@ def check_times(run: RunSpec) -> list[tuple[str, str]]:
                     f"end = 'time' (write {t0 + ls.value!r} for {ls.value!r} s after the start)",
                 )
             )
+    gust = run.system.wind.gust
+    if gust is not None and _finite(gust.start_time) and _finite(gust.duration):
+        if gust.start_time + gust.duration <= t0:
+            out.append(
+                (
+                    "gust.start_time",
+                    f"the gust (t = {gust.start_time!r} to {gust.start_time + gust.duration!r} s) "
+                    f"is over before the run starts (t_start = {t0!r} s), so no run feels it: "
+                    f"start_time is an absolute time, as a phase's end = 'time' (write "
+                    f"{t0 + gust.start_time!r} for {gust.start_time!r} s after the start)",
+                )
+            )
     small = _min_step(run)
     steps = [("run.", run.dt, run.output_dt)] + [
         (f"phase.{ph.name}.", ph.dt, ph.output_dt) for ph in run.phases

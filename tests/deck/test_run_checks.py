@@ -127,3 +127,21 @@ def test_gust_shorter_than_the_steps_resolve_is_refused_where_it_is_given():
     assert "duration" in p.source_line and p.line == text[: text.index("duration")].count("\n") + 1
     # ten steps a gust is accepted
     loads_deck(edit(text, "duration = 0.005", "duration = 0.1"), source="x.deck")
+
+
+def test_a_gust_over_before_the_run_starts_is_refused_where_it_is_given():
+    """start_time is absolute (the formula's t): with t_start = 100 s a gust at 1-3 s was
+    accepted and never felt, the run saying OK (a deck value the model ignores)."""
+    text = edit(
+        CASE2,
+        "$atmosphere",
+        "$gust start_time = 1.0, duration = 2.0, east = 8.0 $end\n$atmosphere",
+    )
+    loads_deck(text, source="x.deck")  # from t = 0 it is felt
+    late = edit(text, "t_max = 60.0,", "t_max = 160.0, t_start = 100.0,")
+    late = edit(late, "value = 60.0", "value = 160.0")
+    p = only_problem(late)
+    assert "the gust (t = 1.0 to 3.0 s) is over before the run starts" in p.message
+    assert "write 101.0 for 1.0 s after the start" in p.message
+    assert "start_time" in p.source_line
+    loads_deck(edit(late, "start_time = 1.0", "start_time = 99.0"), source="x.deck")  # 99-101 s
