@@ -4,14 +4,25 @@ Hypothesis otherwise draws fresh random examples each run (and a clean CI clone 
 example database), so a rare falsifying example could pass locally and fail CI, or the
 reverse: a test must not depend on that luck.  ``HYPOTHESIS_PROFILE=explore`` draws
 fresh examples for a search by hand (``pytest --hypothesis-seed`` picks a seed).
+
+Ctrl-C: a suite started in the background by a non-interactive shell (``cmd &``, CI
+scripts) inherits SIGINT *ignored* (POSIX, for asynchronous commands), and so would every
+process it starts, so the Ctrl-C tests would fail on how they were launched (a campaign
+deaf to the SIGINT it is sent; the scheduler, by design, not taking over an ignored
+SIGINT).  The suite restores Python's default handler; the processes it starts then begin
+with SIGINT at its default, as from a terminal.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 
 from hypothesis import settings
 
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
