@@ -5,6 +5,7 @@ Heavy libraries are imported inside the commands so that ``posttraj --help`` is 
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import click
@@ -825,7 +826,12 @@ def _mc_verify_dt(outdir, n: int, k: int) -> None:
     default=None,
     help="Write the rerun's products (trajectory, events, summary, plots) here.",
 )
-def replay(outdir, run_id, deck_file, out) -> None:
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace an -o folder that holds something else than this run's earlier replay.",
+)
+def replay(outdir, run_id, deck_file, out, overwrite) -> None:
     """Rerun RUN_ID of the campaign in OUTDIR alone and check it equals the campaign's run.
 
     Exit codes: 0 identical (or nothing stored to compare), 1 different, a stored file
@@ -837,6 +843,12 @@ def replay(outdir, run_id, deck_file, out) -> None:
     from posttraj.montecarlo import replay as mcr
     from posttraj.montecarlo.campaign import CampaignError
 
+    key = {"campaign": str(Path(outdir).resolve()), "run_id": int(run_id)}
+    if out:
+        problem = _replay_outdir_problem(Path(out), Path(outdir), key, overwrite)
+        if problem:
+            click.echo(f"error: {problem}", err=True)
+            sys.exit(1)
     try:
         plan = mcr.load_plan(outdir)
         row, traj, run = mcr.replay(outdir, run_id)
@@ -878,12 +890,51 @@ def replay(outdir, run_id, deck_file, out) -> None:
         atomic_write_text(deck_file, runspec_to_deck(run, header=header))
         click.echo(f"wrote {deck_file}")
     if out and traj is not None:
+        from posttraj.batch import staged_folder
         from posttraj.io.results import write_run
 
-        write_run(out, traj, deck_sha256=plan.deck_sha256, seed=plan.seed)
+        with staged_folder(Path(out)) as stage:  # replaces the folder as a whole
+            write_run(
+                stage, traj, deck_sha256=plan.deck_sha256, seed=plan.seed, extra={"replay_of": key}
+            )
         click.echo(f"wrote {out}")
     if cmp.has_row and not cmp.identical:
         sys.exit(1)
+
+
+def _replay_outdir_problem(out: Path, campaign: Path, key: dict, overwrite: bool) -> str | None:
+    """Why ``replay -o out`` must not write there, or None.  The folder is replaced as a
+    whole, so it may not be the campaign's folder or hold it (whatever --overwrite says),
+    and, like ``posttraj run``, it may hold only this run's earlier replay unless
+    --overwrite (it once kept another deck's run beside the replay's files)."""
+    import json
+
+    o, c = out.resolve(), campaign.resolve()
+    if o == c or c.is_relative_to(o):
+        return f"-o {out} is or holds the campaign folder {campaign}: choose another folder"
+    if overwrite or not o.exists():
+        return None
+    if not o.is_dir():
+        return f"{out} exists and is not a folder"
+    if not any(o.iterdir()):
+        return None
+    try:
+        summary = json.loads((o / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = None
+    if isinstance(summary, dict) and summary.get("replay_of") == key:
+        return None  # this run's earlier replay: replaced as a whole
+    if isinstance(summary, dict) and summary.get("replay_of"):
+        rec = summary["replay_of"]
+        what = f"the replay of run {rec.get('run_id')} of {rec.get('campaign')}"
+    elif isinstance(summary, dict) and summary.get("deck_path"):
+        what = f"the results of {summary['deck_path']}"
+    else:
+        what = "files that are not this run's replay"
+    return (
+        f"{out} holds {what}; a run folder holds one run: give --overwrite to replace it, "
+        "or choose another folder with -o"
+    )
 
 
 if __name__ == "__main__":

@@ -261,3 +261,35 @@ def test_a_worst_metric_no_row_has_is_refused_before_the_runs(tmp_path):
     camp = Campaign.prepare(MC_DECK, 4, SEED, tmp_path / "y", overrides=SHORT, outputs=ok)
     with camp.open(resume=True):
         camp.run_nominal()  # a dispersed input is a samples column: accepted
+
+
+def test_replay_outdir_is_guarded_like_a_run_folder(one_worker, tmp_path):
+    """`replay OUT i -o DIR` wrote into a folder holding another deck's run, leaving that
+    deck beside the replay's results; `-o` on the campaign's own folder (or one holding
+    it) must never be written, --overwrite or not."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    out, _ = one_worker
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "summary.json").write_text(json.dumps({"deck_path": "/x/chain.deck"}))
+    (other / "chain.deck").write_text("! another deck\n")
+    cli = CliRunner()
+
+    def replay(*args):
+        return cli.invoke(main, ["replay", str(out), *args])
+
+    r = replay("2", "-o", str(other))
+    assert r.exit_code == 1 and "holds the results of /x/chain.deck" in r.output
+    assert sorted(p.name for p in other.iterdir()) == ["chain.deck", "summary.json"]
+    for target in (out, out.parent):
+        r = replay("2", "-o", str(target), "--overwrite")
+        assert r.exit_code == 1 and "is or holds the campaign folder" in r.output
+    assert replay("2", "-o", str(other), "--overwrite").exit_code == 0
+    assert not (other / "chain.deck").exists()  # replaced as a whole
+    assert json.loads((other / "summary.json").read_text())["replay_of"]["run_id"] == 2
+    assert replay("2", "-o", str(other)).exit_code == 0  # its own earlier replay: replaced
+    r = replay("3", "-o", str(other))
+    assert r.exit_code == 1 and "holds the replay of run 2" in r.output
