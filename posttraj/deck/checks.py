@@ -17,6 +17,18 @@ from posttraj.model.checks import (  # noqa: F401
 from posttraj.model.spec import RunSpec
 
 
+def _never_reached(end) -> str | None:
+    """Why an event ``end`` can never happen (a magnitude that cannot go below zero asked
+    to reach a negative value), or None."""
+    unit = {"speed": "m/s", "dynamic_pressure": "Pa", "tension": "N"}.get(end.kind)
+    if unit and _finite(end.value) and end.value < 0:
+        return (
+            f"its {end.kind.replace('_', ' ')} is never below 0 {unit}, so it never reaches "
+            f"{end.value!r} {unit} (the run would go on to t_max)"
+        )
+    return None
+
+
 def check_run(run: RunSpec) -> list[tuple[str, str]]:
     """Every physical problem of a run, including those a phase's ``set`` would create."""
     out = check_system(run.system)
@@ -101,6 +113,9 @@ def check_run(run: RunSpec) -> list[tuple[str, str]]:
             and not ph.end.value > 0
         ):
             out.append((pre + "value", f"phase_time of phase '{ph.name}' must be > 0"))
+        never = _never_reached(ph.end)
+        if never:
+            out.append((pre + "value", f"phase '{ph.name}' would never end: {never}"))
         if ph.set:
             current = paths.set_values(current, ph.set)
             for path, msg in check_system(current.system):

@@ -145,3 +145,21 @@ def test_a_gust_over_before_the_run_starts_is_refused_where_it_is_given():
     assert "write 101.0 for 1.0 s after the start" in p.message
     assert "start_time" in p.source_line
     loads_deck(edit(late, "start_time = 1.0", "start_time = 99.0"), source="x.deck")  # 99-101 s
+
+
+@pytest.mark.parametrize(
+    ("end", "message"),
+    [
+        ("end = 'tension', target = 'riser_1', value = -5.0", "its tension is never below 0 N"),
+        ("end = 'speed', target = 'lander', value = -1.0", "its speed is never below 0 m/s"),
+        ("end = 'dynamic_pressure', target = 'lander', value = -1.0", "dynamic pressure is never"),
+    ],
+)
+def test_a_phase_end_no_run_can_reach_is_refused(end, message):
+    """A tension, speed or dynamic pressure end below zero was accepted: the run went on to
+    t_max and only then said MAX_TIME."""
+    text = edit(CASE2, "end = 'time', value = 60.0", end)
+    p = only_problem(text)
+    assert "phase 'descent' would never end" in p.message and message in p.message
+    assert "value" in p.source_line[p.col - 1 :]
+    loads_deck(edit(text, "= -", "= "), source="x.deck")  # the same end above 0 is fine
