@@ -1057,6 +1057,12 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
                 else:
                     release.append(v.value)
                     released[v.value] = len(phases)
+        if kind in ("tension", "taut", "slack") and target in release:
+            ctx.error(
+                r.loc("target"),
+                f"line '{target}' is released when this phase starts, so its end = '{kind}' "
+                "never happens; end the phase on another event",
+            )
         fill = []
         for entry, _ in r.entries("fill"):
             for v in entry.values:

@@ -163,3 +163,19 @@ def test_a_phase_end_no_run_can_reach_is_refused(end, message):
     assert "phase 'descent' would never end" in p.message and message in p.message
     assert "value" in p.source_line[p.col - 1 :]
     loads_deck(edit(text, "= -", "= "), source="x.deck")  # the same end above 0 is fine
+
+
+def test_a_phase_ending_on_a_line_it_releases_is_refused():
+    """`release = 'riser_2'` with `end = 'tension', target = 'riser_2'` in the same phase was
+    accepted (a line released in an earlier phase was refused): the end never happens."""
+    text = edit(
+        CASE2,
+        "$phase  name = 'descent', end = 'time', value = 60.0  $end",
+        "$phase  name = 'a', end = 'time', value = 1.0  $end\n"
+        "$phase  name = 'descent', release = 'riser_2',\n"
+        "        end = 'tension', target = 'riser_2', value = 100.0  $end",
+    )
+    p = only_problem(text)
+    assert "line 'riser_2' is released when this phase starts" in p.message
+    assert p.line == text[: text.index("target = 'riser_2'")].count("\n") + 1
+    loads_deck(edit(text, "target = 'riser_2'", "target = 'riser_1'"), source="x.deck")
