@@ -278,6 +278,12 @@ def _text_choice_problem(run, target: str, value: str) -> str | None:
     for path, message in check_system(trial.system) + check_run_choices(trial):
         if path == target:
             return message
+    from posttraj.deck.checks import _point_mass_initials
+
+    # a confluence made a point mass needs an initial state: every run drawing it failed
+    for _, message in _point_mass_initials(trial, target):
+        if f"'{target.rsplit('.', 1)[0]}'" in message:
+            return message.replace("the first phase makes", "it makes")
     return None
 
 

@@ -179,6 +179,26 @@ def test_a_text_choice_outside_its_choices_is_a_located_check_error(target, bad)
     assert p.line == text.count("\n", 0, text.index(f"'{bad}'")) + 1
 
 
+def test_a_point_mass_choice_without_an_initial_state_is_a_located_check_error():
+    """`choices = 'equilibrium', 'point_mass'` for a confluence with no $initial was
+    accepted: every run drawing 'point_mass' failed ('needs an initial state')."""
+    text = CASE2 + (
+        "\n$montecarlo n = 4 $end\n$dispersion target = 'confluence.model', "
+        "distribution = 'choice', choices = 'equilibrium', 'point_mass' $end\n"
+    )
+    text = text.replace("model = 'equilibrium'  $end", "model = 'equilibrium', mass = 1.0  $end")
+    (p,) = problems(text)
+    assert "choice 'point_mass': it makes 'confluence' a point mass, which needs an $initial" in (
+        p.message
+    )
+    assert p.line == text.count("\n", 0, text.index("'point_mass' $end")) + 1
+    given = text + (
+        "$initial confluence = 'confluence', relative_to = 'lander', "
+        "offset_enu = 0.0, 0.0, 1.511415 $end\n"
+    )
+    load(given)  # with its initial state it is fine
+
+
 def test_simulate_refuses_text_values_outside_their_choices():
     """The Python API (and a campaign's dispersed run) gets the same refusal."""
     import dataclasses
