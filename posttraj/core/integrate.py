@@ -42,15 +42,12 @@ from typing import NamedTuple
 import numpy as np
 
 from posttraj.core._jit import borrowed, jit, jit_inline
-from posttraj.core.canopy import canopy_cds
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
-from posttraj.core.environment import density, drag_coefficient, speed_of_sound
+from posttraj.core.environment import density, speed_of_sound
 from posttraj.core.guard import guard_step
 from posttraj.core.params import (
     AI_TABLE,
     ATM_CONSTANT,
-    BF_CDS,
-    BF_SREF,
     BI_CAN_LEN,
     BI_CANOPY,
     BI_CDT_LEN,
@@ -75,6 +72,7 @@ from posttraj.core.rhs import (
     RHSOut,
     air_velocity,
     air_velocity_N,
+    drag_area,
     line_is_loose,
     memory_after_step,
     rhs,
@@ -373,6 +371,18 @@ def _air_event_value(kind, target, value, t, y, P):
     return 0.5 * density(alt, P) * speed * speed - value  # EV_DYNAMIC_PRESSURE
 
 
+@jit_inline
+def taut_stretch(li, P, lengths, tensions, points):
+    """Line li's stretch L - L0 [m] as its taut/slack event and ``taut`` column read it:
+    0 for a loose line (``core.rhs.line_is_loose``; never one that itself holds more than
+    ``LOOSE_TENSION`` times the solve's force tolerance: no check in a loaded descent)."""
+    stretch = lengths[li] - P.line_f[li, LF_L0]
+    held = tensions[li] > LOOSE_TENSION * P.ep_f_tol
+    if stretch > 0.0 and not held and line_is_loose(li, P, lengths, tensions, points):
+        return 0.0
+    return stretch
+
+
 @jit
 def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
     """g = quantity - value of every event, zero at the event, written into ``g``
@@ -385,12 +395,7 @@ def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
         target = ev.i[i, EVC_TARGET]
         value = ev.value[i]
         if kind == EV_LINE_LENGTH:
-            # a loose line (core.rhs.line_is_loose) reads as slack
-            stretch = lengths[target] - P.line_f[target, LF_L0]
-            held = tensions[target] > LOOSE_TENSION * P.ep_f_tol  # then never loose
-            if stretch > 0.0 and not held and line_is_loose(target, P, lengths, tensions, points):
-                stretch = 0.0
-            g[i] = stretch - TAUT_STRETCH
+            g[i] = taut_stretch(target, P, lengths, tensions, points) - TAUT_STRETCH
         elif kind == EV_DAMPING_ONSET:
             g[i] = lengths[target] - P.line_f[target, LF_L0] - P.damping_onset
         elif kind == EV_TENSION:
@@ -524,10 +529,7 @@ def _record(rows, n_rows, ro, t, y, f, P):
             r[ro.line_ends_N + 6 * li + a] = y[o0 + a] + f.points_rel_N[pa, a]
             r[ro.line_ends_N + 6 * li + 3 + a] = y[o0 + a] + f.points_rel_N[pb, a]
         r[ro.peak_strain + li] = f.peaks[li]
-        taut = f.lengths[li] - P.line_f[li, LF_L0] > TAUT_STRETCH
-        held = f.tensions[li] > LOOSE_TENSION * P.ep_f_tol  # then never loose
-        if taut and not held and line_is_loose(li, P, f.lengths, f.tensions, f.points_rel_N):
-            taut = False
+        taut = taut_stretch(li, P, f.lengths, f.tensions, f.points_rel_N) > TAUT_STRETCH
         r[ro.taut + li] = 1.0 if taut else 0.0
     return n_rows + 1
 
@@ -704,19 +706,16 @@ def _dynamic_pressure(b, t, y, P):
 
 @jit
 def _canopy_drag(b, t, y, P):
-    """Drag force magnitude [N] of canopy body b at its CG, as its ``drag`` column:
-    1/2 rho V^2 times the canopy's drag area at nominal CD (``core.canopy.canopy_cds``),
-    scaled by CD(Mach) / CD with a CD(Mach) table."""
+    """Drag force magnitude [N] of canopy body b, 1/2 rho V^2 at its CG times its drag
+    area (``core.rhs.drag_area``): its ``drag`` column's quantity."""
     y, P = borrowed((y, P))
     o = P.body_i[b, BI_OFFSET]
     speed, q, alt = air_speed_qbar(y[o + S_R : o + S_R + 3], y[o + S_V : o + S_V + 3], t, P)
-    cds = canopy_cds(t, P, b)
+    mach = np.nan
     if P.body_i[b, BI_CDT_LEN] > 0:
         still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
         mach = speed / (P.atm_sound if still_air else speed_of_sound(alt, P))
-        cd = P.body_f[b, BF_CDS] / P.body_f[b, BF_SREF]
-        cds = cds * (drag_coefficient(mach, P, b) / cd)
-    return q * cds
+    return q * drag_area(t, P, b, mach)
 
 
 @jit
@@ -733,68 +732,82 @@ def _line_load(b, f, P):
     return load
 
 
+class PeakRows(NamedTuple):
+    """First row of each block of the peaks array (:func:`_track_peaks`), for n_lines
+    lines and n_bodies bodies: one row per line or body unless said."""
+
+    tension: int  # line tension [N]
+    acceleration: int  # per body |specific force| [m/s^2]
+    dynamic_pressure: int  # per body, at its CG [Pa]
+    line_load: int  # per body, the sum of the tensions of the lines on it [N]
+    canopy_total: int  # one row: the sum of the canopies' (BI_CANOPY) line loads [N]
+    load_at_total: int  # per body, its line load at that total's peak [N]
+    drag: int  # per body with a canopy model, its drag force (_canopy_drag) [N]
+    n: int  # rows in all
+
+
+@jit
+def peak_rows(n_lines, n_bodies):
+    """The :class:`PeakRows` of a system of n_lines lines and n_bodies bodies."""
+    nl, nb = n_lines, n_bodies
+    return PeakRows(
+        0, nl, nl + nb, nl + 2 * nb, nl + 3 * nb, nl + 3 * nb + 1, nl + 4 * nb + 1, nl + 5 * nb + 1
+    )
+
+
 @jit
 def _track_peaks(peaks, t, y, f, P):
     """Raise the running peaks (in place) with the accepted point (t, y), evaluation f.
 
-    ``peaks`` (n_peaks(n_lines, n_bodies), 2), column 0 the value, column 1 its time [s]:
-    rows ``[0, n_lines)`` line tension [N], then per body |specific force| [m/s^2], then
-    per body dynamic pressure at its CG [Pa], then per body its line load [N], the sum of
-    the tensions of the lines with an end on it (a canopy's load); then (``PK_*``
-    offsets, :func:`peak_rows`) the total line load of the canopies (``BI_CANOPY``) [N],
-    per body its line load at that total's peak [N], and per body with a canopy model
-    its drag force (:func:`_canopy_drag`) [N].  Strictly greater replaces, so a tie
-    keeps the earliest time.
+    ``peaks`` (peak_rows(n_lines, n_bodies).n, 2), rows in :class:`PeakRows` blocks,
+    column 0 the value, column 1 its time [s].  Strictly greater replaces, so a tie keeps
+    the earliest time; the rows of each body's load at the canopies' total peak are
+    rewritten whenever that total rises.
     """
     peaks, y, f, P = borrowed((peaks, y, f, P))
     nl = f.tensions.shape[0]
     nb = P.body_i.shape[0]
+    pk = peak_rows(nl, nb)
     for i in range(nl):
-        if f.tensions[i] > peaks[i, 0]:
-            peaks[i, 0] = f.tensions[i]
-            peaks[i, 1] = t
+        if f.tensions[i] > peaks[pk.tension + i, 0]:
+            peaks[pk.tension + i, 0] = f.tensions[i]
+            peaks[pk.tension + i, 1] = t
     for b in range(nb):
         sf = f.specific_force_N[b]
         acc = np.sqrt(sf[0] * sf[0] + sf[1] * sf[1] + sf[2] * sf[2])
-        if acc > peaks[nl + b, 0]:
-            peaks[nl + b, 0] = acc
-            peaks[nl + b, 1] = t
+        if acc > peaks[pk.acceleration + b, 0]:
+            peaks[pk.acceleration + b, 0] = acc
+            peaks[pk.acceleration + b, 1] = t
         q = f.dynamic_pressure[b]
         # at the CG, as the body's dynamic_pressure column: the RHS did not need it for a
         # body without aerodynamics, and took it at the moment reference point for one
         # with coefficient tables
         if np.isnan(q) or P.aero_i[b, AI_TABLE] > 0:
             q = _dynamic_pressure(b, t, y, P)
-        if q > peaks[nl + nb + b, 0]:
-            peaks[nl + nb + b, 0] = q
-            peaks[nl + nb + b, 1] = t
+        if q > peaks[pk.dynamic_pressure + b, 0]:
+            peaks[pk.dynamic_pressure + b, 0] = q
+            peaks[pk.dynamic_pressure + b, 1] = t
     total = 0.0
     canopies = False
     for b in range(nb):
         load = _line_load(b, f, P)
-        if load > peaks[nl + 2 * nb + b, 0]:
-            peaks[nl + 2 * nb + b, 0] = load
-            peaks[nl + 2 * nb + b, 1] = t
+        if load > peaks[pk.line_load + b, 0]:
+            peaks[pk.line_load + b, 0] = load
+            peaks[pk.line_load + b, 1] = t
         if P.body_i[b, BI_CANOPY]:
             total += load
             canopies = True
         if P.body_i[b, BI_CAN_LEN] > 0:
             drag = _canopy_drag(b, t, y, P)
-            if drag > peaks[nl + 4 * nb + 1 + b, 0]:
-                peaks[nl + 4 * nb + 1 + b, 0] = drag
-                peaks[nl + 4 * nb + 1 + b, 1] = t
-    k = nl + 3 * nb
-    if canopies and total > peaks[k, 0]:
-        peaks[k, 0] = total
-        peaks[k, 1] = t
+            if drag > peaks[pk.drag + b, 0]:
+                peaks[pk.drag + b, 0] = drag
+                peaks[pk.drag + b, 1] = t
+    if canopies and total > peaks[pk.canopy_total, 0]:
+        peaks[pk.canopy_total, 0] = total
+        peaks[pk.canopy_total, 1] = t
         for b in range(nb):  # the share of each canopy at the total's peak
-            peaks[k + 1 + b, 0] = _line_load(b, f, P)
-            peaks[k + 1 + b, 1] = t
-
-
-def n_peaks(n_lines: int, n_bodies: int) -> int:
-    """Rows of the peaks array of :func:`run_phase` (see :func:`_track_peaks`)."""
-    return n_lines + 5 * n_bodies + 1
+            peaks[pk.load_at_total + b, 0] = _line_load(b, f, P)
+            peaks[pk.load_at_total + b, 1] = t
 
 
 @jit
@@ -841,7 +854,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     record_start : bool, write a row at t0
     buf : Buffers: rows on the absolute ``ctl.out_dt`` grid and at events, and
         every event crossing;  ro : RowOffsets of a row
-    peaks : ndarray (n_peaks(n_lines, n_bodies), 2), raised in place at t0 and at every
+    peaks : ndarray (peak_rows(n_lines, n_bodies).n, 2), raised in place at t0 and at every
         accepted point (each located event is one), never at interpolated output
         rows, so the peaks do not depend on ``out_dt`` (see :func:`_track_peaks`)
     guard : ndarray (n_lines + 2 n_bodies, core.guard.GC_WIDTH), the instability

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit, shaped
+from posttraj.core._jit import borrowed, jit, jit_inline, shaped
 from posttraj.core.aero import (
     body_added_inertia,
     body_added_mass,
@@ -165,6 +165,24 @@ def air_velocity_N(r_N, v_N, t, P):
     return np.array((va0, va1, va2)), alt
 
 
+@jit_inline
+def drag_area(t, P, i, mach):
+    """CD*S [m^2] of body i with the CD model at time t and Mach number ``mach`` (read
+    only with a CD(Mach) table, which replaces CD), before a phase fill's area fraction:
+    with canopy stages (``core/canopy.py``) their drag area at nominal CD, scaled by
+    CD(Mach) / CD with a table.  What the drag force and the peaks of canopy drag use."""
+    cds = P.body_f[i, BF_CDS]
+    has_table = P.body_i[i, BI_CDT_LEN] > 0
+    if has_table:
+        cds = drag_coefficient(mach, P, i) * P.body_f[i, BF_SREF]
+    if P.body_i[i, BI_CAN_LEN] > 0:
+        if has_table:
+            cds *= canopy_cds(t, P, i) / P.body_f[i, BF_CDS]
+        else:
+            cds = canopy_cds(t, P, i)
+    return cds
+
+
 @jit
 def cd_drag(t, y, P, i, still_air):
     """Drag (3,) [N, N] of a body with the CD model, -1/2 rho |V| V CD Sref (times the
@@ -183,15 +201,8 @@ def cd_drag(t, y, P, i, still_air):
         va0, va1, va2, alt = air_velocity(y[o : o + 3], y[o + 3 : o + 6], t, P)
         rho = density(alt, P)
     speed = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
-    if has_table:  # CD(Mach) table replaces CD
-        mach = speed / speed_of_sound(alt, P)
-        cds = drag_coefficient(mach, P, i) * P.body_f[i, BF_SREF]
-    if P.body_i[i, BI_CAN_LEN] > 0:  # canopy stages (core/canopy.py): drag area at nominal CD
-        if has_table:
-            cds *= canopy_cds(t, P, i) / P.body_f[i, BF_CDS]
-        else:
-            cds = canopy_cds(t, P, i)
-    cds *= area_factor
+    mach = speed / speed_of_sound(alt, P) if has_table else np.nan
+    cds = drag_area(t, P, i, mach) * area_factor
     q = -0.5 * rho * speed * cds
     dx, dy, dz = q * va0, q * va1, q * va2
     # the dynamic pressure as core.integrate.air_speed_qbar forms it (the peaks')

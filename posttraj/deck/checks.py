@@ -207,7 +207,6 @@ def check_times(run: RunSpec) -> list[tuple[str, str]]:
                         f"cannot be resolved (use {name} >= {small:.3g} s)",
                     )
                 )
-    gust = run.system.wind.gust
     finest = min([run.dt, *(ph.dt for ph in run.phases if ph.dt is not None)])
     if gust is not None and _finite(gust.duration) and gust.duration > 0 and _finite(finest):
         if finest > gust.duration / GUST_STEPS:

@@ -57,6 +57,7 @@ from posttraj.model.system import (
     PhaseModel,
     RowLayout,
     build_params,
+    canopy_bodies,
     initial_state_vector,
     n_body_states,
 )
@@ -348,7 +349,7 @@ def simulate(
     t_start = t
     # running peaks: value, time, phase of every line tension, then per body
     # |specific force|, dynamic pressure, ... (the rows of core.integrate._track_peaks)
-    n_peaks = ci.n_peaks(len(system.lines), len(system.bodies))
+    n_peaks = ci.peak_rows(len(system.lines), len(system.bodies)).n
     peaks = [(-math.inf, math.nan, "")] * n_peaks
     integrator = run.integrator
     output_dt = run.output_dt
@@ -420,6 +421,7 @@ def simulate(
             out_dt=float(output_dt),
             max_steps=0,
         )
+        gust_reason = ""  # set if the run stopped where it would step over the gust
         while True:
             # a filling body with added mass: its d(m_a)/dt jumps at the fill's end, so
             # the integration stops there and goes on without the fill (core/aero.py)
@@ -500,7 +502,8 @@ def simulate(
                 continue
             if code not in (ci.LOOP_STOP_TIME, ci.LOOP_TERMINAL_EVENT):
                 break  # a failure
-            if gust_stop is not None and code == ci.LOOP_STOP_TIME and t >= gust_stop[0]:
+            gust_reason = _stopped_at_gust(gust_stop, code, t)
+            if gust_reason:
                 break
             # canopy stages that start (or fills that end) now: new parameters
             for a in fired:
@@ -522,8 +525,8 @@ def simulate(
         for lab, sign in zip(labels, side, strict=True):
             if lab[2] in ("ground", "line"):
                 carried_sides[(lab[2], lab[3])] = int(sign)
-        if gust_stop is not None and code == ci.LOOP_STOP_TIME and t >= gust_stop[0]:
-            status, reason = RunStatus.ERROR, gust_stop[1]
+        if gust_reason:
+            status, reason = RunStatus.ERROR, gust_reason
             break
         if code == ci.LOOP_TERMINAL_EVENT:  # the phase's end event, or a body at the ground
             ground = [e for e in events if e.event == "ground" and e.time == t]
@@ -664,22 +667,31 @@ def _unresolved_gust(system, phase: str, dt: float, t: float, t_call: float):
     )
 
 
+def _stopped_at_gust(gust_stop, code: int, t: float) -> str:
+    """The reason if a ``run_phase`` call ended (code) at the gust's stop of
+    :func:`_unresolved_gust`, else ''."""
+    if gust_stop is not None and code == ci.LOOP_STOP_TIME and t >= gust_stop[0]:
+        return gust_stop[1]
+    return ""
+
+
 def _merge_peaks(peaks: list, phase_peaks: np.ndarray, phase: str, nl: int, nb: int) -> None:
     """Raise the run's peaks (in place) with those of one ``run_phase`` call.  The rows
     of each body's load at the canopies' total peak follow that total's row."""
-    k = nl + 3 * nb  # the total canopy load, then each body's load at its peak
+    pk = ci.peak_rows(nl, nb)
+    shares = range(pk.load_at_total, pk.load_at_total + nb)
     for i, (value, time) in enumerate(phase_peaks):
-        if k < i <= k + nb:
+        if i in shares:
             continue
         if value > peaks[i][0]:
             peaks[i] = (float(value), float(time), phase)
-            if i == k:
-                for b in range(k + 1, k + 1 + nb):
+            if i == pk.canopy_total:
+                for b in shares:
                     peaks[b] = (float(phase_peaks[b, 0]), float(phase_peaks[b, 1]), phase)
 
 
 def _peaks_of(system, peaks: list) -> Peaks:
-    nl, nb = len(system.lines), len(system.bodies)
+    pk = ci.peak_rows(len(system.lines), len(system.bodies))
 
     def pick(offset, names):
         return {
@@ -689,27 +701,18 @@ def _peaks_of(system, peaks: list) -> Peaks:
         }
 
     bodies = [b.name for b in system.bodies]
-    k = nl + 3 * nb
-    total = Peak(*peaks[k]) if math.isfinite(peaks[k][0]) else None
+    total = pick(pk.canopy_total, ["total"]).get("total")
+    canopies = canopy_bodies(system)
+    at_total = pick(pk.load_at_total, bodies) if total else {}
     return Peaks(
-        tension=pick(0, [ln.name for ln in system.lines]),
-        acceleration=pick(nl, bodies),
-        dynamic_pressure=pick(nl + nb, bodies),
-        line_load=pick(nl + 2 * nb, bodies),
+        tension=pick(pk.tension, [ln.name for ln in system.lines]),
+        acceleration=pick(pk.acceleration, bodies),
+        dynamic_pressure=pick(pk.dynamic_pressure, bodies),
+        line_load=pick(pk.line_load, bodies),
         canopy_load=total,
-        canopy_load_at_peak={
-            b: v.value for b, v in pick(k + 1, bodies).items() if b in _canopy_names(system)
-        }
-        if total
-        else {},
-        drag=pick(nl + 4 * nb + 1, bodies),
+        canopy_load_at_peak={b: v.value for b, v in at_total.items() if b in canopies},
+        drag=pick(pk.drag, bodies),
     )
-
-
-def _canopy_names(system) -> set[str]:
-    """The bodies whose line loads add up to the canopies' total (``BI_CANOPY``)."""
-    models = {c.body for c in system.canopies}
-    return {b.name for b in system.bodies if b.shape == "canopy" or b.name in models}
 
 
 def _added_mass_fill_ends(pm: PhaseModel) -> list[float]:

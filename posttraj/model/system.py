@@ -156,6 +156,13 @@ def build_layout(system: System, conf_models: dict[str, str] | None = None) -> S
     return StateLayout(tuple(blocks))
 
 
+def canopy_bodies(system: System) -> set[str]:
+    """Names of the canopies: bodies of shape 'canopy' or with a canopy model (their
+    line loads add up to the canopies' total load, ``core.params.BI_CANOPY``)."""
+    models = {c.body for c in system.canopies}
+    return {b.name for b in system.bodies if b.shape == "canopy" or b.name in models}
+
+
 def n_body_states(system: System) -> int:
     return sum(cp.BODY6_SIZE if b.dof == 6 else cp.BODY3_SIZE for b in system.bodies)
 
@@ -427,6 +434,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         np.column_stack([wind.altitude, wind.east, wind.north, wind.up]).astype(float)
     )
     gust = wind.gust
+    canopies = canopy_bodies(system)
     return cp.RHSParams(
         mu=float(planet.mu),
         r_eq=float(planet.r_equator),
@@ -448,7 +456,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         gust_u=float(gust.amplitude_enu[2]) if gust else 0.0,
         body_i=i64(
             [
-                [b.dof, off, s0, n0, *can, int(b.shape == "canopy" or can[1] > 0)]
+                [b.dof, off, s0, n0, *can, int(b.name in canopies)]
                 for b, off, (s0, n0), can in zip(bodies, offsets, body_cdt, body_can, strict=True)
             ]
         ).reshape(nb, cp.BI_WIDTH),
