@@ -382,6 +382,7 @@ def simulate(
         integrator = phase.integrator or integrator
         output_dt = phase.output_dt or output_dt
         method = ci.METHOD_RK4 if integrator == "rk4" else ci.METHOD_DP54
+        pm, P, marked = _fire_due(pm, P, t, y, t_run0, marked, phase.name, events, mem, t)
         trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
         ev_trig = [a for a in trig if a.event is not None]
         events_table, labels = _events(pm, phase, run.ground_altitude, ev_trig)
@@ -488,7 +489,11 @@ def simulate(
                     if crossed and float(ev_t[k]) == t:
                         fired.append(ev_trig[lab[2]])
                     continue
-                if lab[2] in ("phase_end", "ground") and crossed and float(ev_t[k]) == t:
+                if lab[2] in ("phase_end", "ground") and not crossed:
+                    # a phase ending on 'taut' or 'slack' watches a line-length g, which
+                    # the loop logs in both directions: the other one is no phase end
+                    continue
+                if lab[2] in ("phase_end", "ground") and float(ev_t[k]) == t:
                     ended = True
                 name = lab[0] if rising else lab[1]
                 events.append(EventRecord(float(ev_t[k]), name, phase.name, lab[3], lab[4]))
@@ -510,7 +515,9 @@ def simulate(
                 pm, recs = canopy.start_stage(pm, P, t, y, a, phase.name)
                 events.extend(recs)
                 P = build_params(pm)
-            pm, P, marked = _fire_due(pm, P, t, y, t_run0, marked, phase.name, events)
+            pm, P, marked = _fire_due(
+                pm, P, t, y, t_run0, marked, phase.name, events, mem, t_phase0
+            )
             if code == ci.LOOP_STOP_TIME and seg_stop < t_stop and t_call == seg_stop:
                 pm = _end_fills(pm, t)  # an added-mass fill ended: full size from now
                 P = build_params(pm)
@@ -730,19 +737,50 @@ def _end_fills(pm: PhaseModel, t: float) -> PhaseModel:
     return dataclasses.replace(pm, fills=keep)
 
 
-def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events):
-    """Start every canopy stage (and mark every end of fill) whose timer is due at t.
+def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
+    """The armed event triggers of ``trig`` whose condition already holds at (t, y): a
+    directed event (falling / rising, taut, slack) with g = quantity - value already on
+    the far side of zero, e.g. a disreef 'altitude' falling through 2990 m armed at
+    2980 m, or a stretch line taut when the run starts.  Its crossing is over, so its
+    event would never come; like a timer already past, it fires at once."""
+    ev_trig = [a for a in trig if a.event is not None]
+    rows = [_event_row(pm.system, a.event) for a in ev_trig]
+    if not any(r[3] for r in rows):
+        return []
+    table = np.zeros((len(rows), 4), dtype=np.int64)
+    table[:, ci.EVC_KIND] = [r[0] for r in rows]
+    table[:, ci.EVC_TARGET] = [r[1] for r in rows]
+    table[:, ci.EVC_DIRECTION] = [r[3] for r in rows]
+    value = np.array([r[2] for r in rows], dtype=np.float64)
+    out = rhs(t, y, P, mem)
+    g = ci._all_events(
+        ci.Events(table, value),
+        t,
+        t_phase0,
+        y,
+        P,
+        out.tensions,
+        out.lengths,
+        out.points_rel_N,
+        np.empty(len(rows)),
+    )
+    return [a for a, r, gi in zip(ev_trig, rows, g, strict=True) if r[3] * gi > 0.0]
+
+
+def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events, mem=None, t_phase0=0.0):
+    """Start every canopy stage (and mark every end of fill) whose timer is due at t,
+    and, given the line memory ``mem``, every stage whose trigger event's condition
+    already holds (:func:`_holding`).
 
     Returns (pm, P, marked); the records go to ``events``.  Loops, because a stage that
     starts may arm a timer that is already due (a disreef delay shorter than the time
     its predecessor took to start).
     """
     while True:
-        due = [
-            a
-            for a in canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
-            if a.event is None and a.time <= t
-        ]
+        trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
+        due = [a for a in trig if a.event is None and a.time <= t]
+        if not due and mem is not None:
+            due = _holding(pm, P, t, y, mem, t_phase0, trig)
         if not due:
             return pm, P, marked
         a = due[0]
