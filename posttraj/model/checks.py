@@ -16,6 +16,7 @@ from posttraj.model.spec import (
     INTEGRATORS,
     STANDARD_ATMOSPHERES,
     TOUCHDOWN,
+    Body,
     ConstantAtmosphere,
     ExponentialAtmosphere,
     StandardAtmosphere,
@@ -457,6 +458,46 @@ def _increasing(values) -> bool:
     return all(q > p for p, q in zip(values, values[1:], strict=False))
 
 
+def _check_added_mass_model(b, add) -> None:
+    """Added-mass values that body ``b``'s model would ignore, refused where they are set:
+    with ``inflated_diameter`` the added mass and inertia come from geometry (a given
+    ``added_mass`` was silently replaced by k rho (pi/6) D^3), without it the geometric
+    coefficients act on nothing, and a point mass has one added mass and no inertia."""
+    n = b.name
+    geometry = b.inflated_diameter > 0
+    defaults = Body.__dataclass_fields__
+    if geometry:
+        for key in ("added_mass", "added_mass_lateral", "added_inertia"):
+            if getattr(b, key):
+                add(
+                    f"{n}.{key}",
+                    f"'{n}' takes its added mass and inertia from inflated_diameter: "
+                    f"{key} would not be used (give one or the other)",
+                )
+    else:
+        for key in (
+            "added_mass_coefficient",
+            "added_mass_coefficient_lateral",
+            "added_inertia_coefficient",
+        ):
+            if getattr(b, key) != defaults[key].default:
+                add(
+                    f"{n}.{key}",
+                    f"'{n}' has no inflated_diameter: {key} would not be used "
+                    "(it scales the geometric added mass k rho (pi/6) D^3 or I = k rho D^5)",
+                )
+    if b.dof == 3:
+        if b.added_mass_lateral is not None:
+            add(
+                f"{n}.added_mass_lateral",
+                f"'{n}' is a point mass (dof = 3): it uses the axial added mass in every "
+                "direction, added_mass_lateral would not be used",
+            )
+        for key in ("added_inertia", "added_inertia_coefficient"):
+            if getattr(b, key):
+                add(f"{n}.{key}", f"'{n}' is a point mass (dof = 3): it has no {key}")
+
+
 def _check_aero(b, has_sound, add) -> None:
     """Coefficient tables, damping derivatives and added mass of body ``b``."""
     n = b.name
@@ -478,6 +519,7 @@ def _check_aero(b, has_sound, add) -> None:
     ):
         if not getattr(b, key) >= 0:
             add(f"{n}.{key}", f"{key} of '{n}' must be >= 0, not {getattr(b, key)!r}")
+    _check_added_mass_model(b, add)
     if not b.has_coefficient_table:
         for key in ("ca", "cn", "cm", "aero_mach"):
             if getattr(b, key):
