@@ -90,7 +90,13 @@ def read_canopy_groups(ctx, groups, names, read_table, table_source):
             ctx.prov.get(f"canopy.{body}.stage"),
             f"$stage names canopy '{body}', which has no $canopy group",
         )
-    deployments = [d for d in (_read_deploy(ctx, g, names) for g in groups.get("deploy", [])) if d]
+    deployments = []
+    for g in groups.get("deploy", []):
+        d = _read_deploy(ctx, g, names)
+        if d is not None and any(e.bag == d.bag for e in deployments):
+            ctx.error(g.loc, f"bag '{d.bag}' has a $deploy group already: one per bag")
+        elif d is not None:
+            deployments.append(d)
     recontacts = [
         x for x in (_read_recontact(ctx, g, names) for g in groups.get("recontact", [])) if x
     ]
@@ -193,7 +199,7 @@ def _read_deploy(ctx, g, names):
     bag = peek_text(g, "bag") or "?"
     allowed = {"bag": None, "vehicle": None, "speed": "speed", "direction": None}
     r = GroupReader(ctx, g, allowed, prefix=f"deploy.{bag}.")
-    ctx.prov[f"deploy.{bag}"] = g.loc
+    ctx.prov.setdefault(f"deploy.{bag}", g.loc)
     bag, vehicle = r.text("bag", required=True), r.text("vehicle", required=True)
     for key, v in (("bag", bag), ("vehicle", vehicle)):
         if v is not None and v not in names.bodies and v not in ctx.broken:

@@ -341,7 +341,9 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
         for role in ("bag", "vehicle"):
             if getattr(dep, role) not in bodies:
                 out.append((pre, f"deployment {role} '{getattr(dep, role)}' is not a body"))
-        if dep.vehicle in bodies and bodies[dep.vehicle].dof != 6:
+        if dep.bag == dep.vehicle:
+            out.append((pre, f"the bag '{dep.bag}' cannot be its own deployment vehicle"))
+        elif dep.vehicle in bodies and bodies[dep.vehicle].dof != 6:
             out.append((pre, "the deployment vehicle must be a 6DOF body (its axes aim the bag)"))
         if not (_finite(dep.speed) and dep.speed >= 0):
             out.append((pre + ".speed", f"ejection speed must be >= 0, not {dep.speed!r}"))

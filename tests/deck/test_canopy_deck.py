@@ -96,6 +96,18 @@ def test_disreef_event_and_table_curve_with_units():
             "'vehicl' is not a body",
         ),
         ("speed = 35.0,", "speed_km = 35.0,", "speed_km", "unit 'km' does not fit 'speed'"),
+        (  # the bag's velocity was set from its own (accepted silently)
+            "$deploy  bag = 'main', vehicle = 'vehicle'",
+            "$deploy  bag = 'main', vehicle = 'main'",
+            "$deploy  bag = 'main', vehicle = 'main'",
+            "the bag 'main' cannot be its own deployment vehicle",
+        ),
+        (  # a second $deploy of one bag replaced the first silently
+            "$recontact  name",
+            "$deploy  bag = 'main', vehicle = 'vehicle', speed = 5.0  $end\n$recontact  name",
+            "speed = 5.0",
+            "bag 'main' has a $deploy group already: one per bag",
+        ),
         (  # an exponent the table law ignores (it was accepted silently)
             "law = 'exponent', n = 2, fill_time",
             "law = 'table', tau = 0, 1, cds_fraction = 0, 1, n = 2, fill_time",
