@@ -334,6 +334,8 @@ def run(
         click.echo(_summary_line(path.name, s, ok))
         if len(files) == 1:
             _print_run_table(s)
+        for warning in s.get("warnings", []):  # e.g. a table's range left: not a clean OK
+            click.echo(f"     warning: {warning}", err=True)
         if not ok:
             click.echo(f"     {s['status']}: {s['reason']} (partial results written)", err=True)
         click.echo(f"     results: {res.outdir}/")
@@ -393,12 +395,14 @@ def _fmt(value, spec: str, missing: str = "-") -> str:
 
 
 def _summary_line(name: str, s: dict, ok: bool) -> str:
-    """One line per run: status, final time, the largest peak, the last body's state."""
+    """One line per run: OK / WARN (ended well, with warnings: a table's range left, the
+    end values held) / FAIL, final time, the largest peak, the last body's state."""
     peaks = [kv for kv in s.get("lines", {}).items() if kv[1].get("peak_tension") is not None]
     peak = max(peaks, key=lambda kv: kv[1]["peak_tension"], default=None)
     bodies = s.get("bodies", {})
     last = list(bodies)[-1] if bodies else None
-    parts = [f"{'OK  ' if ok else 'FAIL'} {name}", f"t={_fmt(s.get('t_final'), '.3f')} s"]
+    word = ("WARN" if s.get("warnings") else "OK  ") if ok else "FAIL"
+    parts = [f"{word} {name}", f"t={_fmt(s.get('t_final'), '.3f')} s"]
     if peak:
         rec = peak[1]
         parts.append(

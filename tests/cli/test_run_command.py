@@ -243,3 +243,33 @@ def test_viewer_options_out_of_range_are_usage_errors(tmp_path, args, message):
     assert r.exit_code == 2, r.output
     assert message in r.output and "Traceback" not in r.output
     assert not (tmp_path / "x.viser").exists()
+
+
+MACH_TABLE = """
+$run  t_max = 5.0, dt = 1.0d-2, output_dt = 0.1 $end
+$planet  mu = 3.986004418e14, r_equator = 6378137.0 $end
+$atmosphere  model = 'constant', density = 0.5, speed_of_sound = 300.0 $end
+$body  name = 'b', dof = 3, mass = 50.0, sref = 0.2, aero_alpha = 0.0,
+       aero_mach = 0.3, 0.5, 0.9, ca = 0.5, 0.7, 1.1 $end
+$initial body = 'b', altitude = 9000.0, velocity_enu = 0.0, 0.0, -350.0 $end
+$phase name = 'fall', end = 'time', value = 1.0 $end
+"""
+
+
+def test_a_run_outside_a_table_says_warn_not_ok(tmp_path):
+    """Mach 1.17 above a 0.3-0.9 coefficient table: the end values are held, the run is
+    COMPLETED with a warning (not strict), and the console said 'OK' without it."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    deck = tmp_path / "mach.deck"
+    deck.write_text(MACH_TABLE)
+    proc = CliRunner().invoke(main, ["run", str(deck), "-o", str(tmp_path / "out"), "--no-plots"])
+    assert proc.exit_code == 0, proc.output
+    assert proc.stdout.startswith("WARN mach.deck"), proc.stdout
+    assert "warning: b left the coefficients table's aero_mach range at t = 0.000000 s" in (
+        proc.stderr
+    )
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "COMPLETED" and len(summary["warnings"]) == 1
