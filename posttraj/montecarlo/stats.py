@@ -32,6 +32,7 @@ PERCENTILES = (0.135, 1.0, 50.0, 99.0, 99.865)
 CI_PERCENTILES = (99.0, 99.865)
 CONFIDENCE = 0.95
 N_BOOT = 2000
+RESIDUAL_RTOL = 1e-9  # a rank residual below this share of the ranks' spread is zero
 MIN_TAIL_RUNS = 10.0  # runs expected beyond a percentile before its interval is trusted
 # spawn key of the bootstrap's random stream: three words, never a run's (i,) or the LHS's
 BOOT_SPAWN_KEY = (0x424F4F54, 0)
@@ -156,6 +157,13 @@ def spearman(x, y) -> float:
     return _pearson(ranks(x), ranks(y))
 
 
+def _vanishes(residual: np.ndarray, r: np.ndarray) -> bool:
+    """A least-squares residual of ranks ``r`` that is rounding noise only (ranks are whole
+    or half numbers: an exact fit leaves ~1e-13 of their spread)."""
+    spread = float(np.linalg.norm(r - r.mean()))
+    return not float(np.linalg.norm(residual)) > RESIDUAL_RTOL * spread
+
+
 def partial_rank_correlations(inputs, y) -> np.ndarray:
     """Partial rank correlation (PRCC) of ``y`` with each column of ``inputs``.
 
@@ -170,7 +178,10 @@ def partial_rank_correlations(inputs, y) -> np.ndarray:
     ndarray, shape (m,)
         For input j: the Pearson correlation of the residuals of rank(x_j) and rank(y)
         after a least-squares fit on the ranks of the other inputs (Marino et al.,
-        J. Theor. Biol. 254 (2008) 178, Eq. 6).  NaN where undefined (n <= m + 1).
+        J. Theor. Biol. 254 (2008) 178, Eq. 6).  NaN where undefined: n <= m + 1, or
+        a residual that vanishes (rank(y) or rank(x_j) is an exact linear function of the
+        other inputs' ranks, e.g. a metric set by one input alone: the other inputs'
+        partial correlations are 0/0, and the rounding noise left by the fit is no value).
     """
     X = np.asarray(inputs, dtype=float)
     n, m = X.shape
@@ -184,7 +195,10 @@ def partial_rank_correlations(inputs, y) -> np.ndarray:
         others = np.hstack([ones, np.delete(R, j, axis=1)])
         coef_x, *_ = np.linalg.lstsq(others, R[:, j], rcond=None)
         coef_y, *_ = np.linalg.lstsq(others, ry, rcond=None)
-        out[j] = _pearson(R[:, j] - others @ coef_x, ry - others @ coef_y)
+        ex, ey = R[:, j] - others @ coef_x, ry - others @ coef_y
+        if _vanishes(ex, R[:, j]) or _vanishes(ey, ry):
+            continue
+        out[j] = _pearson(ex, ey)
     return out
 
 

@@ -118,3 +118,23 @@ def test_check_until_is_deterministic_and_needs_tail_runs():
     c = st.check_until(st.parse_until("m:p99.865:50%"), v, seed=3, n=2000)
     assert not c.met and "runs expected beyond" in c.why
     assert c.tail_runs == pytest.approx(2000 * 0.00135)
+
+
+def test_partial_rank_correlation_is_undefined_when_one_input_sets_the_metric():
+    # A metric set by one input alone (a campaign's parachute.peak_acceleration at t = 0
+    # depends on CD only): its partial correlation with that input is exactly 1, and with
+    # every other input 0/0 (the inverse correlation matrix is singular). The fit's
+    # rounding noise was reported as a value (PRCC -0.083 of an unrelated velocity).
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(60, 3))
+    y = np.exp(X[:, 1])  # a monotone function of input 1: the same ranks
+    got = st.partial_rank_correlations(X, y)
+    assert abs(got[1] - 1.0) < 1e-12
+    assert np.isnan(got[0]) and np.isnan(got[2])
+    R = np.column_stack([sps.rankdata(X[:, j]) for j in range(3)] + [sps.rankdata(y)])
+    assert np.linalg.cond(np.corrcoef(R, rowvar=False)) > 1e12  # the reference is undefined too
+    # an input that is a function of the others: its own partial correlation is undefined
+    X2 = np.column_stack([X, X[:, 0]])
+    y2 = X[:, 0] + X[:, 2] + 0.3 * rng.normal(size=60)
+    got2 = st.partial_rank_correlations(X2, y2)
+    assert np.isnan(got2[0]) and np.isnan(got2[3]) and np.isfinite(got2[1:3]).all()
