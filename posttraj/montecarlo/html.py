@@ -125,6 +125,11 @@ def _extremes_table(rows: list[dict], inputs: list[str], units: dict) -> str:
     return table(head, out, "extremes")
 
 
+def _signed(x: float) -> str:
+    """``+0.123``; a dash for an undefined correlation (NaN)."""
+    return "–" if math.isnan(x) else f"{x:+.3f}"
+
+
 def _sens_tables(sens: dict, units: dict, top: int = 4) -> str:
     head = ["metric"] + [f"#{k + 1} input: ρ (partial)" for k in range(top)]
     summary = []
@@ -133,7 +138,7 @@ def _sens_tables(sens: dict, units: dict, top: int = 4) -> str:
         for r in rows[:top]:
             cells.append(
                 f'<td data-input="{esc(r["input"])}" data-v="{r["spearman"]!r}">'
-                f"{esc(r['input'][6:])}: <b>{r['spearman']:+.3f}</b> ({r['prcc']:+.3f})</td>"
+                f"{esc(r['input'][6:])}: <b>{r['spearman']:+.3f}</b> ({_signed(r['prcc'])})</td>"
             )
         summary.append(f'<tr data-metric="{esc(m)}">{"".join(cells)}</tr>')
     full = []
