@@ -516,7 +516,10 @@ def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
     "-n", "n", type=int, default=None, help="Number of runs (default: the deck's $montecarlo n)."
 )
 @click.option(
-    "--seed", type=int, default=None, help="Root seed (default: the deck's $montecarlo seed)."
+    "--seed",
+    type=click.IntRange(min=0, max=2**63 - 1),
+    default=None,
+    help="Root seed (default: the deck's $montecarlo seed).",
 )
 @click.option(
     "--workers",
@@ -590,7 +593,7 @@ def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
 @click.option(
     "--verify-dt",
     "verify_k",
-    type=int,
+    type=click.IntRange(min=0),
     default=0,
     metavar="K",
     help="Rerun K sampled runs (spread over the campaign) at dt and dt/2 and report the "
@@ -607,7 +610,7 @@ def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
 )
 @click.option(
     "--until-step",
-    type=int,
+    type=click.IntRange(min=2),
     default=100,
     show_default=True,
     help="Runs per block between two checks of --until.",
@@ -647,6 +650,11 @@ def mc(
         raise click.UsageError("give --workers or --scheduler, not both")
     if coarse_dt < 0 or coarse_dt != coarse_dt:
         raise click.BadParameter(f"{coarse_dt}: must be >= 0 s", param_hint="--coarse-dt")
+    if scheduler and not 0 < scheduler_timeout < float("inf"):
+        raise click.BadParameter(
+            f"{scheduler_timeout}: must be a number of seconds > 0",
+            param_hint="--scheduler-timeout",
+        )
     policy = OutputPolicy(
         coarse=not no_trajectories, coarse_dt=coarse_dt, **_parse_trajectories(trajectories)
     )
@@ -668,6 +676,14 @@ def mc(
     except CampaignError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
+    if rule is not None:
+        from posttraj.montecarlo.until import check_rule_plan
+
+        try:
+            check_rule_plan(camp, until_step)  # before the folder is touched
+        except CampaignError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(1)
     extra = []
     if trajectories != "none":
         extra += ["--trajectories", trajectories]
@@ -738,6 +754,15 @@ def mc(
     )
     for rid, why in sorted(result.repaired.items()):
         click.echo(f"  reran run {rid}: {why}", err=True)
+    beyond = camp.ids_beyond()
+    if beyond:
+        shown = ", ".join(map(str, beyond[:10])) + (", ..." if len(beyond) > 10 else "")
+        click.echo(
+            f"warning: --trajectories ids: no full trajectory kept for run ids {shown}: the "
+            f"campaign has {result.n} runs (ids 0..{result.n - 1}); extending it to -n "
+            f"{beyond[-1] + 1} or more with the same option keeps them",
+            err=True,
+        )
     if not no_report:
         _report(result.outdir, rule.metric if rule else None)
     if verify_k > 0:

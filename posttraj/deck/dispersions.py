@@ -56,8 +56,8 @@ def read_montecarlo(ctx, group) -> MonteCarloSpec | None:
     sampling = r.text("sampling", SAMPLINGS, default="random")
     if n is not None and n < 1:
         ctx.error(r.loc("n"), f"n must be >= 1, not {n}")
-    if seed is not None and seed < 0:
-        ctx.error(r.loc("seed"), f"seed must be >= 0, not {seed}")
+    if seed is not None and not 0 <= seed <= 2**63 - 1:
+        ctx.error(r.loc("seed"), f"seed must be a whole number in 0..2**63-1, not {seed}")
     return MonteCarloSpec(n=n or 1, seed=seed, sampling=sampling or "random", loc=group.loc)
 
 

@@ -63,6 +63,7 @@ from posttraj.montecarlo.worker import (  # noqa: F401  (re-exported)
 )
 
 MANIFEST_FORMAT = 2
+MAX_SEED = 2**63 - 1  # samples.parquet's seed column is int64
 LEADING = ["run_id", "seed", "status", "reason"]
 
 SI_UNITS = {
@@ -263,6 +264,8 @@ class Campaign:
 
             seed = int(cast(int, np.random.SeedSequence().entropy) % 2**63)
         seed = int(seed)
+        if not 0 <= seed <= MAX_SEED:  # SeedSequence needs >= 0; the seed column is int64
+            raise CampaignError(f"seed must be a whole number in 0..{MAX_SEED}, not {seed}")
         if outdir is None:
             stem = (
                 Path(spec.source).stem
@@ -596,21 +599,55 @@ class Campaign:
         order = np.lexsort((ids, -score))
         return [int(ids[j]) for j in order[:k] if np.isfinite(score[j])]
 
+    def ids_beyond(self) -> list[int]:
+        """The ``--trajectories ids:`` ids this campaign has no run of (>= N): no full
+        trajectory is kept for them (an extended campaign, -n above them, keeps them)."""
+        pol = self.plan.outputs
+        return sorted(i for i in pol.full_ids if i >= self.n) if pol.full == "ids" else []
+
+    def _missing_full_ids(self, index) -> list[int]:
+        """Runs the policy (``all`` or ``ids``) keeps a full trajectory of whose rows record
+        none: runs done by an earlier call with another ``--trajectories`` (a resume does
+        not rerun a finished run for it)."""
+        import numpy as np
+
+        pol = self.plan.outputs
+        if pol.full not in ("all", "ids"):
+            return []
+        table = index.table(["run_id", "status", "full.sha256"])
+        ids = table["run_id"].to_numpy()
+        status = table["status"].to_pylist()
+        has = (
+            table["full.sha256"].is_valid().to_numpy(zero_copy_only=False)
+            if "full.sha256" in table.column_names
+            else np.zeros(len(ids), dtype=bool)
+        )
+        return [
+            int(i)
+            for i, st, h in zip(ids, status, has, strict=True)
+            if not h and st not in ("exception", "worker_died") and pol.full_during_run(int(i))
+        ]
+
     def _write_worst(self, index) -> list[int]:
-        """Full-resolution files for the worst K runs, by replaying them (bit for bit)."""
+        """Full-resolution files for the worst K runs (and for the runs ``all``/``ids``
+        keeps whose rows have none), by replaying them (bit for bit); recorded in the
+        manifest's ``full_files``."""
         from posttraj.io import campaign as fio
 
         pol = self.plan.outputs
-        if pol.full != "worst":
-            return []
-        names = index.schema.names
-        metrics = (
-            [pol.worst_metric]
-            if pol.worst_metric
-            else [c for c in names if c.endswith(".peak_tension")]
-        )
-        table = index.table(["run_id", *metrics])  # a few columns, not the rows
-        ids = self.worst_ids(table, pol.worst_k, pol.worst_metric)
+        if pol.full == "worst":
+            names = index.schema.names
+            metrics = (
+                [pol.worst_metric]
+                if pol.worst_metric
+                else [c for c in names if c.endswith(".peak_tension")]
+            )
+            table = index.table(["run_id", *metrics])  # a few columns, not the rows
+            ids = self.worst_ids(table, pol.worst_k, pol.worst_metric)
+        else:
+            ids = self._missing_full_ids(index)
+            if not ids:
+                return []
         records = dict(self.manifest.get("full_files", {}))
         for rid in ids:
             key = str(rid)

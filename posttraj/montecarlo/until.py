@@ -59,6 +59,24 @@ def check_metric_name(rule: st.UntilRule, names: Sequence[str]) -> None:
     raise ValueError(f"--until {rule.text!r}: {rule.metric!r} is not a metric of this deck{hint}")
 
 
+def check_rule_plan(camp, step: int) -> None:
+    """Raise ``CampaignError`` if a stopping rule cannot run on ``camp`` (a prepared
+    campaign, its folder not yet opened): a block of fewer than 2 runs, or a Latin
+    hypercube design (it depends on N).  Called before anything is written."""
+    from posttraj.montecarlo.campaign import CampaignError
+
+    step = int(step)
+    if step < 2:
+        raise CampaignError(f"--until-step must be >= 2, not {step}")
+    if camp.manifest.get("sampling") == "lhs":
+        lhs = [d.target for d in camp.plan.dispersions if d.lhs]
+        raise CampaignError(
+            "--until needs random sampling: a Latin hypercube design depends on N, so "
+            "extending the campaign would change every run's inputs (Latin hypercube: "
+            f"dispersions: {', '.join(lhs)}; use $montecarlo sampling = 'random' without lhs = .true.)"
+        )
+
+
 def until_loop(camp, sched, rule: st.UntilRule, step: int, *, batch_size=None,
                progress=None, on_check=None) -> list[st.UntilCheck]:  # fmt: skip
     """Run an open ``Campaign`` block by block until ``rule`` is met or its N is reached.
@@ -72,13 +90,7 @@ def until_loop(camp, sched, rule: st.UntilRule, step: int, *, batch_size=None,
     from posttraj.montecarlo.campaign import CampaignError, summary_row
 
     step = int(step)
-    if step < 2:
-        raise CampaignError(f"--until-step must be >= 2, not {step}")
-    if camp.manifest.get("sampling") == "lhs":
-        raise CampaignError(
-            "--until needs random sampling: a Latin hypercube design depends on N, so "
-            "extending the campaign would change every run's inputs"
-        )
+    check_rule_plan(camp, step)
     nom = camp.outdir / "nominal" / "summary.json"
     if nom.exists():  # the nominal run's row names every metric: refuse a typo at once
         try:
@@ -164,6 +176,7 @@ def run_until(
     if outputs is None:
         outputs = OutputPolicy() if write_trajectories else OutputPolicy(coarse=False)
     camp = Campaign.prepare(deck, n_max, seed, outdir, overrides=overrides, outputs=outputs)
+    check_rule_plan(camp, step)  # before the folder is touched
     with camp.open(resume=resume, command=command):
         if camp.todo() or not (camp.outdir / "nominal" / "trajectory.parquet").exists():
             camp.run_nominal()
