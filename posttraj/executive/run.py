@@ -50,7 +50,7 @@ from posttraj.executive.result import (
     Touchdown,
     Trajectory,
 )
-from posttraj.model.checks import GUST_STEPS, check_run_choices, require_valid
+from posttraj.model.checks import GUST_STEPS, check_run_choices, check_run_steps, require_valid
 from posttraj.model.paths import set_system_value
 from posttraj.model.spec import Phase, RunSpec
 from posttraj.model.system import (
@@ -812,7 +812,7 @@ def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -
 
 def _check_phases(run: RunSpec) -> None:
     """Raise ValueError if any phase's model is physically impossible (before running)."""
-    choices = check_run_choices(run)
+    choices = check_run_choices(run) + check_run_steps(run)
     if choices:
         raise ValueError("; ".join(msg for _, msg in choices))
     pm = PhaseModel(run.system)

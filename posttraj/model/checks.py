@@ -616,6 +616,34 @@ def check_run_choices(run) -> list[tuple[str, str]]:
     return out
 
 
+def check_run_steps(run) -> list[tuple[str, str]]:
+    """Times no run can use (the deck check refuses them; a dispersion or ``--set`` of
+    ``run.t_max``, a step or a phase time can still make one): ``t_max`` not after the
+    start, a ``dt`` or ``output_dt`` (run or phase) not > 0, a ``phase_time`` end not > 0.
+    The executive integrated such a run backwards, e.g. to ``t_max = -2.1 s``, and said
+    LANDED at t = -2.1 s."""
+    out: list[tuple[str, str]] = []
+    t0, t_max = run.initial.time, run.t_max
+    if not (_finite(t0) and _finite(t_max) and t_max > t0):
+        out.append(("run.t_max", f"t_max = {t_max!r} s is not after the start t = {t0!r} s"))
+    steps = [("run.", run.dt, run.output_dt)] + [
+        (f"phase.{ph.name}.", ph.dt, ph.output_dt) for ph in run.phases
+    ]
+    for pre, dt, odt in steps:
+        for name, v in (("dt", dt), ("output_dt", odt)):
+            if v is not None and not (_finite(v) and v > 0):
+                out.append((pre + name, f"{pre}{name} = {v!r} s: a step must be > 0"))
+    for ph in run.phases:
+        if ph.end.kind == "phase_time" and not (_finite(ph.end.value) and ph.end.value > 0):
+            out.append(
+                (
+                    f"phase.{ph.name}.value",
+                    f"phase '{ph.name}' ends after phase_time = {ph.end.value!r} s: it must be > 0",
+                )
+            )
+    return out
+
+
 def require_valid(system: System) -> None:
     """Raise ValueError naming every physically impossible value of ``system``."""
     problems = check_system(system)
