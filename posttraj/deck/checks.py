@@ -29,8 +29,10 @@ def _never_reached(end) -> str | None:
     return None
 
 
-def check_run(run: RunSpec) -> list[tuple[str, str]]:
-    """Every physical problem of a run, including those a phase's ``set`` would create."""
+def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
+    """Every physical problem of a run, including those a phase's ``set`` would create;
+    ``estimates=False`` leaves out the step-stability and initial-load estimates (the
+    values alone: what a dispersion's bounds are checked with)."""
     out = check_system(run.system)
     out.extend(check_run_choices(run))
     for name in ("t_max", "dt", "output_dt"):
@@ -124,7 +126,7 @@ def check_run(run: RunSpec) -> list[tuple[str, str]]:
                     out.append((pre + "set", f"after phase '{ph.name}' sets its values: {msg}"))
             if ph is run.phases[0]:
                 out.extend(_point_mass_initials(current, pre + "set"))
-    if not out:  # the estimates below need a physically possible model
+    if not out and estimates:  # the estimates below need a physically possible model
         import numpy as np
 
         for estimate in (stability_problems, initial_load_problems):

@@ -109,6 +109,13 @@ def read_dispersion(ctx, group, run, lhs_default: bool) -> DispersionSpec | None
             r.loc("distribution"), f"'{target}' is text: only distribution = 'choice' applies"
         )
         return None
+    if kind == "int" and dist != "choice":
+        ctx.error(
+            r.loc("distribution"),
+            f"'{target}' takes a whole number: only distribution = 'choice' (of whole "
+            "numbers) applies",
+        )
+        return None
     for key in r.found:
         if key not in _PARAMS[dist] | {"target", "distribution", "lhs"}:
             ctx.error(r.loc(key), f"'{key}' does not apply to distribution '{dist}'")
@@ -122,7 +129,41 @@ def read_dispersion(ctx, group, run, lhs_default: bool) -> DispersionSpec | None
         spec = _lognormal(ctx, r, spec, nominal)
     else:
         spec = _normal_uniform(ctx, r, spec, nominal, dist)
+        if spec is not None and dist in ("uniform", "truncated_normal"):
+            for key, value in (("low", spec.low), ("high", spec.high)):
+                problem = _value_problem(run, target, value)
+                if problem:
+                    where = key if r.has(key) else _bound_key(r)
+                    ctx.error(
+                        r.loc(where) if where else r.group.loc,
+                        f"{key} = {value!r}: {problem} (the runs drawing near it would fail)",
+                    )
     return spec if len(ctx.problems) == n_before and spec is not None else None
+
+
+def _bound_key(r) -> str | None:
+    """The key that set a bound not given as ``low``/``high``."""
+    for key in ("half_width", "half_width_percent", "truncate_sigma"):
+        if r.has(key):
+            return key
+    return None
+
+
+def _value_problem(run, target: str, value) -> str | None:
+    """Why a run whose ``target`` is ``value`` is impossible (the deck check's values, no
+    estimates), or None: a dispersion's bound or choice no run can use (a uniform mass
+    from -5 kg, a t_max below the start) made every run drawing it fail, or worse."""
+    from posttraj.deck.checks import check_run
+
+    try:
+        trial = paths.set_values(run, [(target, value)])
+    except paths.PathError as exc:
+        return str(exc)
+    try:
+        problems = check_run(trial, estimates=False)
+    except (ArithmeticError, ValueError):
+        return None
+    return "; ".join(msg for _, msg in problems) or None
 
 
 def _virtual(run) -> list[str]:
@@ -195,7 +236,21 @@ def _normal_uniform(ctx, r, spec, nominal, dist):
             ctx.error(r.loc("half_width"), "give half_width or low/high, not both")
             return None
         low, high = mean - half, mean + half
+    if dist == "uniform" and centre is not None and (r.has("low") or r.has("high")):
+        ctx.error(
+            r.loc("mean"),
+            "a uniform's 'mean' only centres half_width: with low and high it is not used "
+            "(give low and high, or mean with half_width)",
+        )
+        return None
     if dist == "truncated_normal" and r.has("truncate_sigma"):
+        given = [k for k in ("low", "high", "half_width", "half_width_percent") if r.has(k)]
+        if given:
+            ctx.error(
+                r.loc("truncate_sigma"),
+                f"give truncate_sigma or {'/'.join(given)} for the bounds, not both",
+            )
+            return None
         k = r.number("truncate_sigma")
         if k is None or not k > 0:
             ctx.error(r.loc("truncate_sigma"), "truncate_sigma must be > 0")
@@ -311,7 +366,13 @@ def _choice(ctx, r, spec, kind, run=None):
             if problem:
                 ctx.error(v.loc, f"choice {v.value!r}: {problem}")
                 return None
-        choices.append(v.value if kind == "str" else float(v.value) * factor)
+        value = v.value if kind == "str" else float(v.value) * factor
+        if kind != "str" and run is not None:
+            problem = _value_problem(run, spec.target, value)
+            if problem:
+                ctx.error(v.loc, f"choice {value!r}: {problem}")
+                return None
+        choices.append(value)
     weights = r.numbers("weights", default=())
     if weights and len(weights) != len(choices):
         ctx.error(r.loc("weights"), f"{len(weights)} weights for {len(choices)} choices")

@@ -219,6 +219,44 @@ def test_bad_table_contents_point_at_csv_line(tmp_path, case2_text):
         ),
         ("target = 'parachute.cd', distribution = 'normall', sigma = 0.1", "did you mean 'normal'"),
         ("target = 'parachute.cd', distribution = 'uniform', sigma = 0.1", "needs low and high"),
+        # bounds and choices no run can use: check said OK and the runs drawing them
+        # failed (a mass), ran backwards and said LANDED (t_max), or every run failed
+        (
+            "target = 'parachute.mass', distribution = 'uniform', low = -5, high = 5",
+            "low = -5.0: mass of 'parachute' must be > 0, not -5.0 kg",
+        ),
+        (
+            "target = 'parachute.mass', distribution = 'truncated_normal', sigma = 2, half_width = 20",
+            "low = -4.0: mass of 'parachute' must be > 0",
+        ),
+        ("target = 'run.t_max', distribution = 'uniform', low = -5, high = 1", "t_max must be > 0"),
+        (
+            "target = 'parachute.mass', distribution = 'choice', choices = 16, -1",
+            "choice -1.0: mass of 'parachute' must be > 0",
+        ),
+        (
+            "target = 'solver.max_iter', distribution = 'uniform', low = 3, high = 10",
+            "'solver.max_iter' takes a whole number: only distribution = 'choice'",
+        ),
+        (
+            "target = 'solver.max_iter', distribution = 'choice', choices = 5, 7.5",
+            "'solver.max_iter' takes a whole number, not 7.5",
+        ),
+        # keys that were silently not used
+        (
+            "target = 'parachute.cd', distribution = 'uniform', mean = 0.3, low = 0.4, high = 0.5",
+            "a uniform's 'mean' only centres half_width",
+        ),
+        (
+            "target = 'parachute.cd', distribution = 'truncated_normal', sigma = 0.01, "
+            "truncate_sigma = 2, low = 0.3, high = 0.6",
+            "give truncate_sigma or low/high for the bounds, not both",
+        ),
+        (
+            "target = 'parachute.cd', distribution = 'truncated_normal', sigma = 0.01, "
+            "half_width = 0.02, truncate_sigma = 3",
+            "give truncate_sigma or half_width for the bounds, not both",
+        ),
     ],
 )
 def test_dispersion_errors(tmp_path, case2_text, group, message):
@@ -227,6 +265,40 @@ def test_dispersion_errors(tmp_path, case2_text, group, message):
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert f"{path}:{line_of(text, group)}:" in result.stderr, result.stderr
     assert message in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize(
+    "group, key",
+    [
+        ("target = 'parachute.mass', distribution = 'uniform', low = -5, high = 5", "low"),
+        ("target = 'parachute.mass', distribution = 'uniform', low = 1, high = -0.5", "high"),
+        ("target = 'parachute.mass', distribution = 'choice', choices = 16, -1", "-1"),
+        ("target = 'solver.max_iter', distribution = 'normal', sigma = 1", "distribution"),
+        (
+            "target = 'parachute.cd', distribution = 'uniform', mean = 0.3, low = 0.4, high = 0.5",
+            "mean",
+        ),
+    ],
+)
+def test_dispersion_value_errors_point_at_the_key(tmp_path, case2_text, group, key):
+    text = case2_text + f"\n$dispersion  {group}  $end\n"
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    line = line_of(text, group)
+    col = text.splitlines()[line - 1].index(key) + 1
+    assert f"{path}:{line}:{col}:" in result.stderr, result.stderr
+
+
+def test_dispersion_bounds_a_run_can_use_pass(tmp_path, case2_text):
+    groups = [
+        "target = 'parachute.mass', distribution = 'uniform', low = 0.5, high = 30",
+        "target = 'single_riser.c', distribution = 'uniform', low = 0, high = 900",  # c >= 0
+        "target = 'solver.max_iter', distribution = 'choice', choices = 20, 40",
+        "target = 'run.t_max', distribution = 'truncated_normal', sigma = 1, truncate_sigma = 2",
+    ]
+    text = case2_text + "".join(f"\n$dispersion  {g}  $end\n" for g in groups)
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 0, result.output
 
 
 def test_override_errors_and_success(tmp_path):
