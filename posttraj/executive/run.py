@@ -739,11 +739,19 @@ def _end_fills(pm: PhaseModel, t: float) -> PhaseModel:
 
 def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
     """The armed event triggers of ``trig`` whose condition already holds at (t, y): a
-    directed event (falling / rising, taut, slack) with g = quantity - value already on
-    the far side of zero, e.g. a disreef 'altitude' falling through 2990 m armed at
-    2980 m, or a stretch line taut when the run starts.  Its crossing is over, so its
-    event would never come; like a timer already past, it fires at once."""
-    ev_trig = [a for a in trig if a.event is not None]
+    directed event with g = quantity - value already on the far side of zero, e.g. a
+    disreef 'altitude' falling through 2990 m armed at 2980 m, or a stretch line taut
+    when the run starts.  Its crossing is over, so its event would never come; like a
+    timer already past, it fires at once.  Not a line load's way down ('slack', or a
+    'tension' falling): a line is slack and unloaded before its load comes, so there the
+    trigger waits for the crossing after it (a disreef once the opening load has
+    decayed below a value)."""
+    ev_trig = [
+        a
+        for a in trig
+        if a.event is not None
+        and not (a.event.kind == "slack" or (a.event.kind == "tension" and a.event.direction < 0))
+    ]
     rows = [_event_row(pm.system, a.event) for a in ev_trig]
     if not any(r[3] for r in rows):
         return []

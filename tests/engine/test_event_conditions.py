@@ -133,3 +133,32 @@ $phase name = 'd', end = 'time', value = 8.0 $end
         assert abs(h - height) < 1e-6
     else:
         assert disreef[0] == 0.2
+
+
+def test_disreef_on_a_falling_line_load_waits_for_the_load_to_come_and_go():
+    """'tension' falling below 1000 N, armed at line stretch (the riser then carries
+    nothing, below 1000 N already): the disreef waits for the snatch to load the riser
+    and comes when its tension falls through 1000 N, not at once."""
+    deck = (
+        CANOPY
+        + """
+$body  name = 'pay', dof = 3, mass = 100.0, attach = 'p', 0.0, 0.0, 0.0 $end
+$line name = 'riser', from = 'chute.r', to = 'pay.p', l0 = 5.0, k = 1.0d4, c = 100.0 $end
+$canopy body = 'chute', stretch_line = 'riser', cds_initial = 0.5 $end
+$stage canopy = 'chute', name = 'reef', cds = 2.0, law = 'instant' $end
+$stage canopy = 'chute', name = 'full', disreef = 'tension', target = 'riser', value = 1000.0,
+       direction = 'falling', law = 'instant' $end
+$initial body = 'pay', altitude = 1000.0, velocity_enu = 0.0, 0.0, -30.0 $end
+$initial body = 'chute', relative_to = 'pay', offset_enu = 0.0, 0.0, 4.9,
+         velocity_enu = 0.0, 0.0, -30.0 $end
+$phase name = 'd', end = 'time', value = 2.0 $end
+"""
+    )
+    traj = simulate(loads_deck(deck).run)
+    assert traj.status.ok, traj.reason
+    stretch = [e.time for e in traj.events if e.event == "chute.line_stretch"]
+    disreef = [e.time for e in traj.events if e.event == "chute.disreef" and e.target == "full"]
+    assert len(stretch) == 1 and len(disreef) == 1 and disreef[0] > stretch[0]
+    t, tension = traj.time, traj["riser.tension"]
+    assert tension[t < disreef[0]].max() > 1000.0  # the snatch came first
+    assert abs(np.interp(disreef[0], t, tension) - 1000.0) < 1e-3
