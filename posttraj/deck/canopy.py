@@ -171,15 +171,22 @@ def _read_stage(ctx, g, names, read_table, table_source):
         if delay is not None:
             ctx.error(r.loc("disreef"), "give one of disreef_delay or disreef (an event)")
         target = r.text("target", default="")
-        pool = names.lines if kind in ("tension", "taut", "slack") else names.bodies
-        if kind not in ("time", "phase_time"):
-            if not target:
-                ctx.error(r.loc("disreef"), f"disreef = '{kind}' needs target = '...'")
-            elif target not in pool and target not in ctx.broken:
-                ctx.error(
-                    r.loc("target"),
-                    f"disreef target '{target}' does not exist{suggest(target, pool)}",
-                )
+        line_kind = kind in ("tension", "taut", "slack")
+        pool = names.lines if line_kind else names.bodies
+        if kind in ("time", "phase_time"):
+            if target:
+                ctx.error(r.loc("target"), f"disreef = '{kind}' takes no target")
+        elif not target:
+            ctx.error(r.loc("disreef"), f"disreef = '{kind}' needs target = '...'")
+        elif target not in pool and target not in ctx.broken:
+            what = "a line" if line_kind else "a body"
+            ctx.error(
+                r.loc("target"),
+                f"disreef target '{target}' is not {what} (disreef = '{kind}' watches "
+                f"{what}){suggest(target, pool)}",
+            )
+        if kind in ("taut", "slack") and r.has("value"):
+            ctx.error(r.loc("value"), f"disreef = '{kind}' takes no value")
         value = r.number("value", default=0.0, required=kind not in ("taut", "slack"))
         direction = 0
         if r.has("direction"):

@@ -309,6 +309,21 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                 out.append((sp + ".delay", f"disreef delay must be >= 0 s, not {st.delay!r}"))
             if st.event is not None and (msg := event_problem(st.event)):
                 out.append((sp + ".event", msg))
+            ev = st.event
+            unit = {"speed": "m/s", "dynamic_pressure": "Pa", "tension": "N"}.get(
+                ev.kind if ev is not None else ""
+            )
+            if ev is not None and unit and _finite(ev.value) and ev.value < 0:
+                # a magnitude never below 0: the disreef would never come, the canopy
+                # staying reefed to the end of a run that ends OK
+                out.append(
+                    (
+                        sp + ".value",
+                        f"stage '{st.name}' would never start: its disreef "
+                        f"{ev.kind.replace('_', ' ')} is never below 0 {unit}, so it never "
+                        f"reaches {ev.value!r} {unit}",
+                    )
+                )
             inf = st.inflation
             if inf.law not in _LAWS:
                 out.append((sp + ".law", f"inflation law must be one of {', '.join(_LAWS)}"))

@@ -96,6 +96,24 @@ def test_disreef_event_and_table_curve_with_units():
             "'vehicl' is not a body",
         ),
         ("speed = 35.0,", "speed_km = 35.0,", "speed_km", "unit 'km' does not fit 'speed'"),
+        (  # a body for a line event: the message said "does not exist"
+            "disreef_delay = 6.0,",
+            "disreef = 'tension', target = 'vehicle', value = 100.0,",
+            "target = 'vehicle'",
+            "disreef target 'vehicle' is not a line (disreef = 'tension' watches a line)",
+        ),
+        (  # a value a 'taut' disreef ignores (accepted silently)
+            "disreef_delay = 6.0,",
+            "disreef = 'taut', target = 'riser', value = 1.0,",
+            "value = 1.0",
+            "disreef = 'taut' takes no value",
+        ),
+        (  # a disreef no run reaches: the canopy stayed reefed, the run OK
+            "disreef_delay = 6.0,",
+            "disreef = 'speed', target = 'main', value = -5.0, direction = 'falling',",
+            "value = -5.0",
+            "stage 'full' would never start: its disreef speed is never below 0 m/s",
+        ),
         (  # the bag's velocity was set from its own (accepted silently)
             "$deploy  bag = 'main', vehicle = 'vehicle'",
             "$deploy  bag = 'main', vehicle = 'main'",
