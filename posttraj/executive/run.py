@@ -18,7 +18,7 @@ import numpy as np
 
 from posttraj.core import guard as cg
 from posttraj.core import integrate as ci
-from posttraj.core.confluence import DAMP_BDF2, EP_STATUS_NAMES
+from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED, EP_STATUS_NAMES
 from posttraj.core.kinematics import dcm_NB
 from posttraj.core.params import (
     MP_DR0_B,
@@ -761,6 +761,8 @@ def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
     table[:, ci.EVC_DIRECTION] = [r[3] for r in rows]
     value = np.array([r[2] for r in rows], dtype=np.float64)
     out = rhs(t, y, P, mem)
+    if out.status != EP_CONVERGED:  # the loop reports the failed solve at its start
+        return []
     g = ci._all_events(
         ci.Events(table, value),
         t,
