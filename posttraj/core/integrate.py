@@ -65,13 +65,18 @@ from posttraj.core.params import (
     S_V,
     TAUT_STRETCH,
 )
-from posttraj.core.planet import geodetic_N
+from posttraj.core.planet import geodetic_N, geodetic_N_xyz, up_N
 from posttraj.core.rhs import (
+    AO_ALPHA_T,
+    AO_QBAR,
     LOOSE_TENSION,
     Memory,
     RHSOut,
     air_velocity,
     air_velocity_N,
+    angle_from,
+    body_dcms_into,
+    cg_air_B,
     drag_area,
     line_is_loose,
     memory_after_step,
@@ -79,6 +84,7 @@ from posttraj.core.rhs import (
     rhs_into,
     rhs_work_size,
     step_memory,
+    total_angle,
 )
 
 # ---- tableaux (data, not code) ---------------------------------------------
@@ -743,6 +749,12 @@ class PeakRows(NamedTuple):
     canopy_total: int  # one row: the sum of the canopies' (BI_CANOPY) line loads [N]
     load_at_total: int  # per body, its line load at that total's peak [N]
     drag: int  # per body with a canopy model, its drag force (_canopy_drag) [N]
+    swing: int  # per 6DOF body, the angle of its +x axis from the local up [rad]
+    alpha_total: int  # per 6DOF body, its total angle of attack [rad] (_track_angles)
+    # not peaks: per body, the cosine gates of _track_angles (-cos of an angle the next
+    # step must beat to be worth its arccos / geodetic latitude; -inf: none yet)
+    swing_gate: int
+    alpha_gate: int
     n: int  # rows in all
 
 
@@ -751,7 +763,18 @@ def peak_rows(n_lines, n_bodies):
     """The :class:`PeakRows` of a system of n_lines lines and n_bodies bodies."""
     nl, nb = n_lines, n_bodies
     return PeakRows(
-        0, nl, nl + nb, nl + 2 * nb, nl + 3 * nb, nl + 3 * nb + 1, nl + 4 * nb + 1, nl + 5 * nb + 1
+        0,
+        nl,
+        nl + nb,
+        nl + 2 * nb,
+        nl + 3 * nb,
+        nl + 3 * nb + 1,
+        nl + 4 * nb + 1,
+        nl + 5 * nb + 1,
+        nl + 6 * nb + 1,
+        nl + 7 * nb + 1,
+        nl + 8 * nb + 1,
+        nl + 9 * nb + 1,
     )
 
 
@@ -778,7 +801,7 @@ def _track_peaks(peaks, t, y, f, P):
         if acc > peaks[pk.acceleration + b, 0]:
             peaks[pk.acceleration + b, 0] = acc
             peaks[pk.acceleration + b, 1] = t
-        q = f.dynamic_pressure[b]
+        q = f.aero[b, AO_QBAR]
         # at the CG, as the body's dynamic_pressure column: the RHS did not need it for a
         # body without aerodynamics, and took it at the moment reference point for one
         # with coefficient tables
@@ -802,12 +825,82 @@ def _track_peaks(peaks, t, y, f, P):
             if drag > peaks[pk.drag + b, 0]:
                 peaks[pk.drag + b, 0] = drag
                 peaks[pk.drag + b, 1] = t
+    six = False
+    for b in range(nb):
+        six = six or P.body_i[b, BI_DOF] == 6
+    if six:
+        _track_angles(peaks, pk, t, y, f, P)
     if canopies and total > peaks[pk.canopy_total, 0]:
         peaks[pk.canopy_total, 0] = total
         peaks[pk.canopy_total, 1] = t
         for b in range(nb):  # the share of each canopy at the total's peak
             peaks[pk.load_at_total + b, 0] = _line_load(b, f, P)
             peaks[pk.load_at_total + b, 1] = t
+
+
+# A cosine gate of _track_angles lets a step through within this much of its cosine: far
+# above the roundings of a cosine formed from unit vectors (~1e-16), and ~1e-8 rad at the
+# smallest angles (cos is flat at 0), far below anything a peak reports
+GATE_SLACK = 1e-12
+
+
+@jit
+def swing_margin(r_eq, r_pol):
+    """An upper bound [rad] on the angle between the local up (the normal of the
+    ellipsoid of radii r_eq, r_pol [m] at the geodetic latitude) and the geocentric
+    direction r / |r| of a point: twice the largest difference of geodetic and
+    geocentric latitude at the surface, atan(e^2 / (2 sqrt(1 - e^2))) (above the
+    surface the difference is smaller), plus 1e-9 for roundings."""
+    e2 = 1.0 - (r_pol / r_eq) ** 2
+    return 2.0 * np.arctan(e2 / (2.0 * np.sqrt(1.0 - e2))) + 1e-9
+
+
+@jit
+def _track_angles(peaks, pk, t, y, f, P):
+    """Raise the peaks of each 6DOF body's swing angle and total angle of attack with
+    the accepted point (t, y), evaluation f: the quantities of its ``swing_angle`` and
+    ``alpha_total`` columns (``core.rhs.body_aero_rows``; the same bits at a row).
+
+    Most steps are far from a peak, so each angle is first compared by its cosine with
+    a gate (``pk.swing_gate``, ``pk.alpha_gate``: -cos of the angle to beat, set when the
+    peak rises; GATE_SLACK above the cosines' roundings): the swing from the geocentric
+    direction r / |r|, within :func:`swing_margin` of the swing from the local up, needs
+    the geodetic latitude only past its gate, and the angle of attack its arctangent."""
+    peaks, y, f, P = borrowed((peaks, y, f, P))
+    nb = P.body_i.shape[0]
+    margin = swing_margin(P.r_eq, P.r_pol)
+    dcms = np.zeros((nb, 3, 3))
+    body_dcms_into(y, P.body_i, dcms)  # as the rows and the RHS form them
+    for b in range(nb):
+        if P.body_i[b, BI_DOF] != 6:
+            continue
+        o = P.body_i[b, BI_OFFSET]
+        D = dcms[b]
+        x0, x1, x2 = y[o + S_R], y[o + S_R + 1], y[o + S_R + 2]
+        r = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        c = (D[0, 0] * x0 + D[1, 0] * x1 + D[2, 0] * x2) / r
+        row, gate = pk.swing + b, pk.swing_gate + b
+        if not (-c <= peaks[gate, 0]):
+            lat, lon, _alt = geodetic_N_xyz(x0, x1, x2, t, P.omega_planet, P.r_eq, P.r_pol)
+            up0, up1, up2 = up_N(lat, lon, t, P.omega_planet)
+            swing = angle_from(D, up0, up1, up2)
+            if swing > peaks[row, 0]:
+                peaks[row, 0] = swing
+                peaks[row, 1] = t
+                peaks[gate, 0] = -(np.cos(max(swing - margin, 0.0)) + GATE_SLACK)
+        row, gate = pk.alpha_total + b, pk.alpha_gate + b
+        if P.aero_i[b, AI_TABLE] > 0:  # at the moment reference point, as the RHS read it
+            at = f.aero[b, AO_ALPHA_T]
+        else:
+            at = -np.inf
+            ua, va, wa = cg_air_B(t, y, P, b, D)
+            c = ua / np.sqrt(ua * ua + va * va + wa * wa)
+            if not (-c <= peaks[gate, 0]):
+                at = total_angle(ua, va, wa)
+        if at > peaks[row, 0]:
+            peaks[row, 0] = at
+            peaks[row, 1] = t
+            peaks[gate, 0] = -(np.cos(at) + GATE_SLACK)
 
 
 @jit

@@ -283,14 +283,6 @@ def table_aero_state(t, y, P, i, D, still_air):
 
 
 @jit
-def body_table_aero(t, y, P, i, D, still_air):
-    """(F_N (3) [N], M_B about the CG (3) [N m], dynamic pressure [Pa]) of
-    :func:`table_aero_state` as a tuple."""
-    out = table_aero_state(t, y, P, i, D, still_air)
-    return out[0], out[1], out[2], out[3], out[4], out[5], out[9]
-
-
-@jit
 def added_mass_state(t, y, P, i, D):
     """Added-mass terms of body ``i`` (Kirchhoff, fluid impulse M_a u at the CG).
 
@@ -458,6 +450,9 @@ class Memory(NamedTuple):
     peaks: np.ndarray
 
 
+AO_QBAR, AO_ALPHA_T = 0, 1  # columns of RHSOut.aero
+
+
 class RHSOut(NamedTuple):
     """The derivative of the state and the diagnostics of one evaluation.
 
@@ -479,8 +474,12 @@ class RHSOut(NamedTuple):
     specific_force_N : ndarray, shape (n_bodies, 3)
         Non-gravitational force per unit mass on each body (aerodynamic + lines),
         N [m/s^2]: what an accelerometer at the CG reads.
-    dynamic_pressure : ndarray, shape (n_bodies,)
-        1/2 rho V^2 of each body with aerodynamics [Pa]; nan for a body without.
+    aero : ndarray, shape (n_bodies, 2)
+        Column 0 (``AO_QBAR``): 1/2 rho V^2 of each body with aerodynamics [Pa], nan
+        for a body without; column 1 (``AO_ALPHA_T``): the total angle of attack of each
+        body with coefficient tables at its moment reference point (what its tables
+        read) [rad], nan for the others.  (One array: each array of an RHSOut costs
+        reference counting every time the loop moves one.)
     ep_iterations : int
         Newton iterations of the equilibrium-point solve.
     ep_residual : float
@@ -499,7 +498,7 @@ class RHSOut(NamedTuple):
     conf_rel_N: np.ndarray
     points_rel_N: np.ndarray
     specific_force_N: np.ndarray
-    dynamic_pressure: np.ndarray
+    aero: np.ndarray
     ep_iterations: int
     ep_residual: float
     status: int
@@ -859,7 +858,7 @@ def rhs_work_size(P):
     nc = P.conf_i.shape[0]
     npt = P.pt_i.shape[0]
     return (
-        P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 13 * nb + 3 + 2 * ep_work_size(P.n_ep)
+        P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 14 * nb + 3 + 2 * ep_work_size(P.n_ep)
     )
 
 
@@ -935,8 +934,8 @@ def rhs_into(t, y, P, mem, work):
     origin = scratch[w0 + 9 * nb : w0 + 9 * nb + 3]
     w0 += 9 * nb + 3
     specific_force = shaped(work, w0, (nb, 3))
-    qbar = work[w0 + 3 * nb : w0 + 4 * nb]
-    w0 += 4 * nb
+    aero = shaped(work, w0 + 3 * nb, (nb, 2))
+    w0 += 5 * nb
     # the kinematic rate's p_hat and base stretches of its two solves (zero until written)
     phat = shaped(scratch, w0, (n_ep, 3))
     ref_len_k = scratch[w0 + 3 * n_ep : w0 + 3 * n_ep + nl]
@@ -1094,14 +1093,17 @@ def rhs_into(t, y, P, mem, work):
         dx = dy = dz = 0.0
         # aerodynamic moment about the CG, B [N m] (coefficient tables)
         amx = amy = amz = 0.0
-        qbar[i] = np.nan
+        aero[i, AO_QBAR] = np.nan
+        aero[i, AO_ALPHA_T] = np.nan
         table = P.aero_i[i, AI_TABLE] > 0
         cds = P.body_f[i, BF_CDS]
         has_table = P.body_i[i, BI_CDT_LEN] > 0
         if table:
-            dx, dy, dz, amx, amy, amz, qbar[i] = body_table_aero(t, y, P, i, dcms[i], still_air)
+            st = table_aero_state(t, y, P, i, dcms[i], still_air)
+            dx, dy, dz, amx, amy, amz = st[0], st[1], st[2], st[3], st[4], st[5]
+            aero[i, AO_ALPHA_T], aero[i, AO_QBAR] = st[6], st[9]
         elif cds > 0.0 or (has_table and P.body_f[i, BF_SREF] > 0.0):
-            dx, dy, dz, qbar[i] = cd_drag(t, y, P, i, still_air)
+            dx, dy, dz, aero[i, AO_QBAR] = cd_drag(t, y, P, i, still_air)
         fx += dx
         fy += dy
         fz += dz
@@ -1206,12 +1208,55 @@ def rhs_into(t, y, P, mem, work):
         conf_local,
         pos,
         specific_force,
-        qbar,
+        aero,
         ep_iter,
         ep_res,
         status,
         peaks,
     )
+
+
+@jit_inline
+def cg_air_B(t, y, P, i, D):
+    """Air-relative velocity (u, v, w) [m/s] of the CG of body i in its aerodynamic axes:
+    in B, with u and v flipped for a body whose axis points aft (``AF_AXIS``).  D (3, 3)
+    is its DCM B -> N."""
+    o = P.body_i[i, BI_OFFSET]
+    if P.wind_on:
+        va_0, va_1, va_2, _alt = air_velocity(y[o : o + 3], y[o + 3 : o + 6], t, P)
+    else:  # as air_velocity, without the altitude it finds for the wind
+        w = P.omega_planet
+        va_0 = y[o + 3] + w * y[o + 1]
+        va_1 = y[o + 4] - w * y[o]
+        va_2 = y[o + 5]
+    vb = _mtv(D, va_0, va_1, va_2)
+    s = P.aero_f[i, AF_AXIS]
+    return s * vb[0], s * vb[1], vb[2]
+
+
+@jit_inline
+def total_angle(ua, va, wa):
+    """Total angle of attack [rad] of the air-relative velocity (ua, va, wa) in the
+    aerodynamic axes: the angle of the velocity from +x."""
+    return np.arctan2(np.sqrt(va * va + wa * wa), ua)
+
+
+@jit_inline
+def cg_flow_angles(t, y, P, i, D):
+    """Flow at the CG of body i (without coefficient tables): (total angle of attack
+    [rad], aerodynamic roll angle [rad], u, v, w [m/s] of :func:`cg_air_B`).  What its
+    ``alpha_total`` column and the run's largest total angle of attack
+    (``core.integrate._track_angles``) read."""
+    ua, va, wa = cg_air_B(t, y, P, i, D)
+    return total_angle(ua, va, wa), np.arctan2(va, wa), ua, va, wa
+
+
+@jit_inline
+def angle_from(D, u0, u1, u2):
+    """Angle [rad] between the body +x axis (first column of its DCM D, B -> N) and the
+    unit vector (u0, u1, u2) [N]: the swing angle with the local up."""
+    c = D[0, 0] * u0 + D[1, 0] * u1 + D[2, 0] * u2
+    return np.arccos(min(1.0, max(-1.0, c)))
 
 
 # columns of body_aero_rows
@@ -1247,6 +1292,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
         axial and lateral [kg], Mach number the coefficient tables see (at the moment
         reference point; 0 without tables), lateral apparent inertia [kg m^2]
     """
+    Y, t, P, lat, lon, whole = borrowed((Y, t, P, lat, lon, whole))  # no counting per row
     n = Y.shape[0]
     nb = P.body_i.shape[0]
     out = np.zeros((n, nb, AR_WIDTH))
@@ -1260,11 +1306,9 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
         body_dcms_into(y, P.body_i, dcms)
         tk = t[k]
         for i in range(nb):
-            o = P.body_i[i, BI_OFFSET]
             D = dcms[i]
             six = P.body_i[i, BI_DOF] == 6
             row = out[k, i]
-            s = P.aero_f[i, AF_AXIS]
             if not whole[k] and not six and P.aero_i[i, AI_TABLE] == 0:
                 continue  # nothing read at every row (a 3DOF body's angle is 0)
             if P.aero_i[i, AI_TABLE] > 0:
@@ -1287,18 +1331,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
                 m0, m1, m2 = _cross(cp0, cp1, cp2, fB[0], fB[1], fB[2])
                 if not six:
                     m0 = m1 = m2 = 0.0
-                if P.wind_on:
-                    v_air, _alt = air_velocity_N(y[o : o + 3], y[o + 3 : o + 6], tk, P)
-                    va_0, va_1, va_2 = v_air[0], v_air[1], v_air[2]
-                else:  # as air_velocity_N, without the altitude it finds for the wind
-                    w = P.omega_planet
-                    va_0 = y[o + 3] + w * y[o + 1]
-                    va_1 = y[o + 4] - w * y[o]
-                    va_2 = y[o + 5]
-                vb = _mtv(D, va_0, va_1, va_2)
-                ua, va, wa = s * vb[0], s * vb[1], vb[2]
-                at = np.arctan2(np.sqrt(va * va + wa * wa), ua)
-                ph = np.arctan2(va, wa)
+                at, ph, ua, va, wa = cg_flow_angles(tk, y, P, i, D)
             sp = np.sqrt(ua * ua + va * va + wa * wa)
             if six:
                 row[AR_ALPHA_T] = at
@@ -1306,8 +1339,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
                 row[AR_ALPHA] = np.arctan2(wa, ua)
                 row[AR_BETA] = np.arcsin(min(1.0, max(-1.0, va / sp))) if sp > 0.0 else 0.0
                 up0, up1, up2 = up_N(lat[i, k], lon[i, k], tk, P.omega_planet)
-                c = D[0, 0] * up0 + D[1, 0] * up1 + D[2, 0] * up2
-                row[AR_SWING] = np.arccos(min(1.0, max(-1.0, c)))
+                row[AR_SWING] = angle_from(D, up0, up1, up2)
             for a in range(3):
                 row[AR_FORCE + a] = fB[a]
             row[AR_MOMENT], row[AR_MOMENT + 1], row[AR_MOMENT + 2] = m0, m1, m2

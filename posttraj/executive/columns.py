@@ -278,20 +278,3 @@ def concat_pieces(pieces: list[Piece]) -> Piece:
         for name in first.series
     }
     return Piece(cols, first.units, series)
-
-
-def row_extremes(series: dict) -> dict[str, tuple[float, float]]:
-    """The largest swing angle and total angle of attack of each 6DOF body over every
-    output row (``series`` of :class:`Piece`): ``{"<body>.swing_angle" |
-    "<body>.alpha_total": (value [rad], its first time [s])}``, (nan, nan) where every
-    value is nan."""
-    t = series["time"]
-    out = {}
-    for name, x in series.items():
-        if name.endswith((".swing_angle", ".alpha_total")) and len(x):
-            if np.all(np.isnan(x)):
-                out[name] = (float("nan"), float("nan"))
-            else:
-                i = int(np.nanargmax(x))
-                out[name] = (float(x[i]), float(t[i]))
-    return out

@@ -45,6 +45,8 @@ class RangeExit:
     body: str
     quantity: str
     bound: float
+    # the largest value, where the exit happened between output rows (seen at a step)
+    peak: float | None = None
 
     @property
     def event(self) -> str:
@@ -54,9 +56,16 @@ class RangeExit:
         unit = {"altitude": " m", "alpha_total": " rad"}.get(self.quantity, "")
         if self.quantity == "alpha_total":
             unit += f" ({np.degrees(self.bound):.6g} deg)"
+        if self.peak is not None:
+            where = (
+                f"between output rows (at an integration step: {self.quantity} = "
+                f"{self.peak:.6g} at t = {self.time:.6f} s)"
+            )
+        else:
+            where = f"at t = {self.time:.6f} s"
         return (
-            f"{self.body} left the {self.table} table's {self.quantity} range at "
-            f"t = {self.time:.6f} s, across its end {self.quantity} = {self.bound:.6g}{unit} "
+            f"{self.body} left the {self.table} table's {self.quantity} range {where}, "
+            f"across its end {self.quantity} = {self.bound:.6g}{unit} "
             "(the end values are held beyond it)"
         )
 
@@ -118,10 +127,13 @@ def table_ranges(system: System) -> list[TableRange]:
     return out
 
 
-def range_exits(system: System, columns: dict) -> list[RangeExit]:
+def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
     """Every exit from a table's range in the output rows (``columns`` of a run).
 
-    A run starting outside a range exits at its first row.
+    A run starting outside a range exits at its first row.  With the run's ``peaks``
+    (``executive.result.Peaks``), a 6DOF body's total angle of attack beyond its
+    coefficient table's largest angle at an integration step but at no output row
+    (an excursion between rows) exits at the step of its peak (``RangeExit.peak``).
     """
     t = np.asarray(columns["time"], dtype=float)
     phase = columns["phase"]
@@ -150,6 +162,14 @@ def range_exits(system: System, columns: dict) -> list[RangeExit]:
             w = (bound - x[i - 1]) / (x[i] - x[i - 1]) if x[i] != x[i - 1] else 1.0
             t_exit = float(t[i - 1] + w * (t[i] - t[i - 1]))
             exits.append(RangeExit(t_exit, str(phase[i]), rng.table, rng.body, rng.quantity, bound))
+        seen = inside.all()
+        peak = None if peaks is None else peaks.alpha_total.get(rng.body)
+        if rng.quantity == "alpha_total" and seen and peak and peak.value > rng.high + tol:
+            exits.append(
+                RangeExit(
+                    peak.time, peak.phase, rng.table, rng.body, rng.quantity, rng.high, peak.value
+                )
+            )
     exits.sort(key=lambda e: e.time)
     return exits
 

@@ -60,7 +60,11 @@ class Peaks:
     of the lines with an end on it (a canopy's load); ``canopy_load`` [N] the sum of
     the line loads of the canopies (bodies of shape 'canopy' or with a canopy model),
     ``canopy_load_at_peak`` [N] each canopy's line load at that sum's peak; ``drag``
-    [N] per body with a canopy model, its drag force (its ``drag`` column's quantity).
+    [N] per body with a canopy model, its drag force (its ``drag`` column's quantity);
+    ``swing`` [rad] per 6DOF body, the angle of its +x axis from the local up, and
+    ``alpha_total`` [rad] per 6DOF body, its total angle of attack (at the moment
+    reference point with coefficient tables): the quantities of its ``swing_angle``
+    and ``alpha_total`` columns.
     ``g_load(body)`` is the acceleration in units of
     standard gravity ``G0``.
     """
@@ -72,6 +76,8 @@ class Peaks:
     canopy_load: Peak | None = None
     canopy_load_at_peak: dict[str, float] = field(default_factory=dict)
     drag: dict[str, Peak] = field(default_factory=dict)
+    swing: dict[str, Peak] = field(default_factory=dict)
+    alpha_total: dict[str, Peak] = field(default_factory=dict)
 
     def g_load(self, body: str) -> float:
         return self.acceleration[body].value / G0
@@ -121,9 +127,6 @@ class Trajectory:
     peaks: Peaks = field(default_factory=Peaks)
     touchdown: Touchdown | None = None
     warnings: tuple[str, ...] = ()  # e.g. a table's range left (executive.ranges)
-    # the largest swing angle and total angle of attack of each 6DOF body over every
-    # output row, kept or not: {"<body>.swing_angle" | "<body>.alpha_total": (rad, s)}
-    extremes: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]

@@ -336,7 +336,6 @@ def simulate(
         assemble_columns,
         concat_pieces,
         deployment_columns,
-        row_extremes,
     )
 
     meta = describe(run)
@@ -588,7 +587,8 @@ def simulate(
             start += len(rows)
     columns, units, series = concat_pieces(pieces)
     deployment_columns(system, columns, units, series, keep)
-    exits = range_exits(system, series)
+    run_peaks = _peaks_of(system, peaks)
+    exits = range_exits(system, series, run_peaks)
     warnings = tuple(e.message() for e in exits)
     if exits:
         last = events.pop()  # run_end / run_failed stays last
@@ -610,10 +610,9 @@ def simulate(
         reason,
         stats,
         meta,
-        _peaks_of(system, peaks),
+        run_peaks,
         touchdown,
         warnings,
-        row_extremes(series),
     )
 
 
@@ -719,6 +718,8 @@ def _peaks_of(system, peaks: list) -> Peaks:
         canopy_load=total,
         canopy_load_at_peak={b: v.value for b, v in at_total.items() if b in canopies},
         drag=pick(pk.drag, bodies),
+        swing=pick(pk.swing, bodies),
+        alpha_total=pick(pk.alpha_total, bodies),
     )
 
 

@@ -198,25 +198,22 @@ def summarize(traj) -> dict:
             "final_longitude_deg": float(cols[f"{name}.longitude"][-1]),
         }
         if b.get("dof") == 6:
-            # over every output row: the engine's (Trajectory.extremes, also the rows a
-            # trajectory did not keep), else its columns [rad]; swing_angle_deg re-derives
-            # the swing from q and latitude/longitude (~1 ms a body for 6000 rows)
-            extremes = getattr(traj, "extremes", {})
-            swing = cols.get(f"{name}.swing_angle")
-            if f"{name}.swing_angle" in extremes:
-                rec["max_swing_deg"] = float(np.degrees(extremes[f"{name}.swing_angle"][0]))
-            elif swing is not None and len(swing):
-                rec["max_swing_deg"] = float(np.degrees(np.nanmax(swing)))
+            # at every accepted step and event (Peaks.swing, Peaks.alpha_total), so
+            # neither depends on output_dt nor on the rows kept; the rows' only for a
+            # run without an accepted point (failed at its start)
+            swing = peaks.swing.get(name)
+            if swing is not None:
+                rec["max_swing_deg"] = float(np.degrees(swing.value))
             else:
                 rec["max_swing_deg"] = float(np.nanmax(swing_angle_deg(traj, name)))
-            alpha = cols.get(f"{name}.alpha_total")
-            if f"{name}.alpha_total" in extremes:
-                value, time = extremes[f"{name}.alpha_total"]
-                rec["max_alpha_total_deg"] = float(np.degrees(value))
-                rec["max_alpha_total_time"] = time
-            elif alpha is not None and len(alpha):
-                i = int(np.nanargmax(alpha))
-                rec["max_alpha_total_deg"] = float(np.degrees(alpha[i]))
+            alpha = peaks.alpha_total.get(name)
+            column = cols.get(f"{name}.alpha_total")
+            if alpha is not None:
+                rec["max_alpha_total_deg"] = float(np.degrees(alpha.value))
+                rec["max_alpha_total_time"] = alpha.time
+            elif column is not None and np.any(np.isfinite(column)):
+                i = int(np.nanargmax(column))
+                rec["max_alpha_total_deg"] = float(np.degrees(column[i]))
                 rec["max_alpha_total_time"] = float(t[i])
         acc = peaks.acceleration.get(name)
         qbar = peaks.dynamic_pressure.get(name)

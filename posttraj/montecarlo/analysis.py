@@ -37,9 +37,9 @@ _DESCRIPTIONS = {
     "final_speed": "air-relative speed of {obj} at the end of the run",
     "final_latitude_deg": "geodetic latitude of {obj} at the end of the run",
     "final_longitude_deg": "longitude of {obj} at the end of the run",
-    "max_swing_deg": "largest angle between {obj}'s +x axis and the local vertical",
-    "max_alpha_total_deg": "largest total angle of attack of {obj} over the recorded rows "
-    "(the alpha_total column; PHYSICS.md)",
+    "max_swing_deg": "largest angle between {obj}'s +x axis and the local vertical (every step)",
+    "max_alpha_total_deg": "largest total angle of attack of {obj} (every step; the "
+    "alpha_total column's quantity, PHYSICS.md)",
     "max_alpha_total_time": "time of {obj}'s largest total angle of attack",
     "peak_acceleration": "largest non-gravitational acceleration of {obj} (every step)",
     "peak_acceleration_time": "time of {obj}'s largest acceleration",

@@ -1,0 +1,113 @@
+"""The largest swing angle and total angle of attack of a 6DOF body come from every
+integration step (``core.integrate._track_angles``), not from the output rows, and an
+excursion beyond a coefficient table's largest angle between two rows is still an exit.
+
+References: the analytic pitch oscillation of ``test_table_ranges._pitch`` (a force-free
+body flying up its +x axis: alpha(t) = swing(t) = 4 - 2 cos(w t) deg, largest 6 deg at
+t = pi / w), the rows of the same run with a row at every step, and the geodetic
+latitude of the ellipsoid (the bound the swing's shortcut relies on)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from posttraj.core.integrate import swing_margin
+from posttraj.core.planet import P_from_geodetic, up_N
+from posttraj.executive.result import RunStatus
+from posttraj.executive.run import simulate
+from posttraj.io.results import summarize
+from posttraj.model.spec import InitialState, Planet
+
+from .test_table_ranges import _pitch
+
+MARS = Planet(mu=1e-20, r_equator=3396190.0, r_polar=3376200.0)
+
+
+def _oblate_pitch(alpha_hi_deg, output_dt, strict=False):
+    """The pitch run at geodetic latitude 45 deg of a Mars-sized ellipsoid (there the local
+    up is 0.19 deg from the geocentric direction), flying up its local vertical."""
+    run, w = _pitch(alpha_hi_deg, strict=strict)
+    (init,) = run.initial.bodies
+    init = dataclasses.replace(init, latitude=math.radians(45.0), longitude=0.3)
+    system = dataclasses.replace(run.system, planet=MARS)
+    run = dataclasses.replace(
+        run, system=system, initial=InitialState(bodies=(init,)), output_dt=output_dt
+    )
+    return run, w
+
+
+@pytest.fixture(scope="module")
+def pitch_runs():
+    fine, w = _oblate_pitch(7.0, 1e-3)  # a row at every step
+    coarse, _ = _oblate_pitch(7.0, 0.25)
+    return w, simulate(fine), simulate(coarse)
+
+
+def test_swing_margin_bounds_the_angle_between_geodetic_and_geocentric_up():
+    """Angle between up_N(lat, lon) and r / |r| over latitudes, on Mars and Earth: at most
+    half the margin at and above the surface (tight there at 45 deg), within the margin
+    5 km below it."""
+    rng = np.random.default_rng(7)
+    for r_eq, r_pol in ((3396190.0, 3376200.0), (6378137.0, 6356752.314245)):
+        margin = swing_margin(r_eq, r_pol)
+        worst = {}
+        lats = np.concatenate([rng.uniform(-np.pi / 2, np.pi / 2, 400), [np.pi / 4]])
+        for lat in lats:
+            for alt in (-5e3, 0.0, 1e4, 2e6):
+                lon = rng.uniform(-np.pi, np.pi)
+                r = P_from_geodetic(lat, lon, alt, r_eq, r_pol)
+                up = np.array(up_N(lat, lon, 0.0, 0.0))
+                c = np.clip(up @ r / np.linalg.norm(r), -1.0, 1.0)
+                worst[alt] = max(worst.get(alt, 0.0), float(np.arccos(c)))
+        assert max(worst[0.0], worst[1e4], worst[2e6]) <= margin / 2
+        assert worst[0.0] > 0.999 * (margin - 1e-9) / 2  # the surface at 45 deg reaches it
+        assert worst[-5e3] <= margin
+
+
+def test_swing_and_alpha_peaks_are_the_rows_maxima_with_a_row_at_every_step(pitch_runs):
+    _, fine, _ = pitch_runs
+    t = fine.time
+    for name, peak in (("swing_angle", fine.peaks.swing), ("alpha_total", fine.peaks.alpha_total)):
+        x = fine.columns[f"b.{name}"]
+        i = int(np.argmax(x))
+        assert peak["b"].value == x[i] and peak["b"].time == t[i], name
+
+
+def test_swing_and_alpha_peaks_do_not_depend_on_output_dt(pitch_runs):
+    w, fine, coarse = pitch_runs
+    s_fine, s_coarse = summarize(fine)["bodies"]["b"], summarize(coarse)["bodies"]["b"]
+    for key in ("max_swing_deg", "max_alpha_total_deg", "max_alpha_total_time"):
+        assert s_coarse[key] == s_fine[key], key
+    # the analytic largest angle, 6 deg at t = pi / w (a step within dt / 2 of it)
+    assert s_fine["max_alpha_total_deg"] == pytest.approx(6.0, abs=1e-4)
+    assert s_fine["max_swing_deg"] == pytest.approx(6.0, abs=1e-4)
+    assert s_fine["max_alpha_total_time"] == pytest.approx(math.pi / w, abs=0.6e-3)
+    # the rows every 0.25 s alone would say 5.87 deg
+    for name in ("swing_angle", "alpha_total"):
+        rows = np.degrees(coarse.columns[f"b.{name}"]).max()
+        assert rows < 5.9 < s_coarse["max_alpha_total_deg"], name
+
+
+def test_an_excursion_beyond_the_tables_alpha_between_rows_is_an_exit():
+    """alpha beyond the table's 5.9 deg for ~0.11 s around t = pi / w, between the rows at
+    0.5 and 0.75 s: an exit with a warning, and a strict run fails."""
+    run, w = _oblate_pitch(5.9, 0.25)
+    traj = simulate(run)
+    rows = np.degrees(traj.columns["b.alpha_total"])
+    assert rows.max() < 5.9  # no row sees it
+    (exit_,) = [e for e in traj.events if e.event == "b.coefficients_range"]
+    assert exit_.value == pytest.approx(math.radians(5.9), rel=1e-12)
+    assert abs(exit_.time - math.pi / w) < 0.06
+    (warning,) = summarize(traj)["warnings"]
+    assert "between output rows" in warning and "alpha_total" in warning
+    assert traj.status is RunStatus.COMPLETED
+    strict = simulate(dataclasses.replace(run, strict=True))
+    assert strict.status is RunStatus.TABLE_RANGE and "between output rows" in strict.reason
+    # with a row at every step the rows see the exit themselves, at its crossing
+    every = simulate(dataclasses.replace(run, output_dt=run.dt))
+    (crossing,) = [e for e in every.events if e.event == "b.coefficients_range"]
+    assert crossing.time < exit_.time
