@@ -337,13 +337,15 @@ class Campaign:
                 self._check_manifest(old, resume)
                 self.manifest["calls"] = int(old.get("calls", 0))
             fio.remove_stray_temps(outdir)
+            # before anything is written: a refusal here (rows beyond N) must leave the
+            # folder's manifest as it was (it was rewritten with the refused N, 'running')
+            self._load_done()
             self.call = self.manifest["calls"] = self.manifest["calls"] + 1
             fio.write_text(outdir / "base.deck", self.base_text)
             if self.spec.text:
                 fio.write_text(outdir / "deck.deck", self.spec.text)
             self.manifest["state"] = "running"
             fio.write_manifest(outdir, self.manifest)
-            self._load_done()
         except BaseException:
             self.close()
             raise

@@ -88,3 +88,13 @@ def test_resume_with_new_ids_writes_their_full_trajectories(six_runs):
     row, traj, _ = replay(out, 2)
     cmp = compare(out, 2, row, traj)
     assert cmp.identical and "full trajectory" in cmp.matched
+
+
+def test_a_refused_smaller_n_leaves_the_manifest_as_it_was(six_runs):
+    out, _ = six_runs
+    before = (out / "manifest.json").read_bytes()
+    r = _mc("-n", "4", "--seed", "3", "-o", str(out), "--no-report")
+    assert r.exit_code == 1 and "more than n = 4" in r.output
+    # it was rewritten with n = 4 and state 'running': replay of run 5 was then refused
+    assert (out / "manifest.json").read_bytes() == before
+    assert json.loads(before)["n"] == 6
