@@ -392,7 +392,9 @@ def footprint(data: CampaignData, body: str | None = None) -> dict | None:
 
     Returns ``{"body", "kind" ('touchdown'|'final'), "run_ids", "east", "north"
     (m, from the nominal final point; the mean if there is no nominal), "nominal"
-    (east, north of the nominal: (0, 0)), "heading_deg" (downrange azimuth, clockwise
+    (east, north of the nominal: (0, 0)), "runs_without_point" (runs used for the
+    statistics that have no such point, e.g. completed without touching down: not on the
+    map, not in the ellipses), "heading_deg" (downrange azimuth, clockwise
     from north: from the nominal's start to its end point, east if it did not move),
     "ellipses": {k: {"center", "semi_axes", "angle_deg", "outline", "inside",
     "expected"}}, "downrange"/"crossrange": ``stats.summary`` dicts, "down"/"cross"
@@ -461,6 +463,7 @@ def footprint(data: CampaignData, body: str | None = None) -> dict | None:
         "body": body,
         "kind": kind,
         "columns": (lat_c, lon_c),
+        "runs_without_point": int(ok.size - ok.sum()),  # of the runs used, off the map
         "run_ids": data.run_ids[data.good][ok],
         "east": east[ok],
         "north": north[ok],

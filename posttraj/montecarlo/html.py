@@ -198,7 +198,20 @@ def _footprint_html(foot: dict) -> str:
         f"<p>{esc(foot['body'])}, {foot['kind']} points ({esc(foot['columns'][0])}, "
         f"{esc(foot['columns'][1])}), east/north of {where}. Downrange is the azimuth "
         f"{fmt(foot['heading_deg'])}° (clockwise from north: the nominal run's direction of "
-        f"travel); crossrange is to its right.</p>" + ell + rng
+        f"travel); crossrange is to its right.</p>" + _off_map(foot) + ell + rng
+    )
+
+
+def _off_map(foot: dict) -> str:
+    """A warning when runs used for the statistics have no footprint point."""
+    k = foot.get("runs_without_point", 0)
+    if not k:
+        return ""
+    n = len(foot["east"])
+    return (
+        f"<p class='warn'><b>{n} of the {n + k} runs used have a {foot['kind']} point</b>: "
+        f"the other {k} (a success without one, e.g. the last phase ended before touchdown) "
+        "are not on the map and not in the ellipses or ranges below.</p>"
     )
 
 

@@ -230,3 +230,24 @@ def test_a_text_dispersion_is_shown_not_a_traceback():
     row_t, row_n = dispersion_rows([text, num_])
     assert "nominal = rk4" in row_t and "dp54" in row_t and "random" in row_t
     assert "nominal = 190, low = 150, high = 250" in row_n and "LHS" in row_n
+
+
+def test_runs_without_a_footprint_point_are_said_not_dropped_silently(campaign):
+    # a landing campaign whose last phase can end before touchdown: 31 of 60 completed
+    # runs had no touchdown point, and the footprint (n = 29) said nothing of them
+    from posttraj.montecarlo import analysis as an
+    from posttraj.montecarlo.html import _footprint_html
+
+    out, _ = campaign
+    data = an.load(out)
+    foot = an.footprint(data)
+    assert foot["runs_without_point"] == 0 and "runs used have" not in _footprint_html(foot)
+    lat = foot["columns"][0]
+    data.columns[lat] = data.columns[lat].copy()
+    data.columns[lat][np.flatnonzero(data.good)[:3]] = np.nan
+    foot = an.footprint(data)
+    n = int(data.good.sum())
+    assert foot["runs_without_point"] == 3 and len(foot["east"]) == n - 3
+    page = _footprint_html(foot)
+    assert f"{n - 3} of the {n} runs used have a final point" in page
+    assert "the other 3" in page
