@@ -271,6 +271,16 @@ def load(outdir) -> CampaignData:
     else:
         good = np.ones(len(status), dtype=bool)
         over = f"all {len(status)} runs, none of which completed"
+    asked, state = manifest.get("n"), manifest.get("state")
+    if state in ("running", "interrupted") or (isinstance(asked, int) and asked > len(status)):
+        # a report of an interrupted (or still running) campaign: say so everywhere
+        # 'over' is shown (console title, report, notes), not "every run completed"
+        over += (
+            f"; the campaign is not complete: {len(status)} of its {asked} runs have a row "
+            f"(state '{state}'; rerun its posttraj mc command to finish it)"
+        )
+    if not any(units.get(c) for c in columns):  # the part files carry no units: the plan's
+        units.update(_plan_units(outdir, columns))
     seed = manifest.get("seed")
     return CampaignData(
         outdir=outdir,
@@ -296,6 +306,21 @@ def load(outdir) -> CampaignData:
         nominal=nominal,
         nominal_start=nominal_start,
     )
+
+
+def _plan_units(outdir: Path, columns) -> dict[str, str]:
+    """Units of ``columns`` from the campaign's plan (what ``finish`` writes into
+    samples.parquet; a campaign not yet finished has only its part files)."""
+    try:
+        from posttraj.montecarlo.campaign import column_units
+        from posttraj.montecarlo.replay import load_plan
+
+        known = column_units(load_plan(outdir))
+    except Exception:  # noqa: BLE001 - no plan: no units, as before
+        return {}
+    out = {c: known[c].get("unit", "") for c in columns if c in known}
+    out.update({c: "s" for c in columns if c.startswith("event_time.")})
+    return out
 
 
 # ----------------------------------------------------------------------------- statistics

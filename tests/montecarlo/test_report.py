@@ -251,3 +251,26 @@ def test_runs_without_a_footprint_point_are_said_not_dropped_silently(campaign):
     page = _footprint_html(foot)
     assert f"{n - 3} of the {n} runs used have a final point" in page
     assert "the other 3" in page
+
+
+def test_report_of_an_interrupted_campaign_says_so_and_keeps_units(campaign, tmp_path):
+    # Ctrl-C after 284 of 400 runs, then `posttraj report`: it said "over all 284 runs
+    # (every run completed)" and had no units (the part files carry none)
+    import json
+    import shutil
+
+    from posttraj.montecarlo import analysis as an
+
+    out, _ = campaign
+    cut = tmp_path / "cut"
+    shutil.copytree(out, cut)
+    (cut / "samples.parquet").unlink()  # as before the merge: only the part files
+    m = json.loads((cut / "manifest.json").read_text())
+    m.update(state="interrupted", n=N + 10)
+    (cut / "manifest.json").write_text(json.dumps(m))
+    data = an.load(cut)
+    assert f"the campaign is not complete: {N} of its {N + 10} runs have a row" in data.over
+    assert "'interrupted'" in data.over
+    assert data.units["single_riser.peak_tension"] == "N"
+    assert data.units["lander.final_speed"] == "m/s"
+    assert "not complete" not in an.load(out).over
