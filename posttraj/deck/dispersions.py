@@ -383,3 +383,41 @@ def _choice(ctx, r, spec, kind, run=None):
     from dataclasses import replace
 
     return replace(spec, choices=tuple(choices), weights=tuple(weights))
+
+
+def _perturbed(v, k: int):
+    """A generic value near ``v`` (never equal to it, different for each ``k``: two paths
+    of one value moved the same way would look independent), or None for text."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return None
+    return v + (0.25 + 0.0625 * k) * abs(v) + 0.125 * (k + 1)
+
+
+def overlapping_dispersions(run, dispersions) -> list[tuple]:
+    """Pairs ``(later, earlier)`` of dispersions where setting the later one's target
+    changes the earlier one's value: two paths of one model value (``lander.ixx`` and
+    ``lander.inertia[0]``; ``initial.lander.horizontal_speed`` and
+    ``initial.lander.velocity_enu[0]``). Draws are applied in deck order, so the
+    earlier draw was silently replaced (its read-back column then repeats the later).
+    Tried from a draw-like state: every earlier target moved off its nominal."""
+    out = []
+    base = run
+    for j, later in enumerate(dispersions):
+        v = _perturbed(later.nominal, j)
+        if v is None:
+            continue
+        try:
+            trial = paths.set_values(base, [(later.target, v)])
+        except Exception:  # noqa: BLE001 - a value this path refuses: nothing to compare
+            continue
+        for earlier in dispersions[:j]:
+            a, b = paths.get_value(base, earlier.target), paths.get_value(trial, earlier.target)
+            if isinstance(a, int | float) and isinstance(b, int | float):
+                changed = abs(a - b) > 1e-12 * max(abs(a), abs(b), 1e-300)
+            else:
+                changed = a != b
+            if changed:
+                out.append((later, earlier))
+                break
+        base = trial
+    return out

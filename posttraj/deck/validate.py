@@ -188,6 +188,17 @@ def validate(
                 )
             if d.loc is not None:
                 seen.setdefault(d.target, d.loc)
+        if not ctx.problems:
+            from posttraj.deck.dispersions import overlapping_dispersions
+
+            for later, earlier in overlapping_dispersions(run, dispersions):
+                line = earlier.loc.line if earlier.loc is not None else "?"
+                ctx.error(
+                    later.loc,
+                    f"'{later.target}' also sets '{earlier.target}' (dispersed on line {line}): "
+                    f"a run would not get the value drawn for '{earlier.target}' (the later "
+                    "draw replaces it); disperse only one of them",
+                )
     if ctx.problems or run is None:
         raise DeckError(ctx.problems)
     seed = (

@@ -333,3 +333,36 @@ def test_unreadable_and_binary_files(tmp_path):
     result = CliRunner().invoke(main, ["check", str(binary)])
     assert result.exit_code == 1 and f"{binary}:2:1: the file is not UTF-8 text" in result.stderr
     assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize(
+    "first, second",
+    [
+        ("initial.lander.velocity_enu[0]", "initial.lander.horizontal_speed"),
+        ("lander.ixx", "lander.inertia[0]"),
+        ("lander.inertia[0]", "lander.ixx"),
+    ],
+)
+def test_two_dispersions_of_one_value_are_refused(tmp_path, case2_text, first, second):
+    # check said OK; the later draw silently replaced the earlier (its read-back column
+    # repeated the later one's values)
+    groups = [
+        f"$dispersion  target = '{first}', distribution = 'uniform', half_width = 0.5  $end",
+        f"$dispersion  target = '{second}', distribution = 'uniform', half_width = 0.5  $end",
+    ]
+    text = case2_text + "\n" + "\n".join(groups) + "\n"
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    line = line_of(text, groups[1])
+    assert f"{path}:{line}:1: '{second}' also sets '{first}'" in result.stderr, result.stderr
+    assert "disperse only one of them" in result.stderr
+
+
+def test_speed_and_heading_dispersions_do_not_overlap(tmp_path, case2_text):
+    text = case2_text.replace("velocity_enu = 0.0, 0.0, 0.0", "velocity_enu = 1.0, 0.5, 0.0", 1)
+    text += (
+        "\n$dispersion  target = 'initial.lander.horizontal_speed', distribution = 'uniform', low = 0, high = 3  $end"
+        "\n$dispersion  target = 'initial.lander.heading', distribution = 'uniform', low = 0, high = 6  $end\n"
+    )
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 0, result.output
