@@ -41,11 +41,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from posttraj.core import rhs as core_rhs
 from posttraj.core._jit import borrowed, jit, jit_inline
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, speed_of_sound
 from posttraj.core.guard import guard_step
+from posttraj.core.kinematics import dcm_NB
 from posttraj.core.params import (
+    AF_AXIS,
     AI_TABLE,
     ATM_CONSTANT,
     BI_CAN_LEN,
@@ -711,10 +714,31 @@ def _dynamic_pressure(b, t, y, P):
 
 
 @jit
+def _table_drag(b, t, y, P):
+    """Drag [N] of body b with coefficient tables: minus its aerodynamic force along the
+    air-relative velocity of its moment reference point, q S (CA cos a + CN sin a) with
+    S = Sref times the inflated fraction (``core.rhs.table_aero_state``; a 3DOF body
+    flies at a = 0: q S CA)."""
+    y, P = borrowed((y, P))
+    o = P.body_i[b, BI_OFFSET]
+    D = np.eye(3)
+    if P.body_i[b, BI_DOF] == 6:
+        D = dcm_NB(y[o + S_Q : o + S_Q + 4])
+    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and P.wind_on == 0
+    st = core_rhs.table_aero_state(t, y, P, b, D, still_air)
+    s = P.aero_f[b, AF_AXIS]
+    a, phi = st[6], st[7]  # F_B at 10..12; in A: (s F_x, s F_y, F_z), V_A / V below
+    return -(s * st[10] * np.cos(a) + np.sin(a) * (s * st[11] * np.sin(phi) + st[12] * np.cos(phi)))
+
+
+@jit
 def _canopy_drag(b, t, y, P):
     """Drag force magnitude [N] of canopy body b, 1/2 rho V^2 at its CG times its drag
-    area (``core.rhs.drag_area``): its ``drag`` column's quantity."""
+    area (``core.rhs.drag_area``), or with coefficient tables :func:`_table_drag`: its
+    ``drag`` column's quantity."""
     y, P = borrowed((y, P))
+    if P.aero_i[b, AI_TABLE] > 0:
+        return _table_drag(b, t, y, P)
     o = P.body_i[b, BI_OFFSET]
     speed, q, alt = air_speed_qbar(y[o + S_R : o + S_R + 3], y[o + S_V : o + S_V + 3], t, P)
     mach = np.nan

@@ -247,8 +247,27 @@ def _canopy_columns(cols, units, b, i, t, P, qbar, mach):
     units[f"{b.name}.fill_fraction"] = _u("1", "", "CD*S / CD*S of the full open canopy")
     cols[f"{b.name}.stage"] = stage.astype(np.int32)
     units[f"{b.name}.stage"] = _u("", "", "canopy stage: 0 before line stretch, k = stage k")
-    cols[f"{b.name}.drag"] = qbar * cds * scale
-    units[f"{b.name}.drag"] = _u("N", "", "drag force magnitude 1/2 rho V^2 CD*S")
+    drag = qbar * cds * scale
+    if b.has_coefficient_table:  # the tables' force against the air velocity
+        drag = _table_drag_rows(cols, b)
+    cols[f"{b.name}.drag"] = drag
+    units[f"{b.name}.drag"] = _u(
+        "N", "", "drag force magnitude 1/2 rho V^2 CD*S (tables: q S (CA cos a + CN sin a))"
+    )
+
+
+def _table_drag_rows(cols, b) -> np.ndarray:
+    """Drag [N] per row of body ``b`` with coefficient tables, as ``core.integrate.
+    _table_drag``: minus its aerodynamic force (``aero_force_B``) along the air-relative
+    velocity of its moment reference point, whose direction in the aero frame A is
+    (cos a, sin a sin phi, sin a cos phi) (a = alpha_total, phi = aero_roll; a 3DOF body
+    flies along its force)."""
+    f = [np.asarray(cols[f"{b.name}.aero_force_B[{k}]"]) for k in range(3)]
+    if b.dof != 6:
+        return np.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
+    s = b.flight_axis
+    a, phi = np.asarray(cols[f"{b.name}.alpha_total"]), np.asarray(cols[f"{b.name}.aero_roll"])
+    return -(s * f[0] * np.cos(a) + np.sin(a) * (s * f[1] * np.sin(phi) + f[2] * np.cos(phi)))
 
 
 def deployment_columns(system, cols, units, series, keep=None) -> None:
