@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import math
 import os
 import socket
 import time
@@ -151,22 +152,25 @@ def summary_row(summary: dict) -> dict:
 
 
 def coarse_rows(time_s: np.ndarray, dt: float) -> np.ndarray:
-    """Indices of the output rows on the ``dt`` grid (``time = k dt`` to 1e-9 s), plus the
-    last row.  Rows are selected, never interpolated, so they equal the full
-    trajectory's rows."""
+    """Indices of the output rows on the ``dt`` grid: for each grid time ``k dt`` the
+    first row at or after it (to 1e-9 s; the row at ``k dt`` itself when the output grid
+    has one), plus the last row.  Rows are selected, never interpolated, so they equal
+    the full trajectory's rows.  (Only rows *at* a grid time were kept: with an
+    ``output_dt`` that does not divide ``dt`` the grid thinned to their common multiple,
+    every 0.35 s for output_dt 0.05 s and dt 0.07 s, every 1.3 s for 0.013 s and 0.1 s.)"""
     time_s = np.asarray(time_s, dtype=float)
     if dt <= 0 or time_s.size == 0:
         return np.arange(time_s.size)
-    k = np.round(time_s / dt)
-    keep = np.abs(time_s - k * dt) <= 1e-9 * np.maximum(1.0, np.abs(time_s))
-    keep[-1] = True
-    idx = np.flatnonzero(keep)
-    # one row per grid time (an event row may land on the grid too)
-    _, first = np.unique(k[idx], return_index=True)
-    out = idx[np.sort(first)]
-    if out[-1] != time_s.size - 1:
+    t0, t1 = float(time_s[0]), float(time_s[-1])
+    k0 = math.ceil((t0 - 1e-9 * max(1.0, abs(t0))) / dt)
+    k1 = math.floor((t1 + 1e-9 * max(1.0, abs(t1))) / dt)
+    grid = np.arange(k0, k1 + 1, dtype=float) * dt
+    tol = 1e-9 * np.maximum(1.0, np.abs(grid))
+    idx = np.searchsorted(time_s, grid - tol, side="left")
+    out = np.unique(idx[idx < time_s.size])  # one row per grid time, in time order
+    if out.size == 0 or out[-1] != time_s.size - 1:
         out = np.append(out, time_s.size - 1)
-    return out
+    return out.astype(np.int64)
 
 
 def quantize(values: np.ndarray, quantum: float) -> np.ndarray:

@@ -109,3 +109,21 @@ def test_extremes_and_exits_come_from_every_row(full_runs):
 def test_keep_rows_with_a_live_viewer_is_refused():
     with pytest.raises(ValueError, match="keep_rows and on_chunk"):
         simulate(_fall(800.0, t_end=0.1), keep_rows=KEEPS["last row"], on_chunk=print)
+
+
+def test_coarse_grid_keeps_a_row_per_grid_time_when_output_dt_does_not_divide_it():
+    # output_dt 0.05 s and --coarse-dt 0.07 s: only rows *at* a multiple of 0.07 were
+    # kept, so the coarse trajectory had a row every 0.35 s (7 rows over 2 s, not 29);
+    # with output_dt 0.013 s and the default 0.1 s, one every 1.3 s
+    t = np.arange(41) * 0.05
+    idx = coarse_rows(t, 0.07)
+    grid = np.arange(29) * 0.07
+    want = [int(np.searchsorted(t, g - 1e-9)) for g in grid] + [40]
+    assert idx.tolist() == sorted(set(want))
+    assert len(idx) == 29 and np.all(np.diff(t[idx]) <= 0.1 + 1e-12)
+    t2 = np.arange(4616) * 0.013  # 60 s
+    assert np.max(np.diff(t2[coarse_rows(t2, 0.1)])) <= 0.1 + 0.013
+    # a grid the rows divide keeps exactly the rows at its multiples (and the last)
+    t3 = np.sort(np.concatenate([np.arange(601) * 0.01, [0.7126, 3.0]]))
+    idx3 = coarse_rows(t3, 0.1)
+    assert np.allclose(t3[idx3], np.arange(61) * 0.1, rtol=0, atol=1e-12)
