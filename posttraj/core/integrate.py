@@ -71,6 +71,7 @@ from posttraj.core.params import (
 from posttraj.core.planet import geodetic_N, geodetic_N_xyz, up_N
 from posttraj.core.rhs import (
     AO_ALPHA_T,
+    AO_MACH,
     AO_QBAR,
     LOOSE_TENSION,
     Memory,
@@ -775,6 +776,11 @@ class PeakRows(NamedTuple):
     drag: int  # per body with a canopy model, its drag force (_canopy_drag) [N]
     swing: int  # per 6DOF body, the angle of its +x axis from the local up [rad]
     alpha_total: int  # per 6DOF body, its total angle of attack [rad] (_track_angles)
+    # what the tables were read at, for their range checks (executive.ranges); a low
+    # block holds minus the least value
+    table_alpha_low: int  # per 6DOF body with coefficient tables, its alpha_total [rad]
+    table_mach: int  # per body with a CD(Mach) or coefficient table, its Mach (AO_MACH)
+    table_mach_low: int
     # not peaks: per body, the cosine gates of _track_angles (-cos of an angle the next
     # step must beat to be worth its arccos / geodetic latitude; -inf: none yet)
     swing_gate: int
@@ -799,6 +805,9 @@ def peak_rows(n_lines, n_bodies):
         nl + 7 * nb + 1,
         nl + 8 * nb + 1,
         nl + 9 * nb + 1,
+        nl + 10 * nb + 1,
+        nl + 11 * nb + 1,
+        nl + 12 * nb + 1,
     )
 
 
@@ -834,6 +843,13 @@ def _track_peaks(peaks, t, y, f, P):
         if q > peaks[pk.dynamic_pressure + b, 0]:
             peaks[pk.dynamic_pressure + b, 0] = q
             peaks[pk.dynamic_pressure + b, 1] = t
+        m = f.aero[b, AO_MACH]  # nan (never greater) without tables
+        if m > peaks[pk.table_mach + b, 0]:
+            peaks[pk.table_mach + b, 0] = m
+            peaks[pk.table_mach + b, 1] = t
+        if -m > peaks[pk.table_mach_low + b, 0]:
+            peaks[pk.table_mach_low + b, 0] = -m
+            peaks[pk.table_mach_low + b, 1] = t
     total = 0.0
     canopies = False
     for b in range(nb):
@@ -915,6 +931,9 @@ def _track_angles(peaks, pk, t, y, f, P):
         row, gate = pk.alpha_total + b, pk.alpha_gate + b
         if P.aero_i[b, AI_TABLE] > 0:  # at the moment reference point, as the RHS read it
             at = f.aero[b, AO_ALPHA_T]
+            if -at > peaks[pk.table_alpha_low + b, 0]:
+                peaks[pk.table_alpha_low + b, 0] = -at
+                peaks[pk.table_alpha_low + b, 1] = t
         else:
             at = -np.inf
             ua, va, wa = cg_air_B(t, y, P, b, D)

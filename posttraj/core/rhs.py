@@ -187,7 +187,8 @@ def drag_area(t, P, i, mach):
 def cd_drag(t, y, P, i, still_air):
     """Drag (3,) [N, N] of a body with the CD model, -1/2 rho |V| V CD Sref (times the
     fill fraction), V the air-relative velocity of the CG (CD from its Mach table if any),
-    and the dynamic pressure 1/2 rho V^2 [Pa]."""
+    the dynamic pressure 1/2 rho V^2 [Pa] and the Mach number its CD table was read at
+    (nan without a table)."""
     y, P = borrowed((y, P))
     o = P.body_i[i, BI_OFFSET]
     cds = P.body_f[i, BF_CDS]
@@ -206,7 +207,7 @@ def cd_drag(t, y, P, i, still_air):
     q = -0.5 * rho * speed * cds
     dx, dy, dz = q * va0, q * va1, q * va2
     # the dynamic pressure as core.integrate.air_speed_qbar forms it (the peaks')
-    return dx, dy, dz, 0.5 * rho * speed**2
+    return dx, dy, dz, 0.5 * rho * speed**2, mach
 
 
 @jit
@@ -450,7 +451,7 @@ class Memory(NamedTuple):
     peaks: np.ndarray
 
 
-AO_QBAR, AO_ALPHA_T = 0, 1  # columns of RHSOut.aero
+AO_QBAR, AO_ALPHA_T, AO_MACH = 0, 1, 2  # columns of RHSOut.aero
 
 
 class RHSOut(NamedTuple):
@@ -474,12 +475,14 @@ class RHSOut(NamedTuple):
     specific_force_N : ndarray, shape (n_bodies, 3)
         Non-gravitational force per unit mass on each body (aerodynamic + lines),
         N [m/s^2]: what an accelerometer at the CG reads.
-    aero : ndarray, shape (n_bodies, 2)
+    aero : ndarray, shape (n_bodies, 3)
         Column 0 (``AO_QBAR``): 1/2 rho V^2 of each body with aerodynamics [Pa], nan
         for a body without; column 1 (``AO_ALPHA_T``): the total angle of attack of each
         body with coefficient tables at its moment reference point (what its tables
-        read) [rad], nan for the others.  (One array: each array of an RHSOut costs
-        reference counting every time the loop moves one.)
+        read) [rad], nan for the others; column 2 (``AO_MACH``): the Mach number the
+        body's tables were read at (a CD(Mach) table at the CG, coefficient tables at
+        the moment reference point), nan for a body without tables.  (One array: each
+        array of an RHSOut costs reference counting every time the loop moves one.)
     ep_iterations : int
         Newton iterations of the equilibrium-point solve.
     ep_residual : float
@@ -858,7 +861,7 @@ def rhs_work_size(P):
     nc = P.conf_i.shape[0]
     npt = P.pt_i.shape[0]
     return (
-        P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 14 * nb + 3 + 2 * ep_work_size(P.n_ep)
+        P.n_state + 9 * nc + 6 * P.n_ep + 5 * nl + 15 * npt + 15 * nb + 3 + 2 * ep_work_size(P.n_ep)
     )
 
 
@@ -934,8 +937,8 @@ def rhs_into(t, y, P, mem, work):
     origin = scratch[w0 + 9 * nb : w0 + 9 * nb + 3]
     w0 += 9 * nb + 3
     specific_force = shaped(work, w0, (nb, 3))
-    aero = shaped(work, w0 + 3 * nb, (nb, 2))
-    w0 += 5 * nb
+    aero = shaped(work, w0 + 3 * nb, (nb, 3))
+    w0 += 6 * nb
     # the kinematic rate's p_hat and base stretches of its two solves (zero until written)
     phat = shaped(scratch, w0, (n_ep, 3))
     ref_len_k = scratch[w0 + 3 * n_ep : w0 + 3 * n_ep + nl]
@@ -1095,15 +1098,16 @@ def rhs_into(t, y, P, mem, work):
         amx = amy = amz = 0.0
         aero[i, AO_QBAR] = np.nan
         aero[i, AO_ALPHA_T] = np.nan
+        aero[i, AO_MACH] = np.nan
         table = P.aero_i[i, AI_TABLE] > 0
         cds = P.body_f[i, BF_CDS]
         has_table = P.body_i[i, BI_CDT_LEN] > 0
         if table:
             st = table_aero_state(t, y, P, i, dcms[i], still_air)
             dx, dy, dz, amx, amy, amz = st[0], st[1], st[2], st[3], st[4], st[5]
-            aero[i, AO_ALPHA_T], aero[i, AO_QBAR] = st[6], st[9]
+            aero[i, AO_ALPHA_T], aero[i, AO_MACH], aero[i, AO_QBAR] = st[6], st[8], st[9]
         elif cds > 0.0 or (has_table and P.body_f[i, BF_SREF] > 0.0):
-            dx, dy, dz, aero[i, AO_QBAR] = cd_drag(t, y, P, i, still_air)
+            dx, dy, dz, aero[i, AO_QBAR], aero[i, AO_MACH] = cd_drag(t, y, P, i, still_air)
         fx += dx
         fy += dy
         fz += dz
@@ -1325,7 +1329,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
                     P.body_f[i, BF_CDS] > 0.0
                     or (P.body_i[i, BI_CDT_LEN] > 0 and P.body_f[i, BF_SREF] > 0.0)
                 ):
-                    f0, f1, f2, _q = cd_drag(tk, y, P, i, still_air)
+                    f0, f1, f2, _q, _m = cd_drag(tk, y, P, i, still_air)
                 fB = _mtv(D, f0, f1, f2)
                 cp0, cp1, cp2 = P.body_f[i, BF_CP], P.body_f[i, BF_CP + 1], P.body_f[i, BF_CP + 2]
                 m0, m1, m2 = _cross(cp0, cp1, cp2, fB[0], fB[1], fB[2])

@@ -131,9 +131,9 @@ def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
     """Every exit from a table's range in the output rows (``columns`` of a run).
 
     A run starting outside a range exits at its first row.  With the run's ``peaks``
-    (``executive.result.Peaks``), a 6DOF body's total angle of attack beyond its
-    coefficient table's largest angle at an integration step but at no output row
-    (an excursion between rows) exits at the step of its peak (``RangeExit.peak``).
+    (``executive.result.Peaks``), a 6DOF body's total angle of attack or a Mach number
+    outside its table at an integration step but at no output row (an excursion
+    between rows) exits at the step of that extreme (``RangeExit.peak``).
     """
     t = np.asarray(columns["time"], dtype=float)
     phase = columns["phase"]
@@ -162,16 +162,34 @@ def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
             w = (bound - x[i - 1]) / (x[i] - x[i - 1]) if x[i] != x[i - 1] else 1.0
             t_exit = float(t[i - 1] + w * (t[i] - t[i - 1]))
             exits.append(RangeExit(t_exit, str(phase[i]), rng.table, rng.body, rng.quantity, bound))
-        seen = inside.all()
-        peak = None if peaks is None else peaks.alpha_total.get(rng.body)
-        if rng.quantity == "alpha_total" and seen and peak and peak.value > rng.high + tol:
-            exits.append(
-                RangeExit(
-                    peak.time, peak.phase, rng.table, rng.body, rng.quantity, rng.high, peak.value
-                )
-            )
+        if inside.all() and peaks is not None:
+            exits.extend(_exits_between_rows(rng, peaks, tol, dof[rng.body]))
     exits.sort(key=lambda e: e.time)
     return exits
+
+
+def _exits_between_rows(rng: TableRange, peaks, tol: float, dof: int) -> list[RangeExit]:
+    """The exits of ``rng`` that the run's every-step extremes of what the tables were
+    read at (``peaks``, ``executive.result.Peaks``) show and its rows did not: a 6DOF
+    body's total angle of attack, a Mach number; each at the step of its extreme."""
+    if rng.quantity == "alpha_total" and dof == 6:
+        high, low = peaks.alpha_total.get(rng.body), peaks.table_alpha_low.get(rng.body)
+    elif rng.quantity in ("mach", "aero_mach"):
+        high, low = peaks.table_mach.get(rng.body), peaks.table_mach_low.get(rng.body)
+    else:  # altitude: from the rows only (a descent crosses a table's end once)
+        return []
+    out = []
+    if high is not None and high.value > rng.high + tol:
+        out.append(
+            RangeExit(
+                high.time, high.phase, rng.table, rng.body, rng.quantity, rng.high, high.value
+            )
+        )
+    if low is not None and low.value < rng.low - tol:
+        out.append(
+            RangeExit(low.time, low.phase, rng.table, rng.body, rng.quantity, rng.low, low.value)
+        )
+    return out
 
 
 def initial_range_warnings(run) -> list[str]:

@@ -78,6 +78,13 @@ class Peaks:
     drag: dict[str, Peak] = field(default_factory=dict)
     swing: dict[str, Peak] = field(default_factory=dict)
     alpha_total: dict[str, Peak] = field(default_factory=dict)
+    # the least and largest value each body's tables were read at (every step), for the
+    # range checks of executive.ranges: a 6DOF body's total angle of attack (the largest
+    # is alpha_total) and the Mach number (``core.rhs.AO_MACH``); a *_low Peak's value is
+    # the least
+    table_alpha_low: dict[str, Peak] = field(default_factory=dict)
+    table_mach: dict[str, Peak] = field(default_factory=dict)
+    table_mach_low: dict[str, Peak] = field(default_factory=dict)
 
     def g_load(self, body: str) -> float:
         return self.acceleration[body].value / G0

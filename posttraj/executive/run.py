@@ -706,6 +706,9 @@ def _peaks_of(system, peaks: list) -> Peaks:
             if math.isfinite(peaks[offset + i][0])
         }
 
+    def low(picked):  # the rows of minus the least value
+        return {name: Peak(-p.value, p.time, p.phase) for name, p in picked.items()}
+
     bodies = [b.name for b in system.bodies]
     total = pick(pk.canopy_total, ["total"]).get("total")
     canopies = canopy_bodies(system)
@@ -720,6 +723,9 @@ def _peaks_of(system, peaks: list) -> Peaks:
         drag=pick(pk.drag, bodies),
         swing=pick(pk.swing, bodies),
         alpha_total=pick(pk.alpha_total, bodies),
+        table_alpha_low=low(pick(pk.table_alpha_low, bodies)),
+        table_mach=pick(pk.table_mach, bodies),
+        table_mach_low=low(pick(pk.table_mach_low, bodies)),
     )
 
 

@@ -20,7 +20,7 @@ from posttraj.core.planet import P_from_geodetic, up_N
 from posttraj.executive.result import RunStatus
 from posttraj.executive.run import simulate
 from posttraj.io.results import summarize
-from posttraj.model.spec import InitialState, Planet
+from posttraj.model.spec import BodyInitial, InitialState, Planet
 
 from .test_table_ranges import _pitch
 
@@ -111,3 +111,49 @@ def test_an_excursion_beyond_the_tables_alpha_between_rows_is_an_exit():
     every = simulate(dataclasses.replace(run, output_dt=run.dt))
     (crossing,) = [e for e in every.events if e.event == "b.coefficients_range"]
     assert crossing.time < exit_.time
+
+
+def _toss(output_dt, strict=False):
+    """A drag-free 3DOF body (a CD(Mach) table of zeros from Mach 0.02) thrown up at 50 m/s:
+    its Mach number 0.147 - g t / 340 falls through 0.02 at t = (50 - 6.8) / g and to 0 at
+    the apex t = 50 / g, between the rows every 2 s."""
+    from posttraj.model.spec import (
+        Body,
+        ConstantAtmosphere,
+        Event,
+        Phase,
+        RunSpec,
+        System,
+    )
+
+    body = Body("b", mass=1.0, dof=3, sref=1.0, cd_mach=(0.02, 2.0), cd_values=(0.0, 0.0))
+    planet = Planet(mu=3.986004418e14, r_equator=6378137.0, r_polar=6378137.0)
+    system = System(planet, ConstantAtmosphere(1.2, speed_of_sound=340.0), (body,))
+    init = BodyInitial("b", altitude=1000.0, velocity_enu=(0.0, 0.0, 50.0))
+    run = RunSpec(
+        system,
+        InitialState(bodies=(init,)),
+        (Phase("toss", end=Event("time", 10.0)),),
+        t_max=11.0,
+        dt=0.01,
+        output_dt=output_dt,
+        strict=strict,
+    )
+    g = planet.mu / (planet.r_equator + 1000.0) ** 2
+    return run, g
+
+
+def test_a_mach_number_below_the_table_between_rows_is_an_exit():
+    run, g = _toss(2.0)
+    traj = simulate(run)
+    assert np.all(traj.columns["b.mach"] > 0.02)  # no row sees it
+    (exit_,) = [e for e in traj.events if e.event == "b.aero_range"]
+    assert exit_.value == 0.02
+    assert exit_.time == pytest.approx(50.0 / g, abs=0.02)  # the step nearest the apex
+    (warning,) = summarize(traj)["warnings"]
+    assert "between output rows" in warning and "mach" in warning
+    strict = simulate(_toss(2.0, strict=True)[0])
+    assert strict.status is RunStatus.TABLE_RANGE
+    every = simulate(_toss(0.01)[0])  # the rows find the crossing themselves
+    (crossing,) = [e for e in every.events if e.event == "b.aero_range"]
+    assert crossing.time == pytest.approx((50.0 - 0.02 * 340.0) / g, abs=1e-3)
