@@ -781,9 +781,8 @@ class PeakRows(NamedTuple):
     table_alpha_low: int  # per 6DOF body with coefficient tables, its alpha_total [rad]
     table_mach: int  # per body with a CD(Mach) or coefficient table, its Mach (AO_MACH)
     table_mach_low: int
-    # not peaks: per body, the cosine gates of _track_angles (-cos of an angle the next
-    # step must beat to be worth its arccos / geodetic latitude; -inf: none yet)
-    swing_gate: int
+    # not a peak: per body, the cosine gate of _track_angles (-cos of the angle the next
+    # step must beat to be worth its arctangent; -inf: none yet)
     alpha_gate: int
     n: int  # rows in all
 
@@ -807,7 +806,6 @@ def peak_rows(n_lines, n_bodies):
         nl + 9 * nb + 1,
         nl + 10 * nb + 1,
         nl + 11 * nb + 1,
-        nl + 12 * nb + 1,
     )
 
 
@@ -884,15 +882,22 @@ def _track_peaks(peaks, t, y, f, P):
 GATE_SLACK = 1e-12
 
 
+# The swing's peak is exact to this [rad]: a step whose swing cannot beat the peak by more
+# is not worth its geodetic latitude (~0.3 us), a cost every step would pay while the
+# peak is within swing_margin of zero (a body hanging straight down)
+SWING_TOL = 1e-9
+
+
 @jit
-def swing_margin(r_eq, r_pol):
+def swing_margin(r_eq, r_pol, sc):
     """An upper bound [rad] on the angle between the local up (the normal of the
     ellipsoid of radii r_eq, r_pol [m] at the geodetic latitude) and the geocentric
-    direction r / |r| of a point: twice the largest difference of geodetic and
-    geocentric latitude at the surface, atan(e^2 / (2 sqrt(1 - e^2))) (above the
-    surface the difference is smaller), plus 1e-9 for roundings."""
+    direction r / |r| of a point whose geocentric latitude psi has |sin psi cos psi| = sc:
+    twice the difference of geodetic and geocentric latitude at the surface, which is
+    atan(e^2 sc / ((1 - e^2) cos^2 psi + sin^2 psi)) <= e^2 sc / (1 - e^2) (above the
+    surface it is smaller), plus 1e-12 for roundings."""
     e2 = 1.0 - (r_pol / r_eq) ** 2
-    return 2.0 * np.arctan(e2 / (2.0 * np.sqrt(1.0 - e2))) + 1e-9
+    return 2.0 * e2 * sc / (1.0 - e2) + 1e-12
 
 
 @jit
@@ -901,14 +906,14 @@ def _track_angles(peaks, pk, t, y, f, P):
     the accepted point (t, y), evaluation f: the quantities of its ``swing_angle`` and
     ``alpha_total`` columns (``core.rhs.body_aero_rows``; the same bits at a row).
 
-    Most steps are far from a peak, so each angle is first compared by its cosine with
-    a gate (``pk.swing_gate``, ``pk.alpha_gate``: -cos of the angle to beat, set when the
-    peak rises; GATE_SLACK above the cosines' roundings): the swing from the geocentric
-    direction r / |r|, within :func:`swing_margin` of the swing from the local up, needs
-    the geodetic latitude only past its gate, and the angle of attack its arctangent."""
+    Most steps are far from a peak: the swing from the geocentric direction r / |r|,
+    within :func:`swing_margin` of the swing from the local up, needs the geodetic
+    latitude only where it could beat the peak by more than SWING_TOL; the angle of
+    attack is compared by its cosine with a gate (``pk.alpha_gate``: -cos of the angle
+    to beat, set when the peak rises; GATE_SLACK above the cosine's roundings) before
+    its arctangent."""
     peaks, y, f, P = borrowed((peaks, y, f, P))
     nb = P.body_i.shape[0]
-    margin = swing_margin(P.r_eq, P.r_pol)
     dcms = np.zeros((nb, 3, 3))
     body_dcms_into(y, P.body_i, dcms)  # as the rows and the RHS form them
     for b in range(nb):
@@ -917,17 +922,17 @@ def _track_angles(peaks, pk, t, y, f, P):
         o = P.body_i[b, BI_OFFSET]
         D = dcms[b]
         x0, x1, x2 = y[o + S_R], y[o + S_R + 1], y[o + S_R + 2]
-        r = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-        c = (D[0, 0] * x0 + D[1, 0] * x1 + D[2, 0] * x2) / r
-        row, gate = pk.swing + b, pk.swing_gate + b
-        if not (-c <= peaks[gate, 0]):
+        r2 = x0 * x0 + x1 * x1 + x2 * x2
+        r = np.sqrt(r2)
+        margin = swing_margin(P.r_eq, P.r_pol, abs(x2) * np.sqrt(x0 * x0 + x1 * x1) / r2)
+        row = pk.swing + b
+        if angle_from(D, x0 / r, x1 / r, x2 / r) + margin > peaks[row, 0] + SWING_TOL:
             lat, lon, _alt = geodetic_N_xyz(x0, x1, x2, t, P.omega_planet, P.r_eq, P.r_pol)
             up0, up1, up2 = up_N(lat, lon, t, P.omega_planet)
             swing = angle_from(D, up0, up1, up2)
             if swing > peaks[row, 0]:
                 peaks[row, 0] = swing
                 peaks[row, 1] = t
-                peaks[gate, 0] = -(np.cos(max(swing - margin, 0.0)) + GATE_SLACK)
         row, gate = pk.alpha_total + b, pk.alpha_gate + b
         if P.aero_i[b, AI_TABLE] > 0:  # at the moment reference point, as the RHS read it
             at = f.aero[b, AO_ALPHA_T]

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from posttraj.core.integrate import swing_margin
+from posttraj.core.integrate import SWING_TOL, swing_margin
 from posttraj.core.planet import P_from_geodetic, up_N
 from posttraj.executive.result import RunStatus
 from posttraj.executive.run import simulate
@@ -49,32 +49,40 @@ def pitch_runs():
 
 def test_swing_margin_bounds_the_angle_between_geodetic_and_geocentric_up():
     """Angle between up_N(lat, lon) and r / |r| over latitudes, on Mars and Earth: at most
-    half the margin at and above the surface (tight there at 45 deg), within the margin
-    5 km below it."""
+    half the point's margin at and above the surface (tight near 45 deg), within it 5 km
+    below."""
     rng = np.random.default_rng(7)
     for r_eq, r_pol in ((3396190.0, 3376200.0), (6378137.0, 6356752.314245)):
-        margin = swing_margin(r_eq, r_pol)
-        worst = {}
-        lats = np.concatenate([rng.uniform(-np.pi / 2, np.pi / 2, 400), [np.pi / 4]])
+        tight = 0.0
+        lats = np.concatenate([rng.uniform(-np.pi / 2, np.pi / 2, 400), [np.pi / 4, 0.0]])
         for lat in lats:
             for alt in (-5e3, 0.0, 1e4, 2e6):
                 lon = rng.uniform(-np.pi, np.pi)
                 r = P_from_geodetic(lat, lon, alt, r_eq, r_pol)
                 up = np.array(up_N(lat, lon, 0.0, 0.0))
-                c = np.clip(up @ r / np.linalg.norm(r), -1.0, 1.0)
-                worst[alt] = max(worst.get(alt, 0.0), float(np.arccos(c)))
-        assert max(worst[0.0], worst[1e4], worst[2e6]) <= margin / 2
-        assert worst[0.0] > 0.999 * (margin - 1e-9) / 2  # the surface at 45 deg reaches it
-        assert worst[-5e3] <= margin
+                u = r / np.linalg.norm(r)
+                angle = float(np.arctan2(np.linalg.norm(np.cross(up, u)), up @ u))
+                sc = abs(r[2]) * np.hypot(r[0], r[1]) / (r @ r)
+                margin = swing_margin(r_eq, r_pol, sc)
+                assert angle <= (margin if alt < 0 else margin / 2), (lat, alt)
+                if alt == 0.0 and lat == np.pi / 4:
+                    tight = angle / ((margin - 1e-12) / 2)
+        assert tight > 0.99
 
 
 def test_swing_and_alpha_peaks_are_the_rows_maxima_with_a_row_at_every_step(pitch_runs):
+    """The angle of attack bit for bit; the swing a row's own value, within SWING_TOL of
+    the rows' largest (a step that cannot beat the peak by more skips its latitude)."""
     _, fine, _ = pitch_runs
     t = fine.time
-    for name, peak in (("swing_angle", fine.peaks.swing), ("alpha_total", fine.peaks.alpha_total)):
-        x = fine.columns[f"b.{name}"]
-        i = int(np.argmax(x))
-        assert peak["b"].value == x[i] and peak["b"].time == t[i], name
+    x = fine.columns["b.alpha_total"]
+    i = int(np.argmax(x))
+    peak = fine.peaks.alpha_total["b"]
+    assert peak.value == x[i] and peak.time == t[i]
+    x = fine.columns["b.swing_angle"]
+    peak = fine.peaks.swing["b"]
+    (at,) = np.flatnonzero(t == peak.time)
+    assert x[at] == peak.value and 0.0 <= x.max() - peak.value <= SWING_TOL
 
 
 def test_swing_and_alpha_peaks_do_not_depend_on_output_dt(pitch_runs):
