@@ -773,7 +773,15 @@ def _read_line(ctx, group, names: _Names, read_table=None) -> Line | None:
             f"material_file), not both '{stiffness_keys[0]}' and '{stiffness_keys[1]}'",
         )
     k, material, ok = 0.0, None, True
-    if not stiffness_keys or stiffness_keys[0] == "k":
+    if not stiffness_keys:
+        if not r.suggested & {"k", "ea", "strain", "material_file"}:  # a misspelling said
+            ctx.error(
+                group.loc,
+                f"line '{name or '?'}' has no stiffness: give k [N/m], ea [N] (the load per unit "
+                "strain), or a load-strain table (strain and load, or material_file)",
+            )
+        ok = False
+    elif stiffness_keys[0] == "k":
         k = r.number("k", required=True)
         ok = k is not None
     for key in ("loss_factor", "unload_file", "unload_strain", "unload_load"):

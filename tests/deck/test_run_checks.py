@@ -107,6 +107,18 @@ def test_lines_with_no_stiffness_and_no_damping():
     assert all("has k = 0 and c = 0: it carries no force" in m for m in msgs)
 
 
+def test_a_line_without_any_stiffness_names_every_way_to_give_one():
+    """It said "$line is missing 'k'" although ea or a load-strain table would do."""
+    text = edit(CASE2, "l0 = 1.832,   k = 60000.0,", "l0 = 1.832,")
+    p = only_problem(text)
+    assert p.line == 36
+    assert "line 'single_riser' has no stiffness: give k [N/m], ea [N]" in p.message
+    assert "load-strain table" in p.message
+    # a misspelt stiffness is reported once, with its suggestion, not also as missing
+    p = only_problem(edit(CASE2, "k = 60000.0", "kk = 60000.0"))
+    assert "unknown key 'kk' in $line; did you mean 'k'?" in p.message
+
+
 def test_line_shorter_than_a_micrometre():
     """Found by the fuzz: l0 = 5e-324 passed check, then the strain column overflowed."""
     p = only_problem(overrides=["riser_1.l0=5e-324"])
