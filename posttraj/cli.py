@@ -676,14 +676,16 @@ def mc(
     except CampaignError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
-    if rule is not None:
-        from posttraj.montecarlo.until import check_rule_plan
+    try:
+        if rule is not None:
+            from posttraj.montecarlo.until import check_rule_plan
 
-        try:
             check_rule_plan(camp, until_step)  # before the folder is touched
-        except CampaignError as exc:
-            click.echo(f"error: {exc}", err=True)
-            sys.exit(1)
+        if rule is not None or camp.plan.outputs.worst_metric:
+            camp.check_metric_names(rule)  # simulates the nominal run
+    except CampaignError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
     extra = []
     if trajectories != "none":
         extra += ["--trajectories", trajectories]

@@ -237,6 +237,7 @@ class Campaign:
         self.call = 0
         self._t0 = time.perf_counter()
         self._schedulers: list[Scheduler] = []
+        self._nominal: tuple | None = None  # (trajectory, summary, exception), simulated once
 
     # ---------------------------------------------------------------- preparing
     @classmethod
@@ -533,24 +534,59 @@ class Campaign:
         scheduler.run(self.plan, plan_batches, on_results)
         return todo
 
-    def run_nominal(self) -> float:
-        """Simulate the undispersed run in the parent (report overlay; warms the cache)."""
+    def _simulate_nominal(self) -> tuple:
+        """The undispersed run's ``(trajectory, summary, None)``, or ``(None, None,
+        exception)`` if it failed; simulated once (it also warms the compile cache)."""
         from posttraj.executive.run import simulate
-        from posttraj.io import campaign as fio
-        from posttraj.io.results import summarize, write_summary, write_trajectory
+        from posttraj.io.results import summarize
 
+        if self._nominal is None:
+            t0 = time.perf_counter()
+            try:
+                traj = simulate(self.spec.run)
+                self._nominal = (traj, summarize(traj), None)
+            except Exception as exc:  # noqa: BLE001 - the nominal run is only for the report
+                self._nominal = (None, None, exc)
+            self.warmup_s += time.perf_counter() - t0
+        return self._nominal
+
+    def check_metric_names(self, rule=None) -> None:
+        """Refuse a ``worst:K:METRIC``, or a stopping rule (``stats.UntilRule``) whose
+        metric no run's row will hold, before the folder is touched (a misspelt metric was
+        refused after the lock, manifest and nominal run were written).  The names are the
+        nominal run's: it is simulated here, and written by :meth:`run_nominal`.
+        Raises ``CampaignError``."""
+        _, summary, _ = self._simulate_nominal()
+        if summary is None:
+            return  # the nominal run failed: the names are checked against the runs' rows
+        self.check_worst_metric(summary)
+        if rule is not None:
+            from posttraj.montecarlo.until import check_metric_name
+
+            try:
+                check_metric_name(rule, list(summary_row(summary)))
+            except ValueError as exc:
+                raise CampaignError(str(exc)) from None
+
+    def run_nominal(self) -> float:
+        """Write the undispersed run, simulated in the parent (report overlay; warms the
+        cache), into ``nominal/``: its trajectory and summary, or ``error.txt``."""
+        from posttraj.io import campaign as fio
+        from posttraj.io.results import write_summary, write_trajectory
+
+        traj, summary, exc = self._simulate_nominal()
         t0 = time.perf_counter()
-        summary = None
+        nom = self.outdir / "nominal"
         try:
-            traj = simulate(self.spec.run)
-            nom = self.outdir / "nominal"
+            if exc is not None:
+                raise exc
             write_trajectory(
                 nom / "trajectory.parquet", traj, self.spec.sha256, None, {"nominal": True}
             )
-            summary = summarize(traj)
             write_summary(nom / "summary.json", summary)
-        except Exception as exc:  # noqa: BLE001 - the nominal run is only for the report
-            fio.write_text(self.outdir / "nominal" / "error.txt", f"{type(exc).__name__}: {exc}\n")
+        except Exception as err:  # noqa: BLE001 - the nominal run is only for the report
+            fio.write_text(nom / "error.txt", f"{type(err).__name__}: {err}\n")
+            summary = None
         self.warmup_s += time.perf_counter() - t0
         if summary is not None:
             self.check_worst_metric(summary)
@@ -802,6 +838,8 @@ def run_campaign(
     if outputs is None:
         outputs = OutputPolicy() if write_trajectories else OutputPolicy(coarse=False)
     camp = Campaign.prepare(deck, n, seed, outdir, overrides=overrides, outputs=outputs)
+    if nominal and outputs.worst_metric:
+        camp.check_metric_names()  # before the folder is touched
     with (
         camp.open(resume=resume, command=command),
         Scheduler(runner, executor, workers, max_inflight) as sched,

@@ -177,6 +177,7 @@ def run_until(
         outputs = OutputPolicy() if write_trajectories else OutputPolicy(coarse=False)
     camp = Campaign.prepare(deck, n_max, seed, outdir, overrides=overrides, outputs=outputs)
     check_rule_plan(camp, step)  # before the folder is touched
+    camp.check_metric_names(rule)
     with camp.open(resume=resume, command=command):
         if camp.todo() or not (camp.outdir / "nominal" / "trajectory.parquet").exists():
             camp.run_nominal()

@@ -263,6 +263,26 @@ def test_a_worst_metric_no_row_has_is_refused_before_the_runs(tmp_path):
         camp.run_nominal()  # a dispersed input is a samples column: accepted
 
 
+def test_a_misspelt_metric_is_refused_before_the_folder_is_touched(tmp_path):
+    """`mc --trajectories worst:2:<typo>` or `--until <typo>:...` was refused after the
+    lock, the manifest and the nominal run were in the folder."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    sets = [a for s in SHORT for a in ("--set", s)]
+    for opts in (
+        ["--trajectories", "worst:2:single_riser.peak_tensoin"],
+        ["--until", "single_riser.peak_tensoin:p50:5%"],
+    ):
+        out = tmp_path / "x"
+        r = CliRunner().invoke(main, ["mc", str(MC_DECK), "-n", "4", "-o", str(out), *opts, *sets])
+        assert r.exit_code == 1, r.output
+        assert "single_riser.peak_tension" in r.output and "did you mean" in r.output
+        assert r.exception is None or isinstance(r.exception, SystemExit)
+        assert not out.exists()
+
+
 def test_replay_outdir_is_guarded_like_a_run_folder(one_worker, tmp_path):
     """`replay OUT i -o DIR` wrote into a folder holding another deck's run, leaving that
     deck beside the replay's results; `-o` on the campaign's own folder (or one holding

@@ -102,9 +102,11 @@ def test_rule_not_met_runs_to_n_max_and_says_so(tmp_path):
 
 
 def test_bad_metric_is_refused_with_a_suggestion(tmp_path):
+    """Refused before the folder is touched (it held a lock, manifest and nominal run)."""
     with pytest.raises(CampaignError, match="did you mean single_riser.peak_tension"):
         run_until(MC_DECK, "single_riser.peak_tensoin:p50:5%", 20, SEED, tmp_path / "y",
                   step=STEP, workers=1, overrides=SHORT)  # fmt: skip
+    assert not (tmp_path / "y").exists()
 
 
 def test_cli_until_writes_the_report(tmp_path):
