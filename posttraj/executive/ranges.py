@@ -193,8 +193,10 @@ def _exits_between_rows(rng: TableRange, peaks, tol: float, dof: int) -> list[Ra
 
 
 def initial_range_warnings(run) -> list[str]:
-    """Warnings for bodies whose initial altitude already lies outside an atmosphere or
-    wind table's range (``posttraj check``; the run then reports an exit at its start)."""
+    """Warnings for bodies that start outside a table's range (``posttraj check``; the
+    run then reports an exit at its start): an initial altitude outside an atmosphere or
+    wind table, or a 3DOF body (it flies at zero angle of attack) whose coefficient
+    table's angle-of-attack grid excludes 0."""
     from posttraj.core.planet import geodetic_N
     from posttraj.model.system import PhaseModel, initial_state_vector
 
@@ -203,7 +205,17 @@ def initial_range_warnings(run) -> list[str]:
     y0 = initial_state_vector(run, pm)
     planet = system.planet
     out = []
+    dof = {b.name: b.dof for b in system.bodies}
     for rng in table_ranges(system):
+        if rng.quantity == "alpha_total" and dof[rng.body] == 3:
+            tol = end_tolerance(system, rng.quantity, rng.low, rng.high)
+            if not rng.low - tol <= 0.0 <= rng.high + tol:
+                out.append(
+                    f"{rng.body} is a 3DOF body (it flies at zero angle of attack), outside "
+                    f"its coefficient table's angle-of-attack range [{np.degrees(rng.low):.6g}, "
+                    f"{np.degrees(rng.high):.6g}] deg (the end values are used throughout)"
+                )
+            continue
         if rng.quantity != "altitude":
             continue
         r_N = np.ascontiguousarray(y0[pm.layout.slice(f"{rng.body}.r_BN_N")])

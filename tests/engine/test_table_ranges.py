@@ -207,6 +207,11 @@ def test_leaving_the_coefficient_tables_mach_range_and_a_point_mass_alpha():
     assert got[2][0] == "fast" and got[2][2] == 2.0
     assert got[2][1] == pytest.approx(20.0 / g0, rel=3e-8)
     assert len(got) == 3
+    # check says so beforehand for the 3DOF body, not for the one whose grid holds 0
+    from posttraj.executive.ranges import initial_range_warnings
+
+    (warning,) = initial_range_warnings(time_run(system, inits, 8.0, 0.01))
+    assert warning.startswith("tilted is a 3DOF body") and "[5.72958, 17.1887] deg" in warning
 
 
 def test_landing_at_a_tables_lower_end_is_not_leaving_it():
