@@ -781,6 +781,11 @@ class PeakRows(NamedTuple):
     table_alpha_low: int  # per 6DOF body with coefficient tables, its alpha_total [rad]
     table_mach: int  # per body with a CD(Mach) or coefficient table, its Mach (AO_MACH)
     table_mach_low: int
+    # per body, its CG's geodetic altitude [m] beyond the altitude tables' ends: the
+    # caller sets the rows to the ends (altitude_low: minus the low end; inf: no table)
+    # and a step is looked at only if it could pass them (_track_altitude)
+    altitude_high: int
+    altitude_low: int
     # not a peak: per body, the cosine gate of _track_angles (-cos of the angle the next
     # step must beat to be worth its arctangent; -inf: none yet)
     alpha_gate: int
@@ -806,6 +811,8 @@ def peak_rows(n_lines, n_bodies):
         nl + 9 * nb + 1,
         nl + 10 * nb + 1,
         nl + 11 * nb + 1,
+        nl + 12 * nb + 1,
+        nl + 13 * nb + 1,
     )
 
 
@@ -848,6 +855,7 @@ def _track_peaks(peaks, t, y, f, P):
         if -m > peaks[pk.table_mach_low + b, 0]:
             peaks[pk.table_mach_low + b, 0] = -m
             peaks[pk.table_mach_low + b, 1] = t
+        _track_altitude(peaks, pk, b, t, y, P)
     total = 0.0
     canopies = False
     for b in range(nb):
@@ -898,6 +906,27 @@ def swing_margin(r_eq, r_pol, sc):
     surface it is smaller), plus 1e-12 for roundings."""
     e2 = 1.0 - (r_pol / r_eq) ** 2
     return 2.0 * e2 * sc / (1.0 - e2) + 1e-12
+
+
+@jit_inline
+def _track_altitude(peaks, pk, b, t, y, P):
+    """Raise body b's rows of altitude beyond the altitude tables' ends (``pk.altitude_high``
+    and ``pk.altitude_low``, minus the altitude) with its CG's geodetic altitude at (t, y),
+    the ``altitude`` column's value.  The altitude is solved only where it could pass a
+    row: the ellipsoid lies between the spheres of radius r_pol and r_eq, so |r| - r_eq
+    <= altitude <= |r| - r_pol."""
+    o = P.body_i[b, BI_OFFSET]
+    x0, x1, x2 = y[o + S_R], y[o + S_R + 1], y[o + S_R + 2]
+    r = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    high, low = pk.altitude_high + b, pk.altitude_low + b
+    if r - P.r_pol > peaks[high, 0] or P.r_eq - r > peaks[low, 0]:
+        _lat, _lon, alt = geodetic_N_xyz(x0, x1, x2, t, P.omega_planet, P.r_eq, P.r_pol)
+        if alt > peaks[high, 0]:
+            peaks[high, 0] = alt
+            peaks[high, 1] = t
+        if -alt > peaks[low, 0]:
+            peaks[low, 0] = -alt
+            peaks[low, 1] = t
 
 
 @jit

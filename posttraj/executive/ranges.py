@@ -131,9 +131,9 @@ def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
     """Every exit from a table's range in the output rows (``columns`` of a run).
 
     A run starting outside a range exits at its first row.  With the run's ``peaks``
-    (``executive.result.Peaks``), a 6DOF body's total angle of attack or a Mach number
-    outside its table at an integration step but at no output row (an excursion
-    between rows) exits at the step of that extreme (``RangeExit.peak``).
+    (``executive.result.Peaks``), a 6DOF body's total angle of attack, a Mach number or
+    an altitude outside its table at an integration step but at no output row (an
+    excursion between rows) exits at the step of that extreme (``RangeExit.peak``).
     """
     t = np.asarray(columns["time"], dtype=float)
     phase = columns["phase"]
@@ -162,30 +162,36 @@ def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
             w = (bound - x[i - 1]) / (x[i] - x[i - 1]) if x[i] != x[i - 1] else 1.0
             t_exit = float(t[i - 1] + w * (t[i] - t[i - 1]))
             exits.append(RangeExit(t_exit, str(phase[i]), rng.table, rng.body, rng.quantity, bound))
-        if inside.all() and peaks is not None:
-            exits.extend(_exits_between_rows(rng, peaks, tol, dof[rng.body]))
+        if peaks is not None:  # each end the rows never passed
+            above, below = bool((x > rng.high + tol).any()), bool((x < rng.low - tol).any())
+            exits.extend(_exits_between_rows(rng, peaks, tol, dof[rng.body], above, below))
     exits.sort(key=lambda e: e.time)
     return exits
 
 
-def _exits_between_rows(rng: TableRange, peaks, tol: float, dof: int) -> list[RangeExit]:
+def _exits_between_rows(
+    rng: TableRange, peaks, tol: float, dof: int, above: bool, below: bool
+) -> list[RangeExit]:
     """The exits of ``rng`` that the run's every-step extremes of what the tables were
     read at (``peaks``, ``executive.result.Peaks``) show and its rows did not: a 6DOF
-    body's total angle of attack, a Mach number; each at the step of its extreme."""
+    body's total angle of attack, a Mach number, an altitude; each at the step of its
+    extreme, past an end no row was beyond (``above``, ``below``: a row was)."""
     if rng.quantity == "alpha_total" and dof == 6:
         high, low = peaks.alpha_total.get(rng.body), peaks.table_alpha_low.get(rng.body)
     elif rng.quantity in ("mach", "aero_mach"):
         high, low = peaks.table_mach.get(rng.body), peaks.table_mach_low.get(rng.body)
-    else:  # altitude: from the rows only (a descent crosses a table's end once)
+    elif rng.quantity == "altitude":  # the CG's, beyond the tightest ends (those looked at)
+        high, low = peaks.altitude_high.get(rng.body), peaks.altitude_low.get(rng.body)
+    else:  # a 3DOF body flies at alpha_t = 0: its rows say all
         return []
     out = []
-    if high is not None and high.value > rng.high + tol:
+    if high is not None and high.value > rng.high + tol and not above:
         out.append(
             RangeExit(
                 high.time, high.phase, rng.table, rng.body, rng.quantity, rng.high, high.value
             )
         )
-    if low is not None and low.value < rng.low - tol:
+    if low is not None and low.value < rng.low - tol and not below:
         out.append(
             RangeExit(low.time, low.phase, rng.table, rng.body, rng.quantity, rng.low, low.value)
         )

@@ -85,6 +85,10 @@ class Peaks:
     table_alpha_low: dict[str, Peak] = field(default_factory=dict)
     table_mach: dict[str, Peak] = field(default_factory=dict)
     table_mach_low: dict[str, Peak] = field(default_factory=dict)
+    # each body's CG altitude [m] beyond the altitude tables' ends (atmosphere, wind)
+    # at a step: the largest above the tightest top, the least below the highest bottom
+    altitude_high: dict[str, Peak] = field(default_factory=dict)
+    altitude_low: dict[str, Peak] = field(default_factory=dict)
 
     def g_load(self, body: str) -> float:
         return self.acceleration[body].value / G0

@@ -350,6 +350,7 @@ def simulate(
     # |specific force|, dynamic pressure, ... (the rows of core.integrate._track_peaks)
     n_peaks = ci.peak_rows(len(system.lines), len(system.bodies)).n
     peaks = [(-math.inf, math.nan, "")] * n_peaks
+    altitude_ends = _altitude_ends(system)
     integrator = run.integrator
     output_dt = run.output_dt
     y_start = y.copy()
@@ -439,7 +440,7 @@ def simulate(
             control = control._replace(
                 max_steps=int(max_steps - stats["steps"]), t_stop=float(t_call)
             )
-            phase_peaks = np.full((n_peaks, 2), -np.inf)
+            phase_peaks = _phase_peaks(system, peaks, altitude_ends)
             res = ci.run_phase(
                 P,
                 y,
@@ -681,13 +682,41 @@ def _stopped_at_gust(gust_stop, code: int, t: float) -> str:
     return ""
 
 
+def _altitude_ends(system) -> tuple[float, float]:
+    """The altitudes [m] beyond which a body leaves an altitude table (atmosphere, wind):
+    (the highest bottom, the lowest top), each a tolerance outside; -inf, inf: none."""
+    from posttraj.executive.ranges import end_tolerance, table_ranges
+
+    low, high = -math.inf, math.inf
+    for rng in table_ranges(system):
+        if rng.quantity == "altitude":
+            tol = end_tolerance(system, "altitude", rng.low, rng.high)
+            low, high = max(low, rng.low - tol), min(high, rng.high + tol)
+    return low, high
+
+
+def _phase_peaks(system, peaks: list, altitude_ends: tuple[float, float]) -> np.ndarray:
+    """The peaks array of one ``run_phase`` call: -inf, but for the rows of altitude
+    beyond the tables' ends, which start at those ends or at the run's extremes so far
+    (``core.integrate._track_altitude`` solves an altitude only where it could pass them)."""
+    nb = len(system.bodies)
+    pk = ci.peak_rows(len(system.lines), nb)
+    out = np.full((pk.n, 2), -np.inf)
+    low, high = altitude_ends
+    for b in range(nb):
+        out[pk.altitude_high + b, 0] = max(high, peaks[pk.altitude_high + b][0])
+        out[pk.altitude_low + b, 0] = max(-low, peaks[pk.altitude_low + b][0])
+    return out
+
+
 def _merge_peaks(peaks: list, phase_peaks: np.ndarray, phase: str, nl: int, nb: int) -> None:
-    """Raise the run's peaks (in place) with those of one ``run_phase`` call.  The rows
-    of each body's load at the canopies' total peak follow that total's row."""
+    """Raise the run's peaks (in place) with those of one ``run_phase`` call (rows it
+    raised: with a time).  The rows of each body's load at the canopies' total peak
+    follow that total's row."""
     pk = ci.peak_rows(nl, nb)
     shares = range(pk.load_at_total, pk.load_at_total + nb)
     for i, (value, time) in enumerate(phase_peaks):
-        if i in shares:
+        if i in shares or not math.isfinite(time):
             continue
         if value > peaks[i][0]:
             peaks[i] = (float(value), float(time), phase)
@@ -726,6 +755,8 @@ def _peaks_of(system, peaks: list) -> Peaks:
         table_alpha_low=low(pick(pk.table_alpha_low, bodies)),
         table_mach=pick(pk.table_mach, bodies),
         table_mach_low=low(pick(pk.table_mach_low, bodies)),
+        altitude_high=pick(pk.altitude_high, bodies),
+        altitude_low=low(pick(pk.altitude_low, bodies)),
     )
 
 

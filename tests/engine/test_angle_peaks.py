@@ -165,3 +165,93 @@ def test_a_mach_number_below_the_table_between_rows_is_an_exit():
     every = simulate(_toss(0.01)[0])  # the rows find the crossing themselves
     (crossing,) = [e for e in every.events if e.event == "b.aero_range"]
     assert crossing.time == pytest.approx((50.0 - 0.02 * 340.0) / g, abs=1e-3)
+
+
+# --- altitude tables: an excursion beyond an end between two output rows -------------
+def _ballistic(system, init, t_end, output_dt, strict=False):
+    from posttraj.model.spec import Event, Phase, RunSpec
+
+    return RunSpec(
+        system,
+        InitialState(bodies=(init,)),
+        (Phase("fly", end=Event("time", t_end)),),
+        t_max=t_end + 1.0,
+        dt=0.01,
+        output_dt=output_dt,
+        strict=strict,
+    )
+
+
+def test_an_altitude_above_the_tables_top_between_rows_is_an_exit():
+    """A drag-free body thrown up at 50 m/s from 1000 m on the rotating WGS-84 ellipsoid
+    (45 deg latitude) peaks near 1000 + 50^2 / (2 g) = 1127.5 m at 50 / g, above a table
+    ending at 1100 m between the rows at 0 and 8 s (1086 m): an exit at the apex step.
+    With a row at every step the peak is the altitude column's largest value, bit for
+    bit, and the rows find the crossing themselves."""
+    from posttraj.model.spec import Body, System, TabulatedAtmosphere
+
+    planet = Planet(mu=3.986004418e14, r_equator=6378137.0, r_polar=6356752.3142, omega=7.292115e-5)
+    table = TabulatedAtmosphere(altitude=(0.0, 1100.0), density=(1.2, 1.1))
+    system = System(planet, table, (Body("b", mass=1.0, dof=3),))
+    init = BodyInitial(
+        "b", altitude=1000.0, latitude=math.radians(45.0), velocity_enu=(0.0, 0.0, 50.0)
+    )
+    g = 9.806  # about 45 deg latitude, 1 km up
+    traj = simulate(_ballistic(system, init, 8.0, 8.0))
+    assert np.all(traj.columns["b.altitude"] < 1100.0)  # no row sees it
+    (exit_,) = [e for e in traj.events if e.event == "b.atmosphere_range"]
+    assert exit_.value == 1100.0 and exit_.time == pytest.approx(50.0 / g, abs=0.02)
+    peak = traj.peaks.altitude_high["b"]
+    assert peak.value == pytest.approx(1000.0 + 50.0**2 / (2 * g), abs=0.3)
+    (warning,) = summarize(traj)["warnings"]
+    assert "between output rows" in warning and "altitude" in warning
+    strict = simulate(_ballistic(system, init, 8.0, 8.0, strict=True))
+    assert strict.status is RunStatus.TABLE_RANGE
+    every = simulate(_ballistic(system, init, 8.0, 0.01))
+    alt = every.columns["b.altitude"]
+    i = int(np.argmax(alt))
+    assert every.peaks.altitude_high["b"].value == alt[i]
+    assert every.peaks.altitude_high["b"].time == every.columns["time"][i]
+    assert every.peaks.altitude_high["b"].value == peak.value  # the same steps
+    (crossing,) = [e for e in every.events if e.event == "b.atmosphere_range"]
+    assert crossing.time < exit_.time and crossing.time == pytest.approx(
+        (50.0 - math.sqrt(50.0**2 - 2 * g * 100.0)) / g, abs=0.01
+    )
+    # a table from 1050 m: the start below it is an exit at the first row, and the
+    # excursion above its top between rows is one too (each end on its own)
+    low_table = dataclasses.replace(table, altitude=(1050.0, 1100.0))
+    both = simulate(_ballistic(dataclasses.replace(system, atmosphere=low_table), init, 8.0, 8.0))
+    got = [(e.time, e.value) for e in both.events if e.event == "b.atmosphere_range"]
+    assert got == [(0.0, 1050.0), (exit_.time, 1100.0)]
+
+
+def test_an_orbit_below_the_tables_bottom_between_rows_is_an_exit():
+    """A body at 1000 m above a 1000 m sphere (mu = 2e7 m^3/s^2) moving east at 90 m/s,
+    below circular speed, is at the apoapsis of a Kepler orbit: periapsis altitude
+    2 a - r_a - R (a = -mu / (2 E)) at half the period pi sqrt(a^3 / mu), and back at
+    1000 m after a period.  Rows at 0 and one period: the dip below a table from 400 m
+    is an exit at the periapsis step, its least altitude the periapsis's within a step."""
+    from posttraj.model.spec import Body, System, TabulatedAtmosphere
+
+    mu, radius, v = 2e7, 1000.0, 90.0
+    r_a = radius + 1000.0
+    a = -mu / (2.0 * (v**2 / 2.0 - mu / r_a))
+    period = 2.0 * math.pi * math.sqrt(a**3 / mu)
+    periapsis = 2.0 * a - r_a - radius
+    planet = Planet(mu=mu, r_equator=radius, r_polar=radius)
+    table = TabulatedAtmosphere(altitude=(400.0, 3000.0), density=(1.2, 1.1))
+    system = System(planet, table, (Body("b", mass=1.0, dof=3),))
+    init = BodyInitial("b", altitude=1000.0, velocity_enu=(v, 0.0, 0.0))
+    traj = simulate(_ballistic(system, init, period, period))
+    assert len(traj.columns["time"]) == 2
+    np.testing.assert_allclose(traj.columns["b.altitude"], 1000.0, atol=1e-6)
+    (exit_,) = [e for e in traj.events if e.event == "b.atmosphere_range"]
+    assert exit_.value == 400.0 and exit_.time == pytest.approx(period / 2, abs=0.006)
+    # the least altitude at a step: within 1/2 h'' (dt / 2)^2 above the periapsis, h''
+    # = v_p^2 / r_p - mu / r_p^2 its second derivative there (v_p = r_a v / r_p)
+    r_p = periapsis + radius
+    h_dd = (r_a * v / r_p) ** 2 / r_p - mu / r_p**2
+    low = traj.peaks.altitude_low["b"]
+    assert periapsis - 1e-7 <= low.value <= periapsis + 0.5 * h_dd * 0.005**2
+    assert low.time == exit_.time
+    assert "b" not in traj.peaks.altitude_high  # never above the table's top
