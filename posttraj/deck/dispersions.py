@@ -421,3 +421,57 @@ def overlapping_dispersions(run, dispersions) -> list[tuple]:
                 break
         base = trial
     return out
+
+
+# An unbounded draw (normal, lognormal) this far into a tail (4.75 sigma) is looked at
+# by tail_warnings: a campaign of 10^6 runs draws beyond it about once.
+TAIL_P = 1e-6
+
+
+def tail_warnings(run, dispersions, n_runs: int) -> list[str]:
+    """Warnings for unbounded dispersions (normal, lognormal) whose tails hold values no
+    run can use (a normal mass with sigma = 40 % reaches 0 kg at 2.5 sigma): where the
+    values at the 1e-6 and 1 - 1e-6 quantiles (:data:`TAIL_P`) fail the deck check, the
+    limit is found by bisection in z (assuming the impossible values lie beyond one
+    point of each tail), with the fraction of runs that will draw beyond it (each ends
+    with status 'exception' and the reason).  ``run`` the base run, ``n_runs`` the
+    campaign's N (for the expected count)."""
+    from scipy.special import ndtr, ndtri
+
+    out = []
+    for d in dispersions:
+        if d.distribution == "normal" and d.sigma:
+            centre, scale = float(d.mean), float(d.sigma)
+
+            def value(z, centre=centre, scale=scale):
+                return centre + scale * z
+        elif d.distribution == "lognormal" and d.sigma_log:
+            centre, scale = float(d.median), float(d.sigma_log)
+
+            def value(z, centre=centre, scale=scale):
+                return centre * math.exp(scale * z)
+        else:
+            continue
+        z_far = -float(ndtri(TAIL_P))
+        for side, word in ((-1.0, "below"), (1.0, "above")):
+            problem = _value_problem(run, d.target, value(side * z_far))
+            if not problem or _value_problem(run, d.target, value(0.0)):
+                continue
+            ok, bad = 0.0, z_far  # |z| of a usable and of an impossible value
+            for _ in range(50):
+                mid = 0.5 * (ok + bad)
+                if _value_problem(run, d.target, value(side * mid)):
+                    bad = mid
+                else:
+                    ok = mid
+            p = float(ndtr(-bad))
+            limit = value(side * bad)
+            if abs(limit) < 1e-9 * max(abs(centre), abs(value(side * z_far))):
+                limit = 0.0  # a bisection's rounding of 0
+            out.append(
+                f"dispersion of '{d.target}' ({d.distribution}): draws {word} "
+                f"{limit:.6g} ({bad:.3g} sigma) are impossible ({problem}); "
+                f"about {p:.2g} of the runs ({p * n_runs:.3g} of {n_runs}) will draw one "
+                "and end with status 'exception' (truncated_normal or uniform bounds it)"
+            )
+    return out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -134,3 +135,34 @@ def test_apply_reads_back_from_the_built_run(short_deck):
     assert [b.cd for b in short_deck.run.system.bodies if b.name == "parachute"] == [
         0.46
     ]  # base untouched
+
+
+def test_check_says_how_many_runs_an_unbounded_tail_will_fail(tmp_path):
+    """A normal CD of 0.46 with sigma = 40 % (0.184) is negative below z = -2.5: check
+    warns that Phi(-2.5) = 0.0062 of the runs will draw an impossible value (they end
+    as 'exception' rows); the bundled deck's 10 % dispersions reach no such value."""
+    from click.testing import CliRunner
+    from scipy.stats import norm
+
+    from posttraj.cli import main
+    from posttraj.deck.dispersions import tail_warnings
+    from posttraj.deck.load import load_deck
+
+    deck = Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck"
+    text = deck.read_text()
+    old = "target = 'parachute.cd', distribution = 'normal', three_sigma_percent = 10.0"
+    assert old in text
+    bad = tmp_path / "wide.deck"
+    bad.write_text(
+        text.replace(old, old.replace("three_sigma_percent = 10.0", "sigma_percent = 40.0"))
+    )
+    spec = load_deck(bad)
+    (warning,) = tail_warnings(spec.run, spec.dispersions, 1000)
+    assert "'parachute.cd' (normal): draws below 0 (2.5 sigma) are impossible" in warning
+    fraction = float(warning.split("about ")[1].split(" of the runs")[0])
+    assert fraction == pytest.approx(norm.cdf(-2.5), rel=0.01)
+    assert f"({1000 * norm.cdf(-2.5):.3g} of 1000)" in warning
+    nominal = load_deck(deck)
+    assert tail_warnings(nominal.run, nominal.dispersions, 1000) == []
+    r = CliRunner().invoke(main, ["check", str(bad)])
+    assert r.exit_code == 0 and "draws below 0 (2.5 sigma)" in r.output
