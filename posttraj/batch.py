@@ -108,8 +108,13 @@ def run_deck(
         from posttraj.verify import verify_dt as _verify
 
         extra["verify_dt"] = _verify(run, traj, simulate)
-    with staged_folder(outdir) as stage:
-        summary = write_products(stage, deck, deck_path, overrides, traj, plots, t0, extra)
+    try:
+        with staged_folder(outdir) as stage:
+            summary = write_products(stage, deck, deck_path, overrides, traj, plots, t0, extra)
+    except OSError as exc:  # a parent that is a file, a read-only or full disk, ...
+        raise OutputFolderError(
+            f"cannot write the results to {outdir}: {_why(exc, outdir)}"
+        ) from exc
     return DeckRun(Path(deck_path), outdir, summary, traj, time.perf_counter() - t0)
 
 
@@ -220,6 +225,20 @@ class staged_folder:
         os.replace(self.stage, target)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def not_a_folder(path: Path) -> str | None:
+    """Why ``path`` cannot be an output folder (it, or a parent, is a file), or None."""
+    for up in (Path(path), *Path(path).parents):
+        if up.exists() or up.is_symlink():
+            return None if up.is_dir() else f"{up} is a file, not a folder"
+    return None
+
+
+def _why(exc: OSError, outdir: Path) -> str:
+    """What stopped a write under ``outdir``: a file where a folder must be, or the error."""
+    where = f" ({exc.filename})" if exc.filename else ""
+    return not_a_folder(outdir) or f"{exc.strerror or exc}{where}"
 
 
 def _umask() -> int:

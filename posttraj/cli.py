@@ -188,16 +188,14 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
 def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple[str, ...]) -> None:
     """Validate DECKS (files or folders of *.deck); print problems and exit 1 if any."""
     import sys
-    from pathlib import Path
 
     from posttraj.deck.errors import DeckError
     from posttraj.deck.load import load_deck
 
-    files: list[Path] = []
-    for name in decks:
-        p = Path(name)
-        files.extend(sorted(p.glob("*.deck")) if p.is_dir() else [p])
-    failed = 0
+    files, empty = deck_files(decks)
+    failed = len(empty)
+    for folder in empty:
+        click.echo(f"{folder}: no *.deck file in this folder", err=True)
     for path in files:
         try:
             deck = load_deck(path, overrides=overrides, allow_outside_paths=allow_paths)
@@ -231,13 +229,30 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         sys.exit(1)
 
 
+def deck_files(names) -> tuple[list[Path], list[Path]]:
+    """The deck files named on the command line (a folder stands for its ``*.deck`` files,
+    sorted) and the folders that hold none (an error: nothing would be checked or run)."""
+    files: list[Path] = []
+    empty: list[Path] = []
+    for name in names:
+        p = Path(name)
+        if p.is_dir():
+            found = sorted(f for f in p.glob("*.deck") if not f.is_dir())
+            files.extend(found)
+            if not found:
+                empty.append(p)
+        else:
+            files.append(p)
+    return files, empty
+
+
 # ----------------------------------------------------------------------------- run
 @main.command()
 @click.argument("decks", nargs=-1, required=True, type=click.Path())
 @click.option(
     "-o",
     "--outdir",
-    type=click.Path(file_okay=False),
+    type=click.Path(),
     default=None,
     help="Output folder (default outputs/<deck name>/); with several decks, "
     "each goes to OUTDIR/<deck name>/.",
@@ -291,15 +306,13 @@ def run(
     (its partial results are written and marked partial).
     """
     import sys
-    from pathlib import Path
 
     from posttraj.batch import OutputFolderError, run_deck, run_outdirs
     from posttraj.deck.errors import DeckError
 
-    files: list[Path] = []
-    for name in decks:
-        p = Path(name)
-        files.extend(sorted(p.glob("*.deck")) if p.is_dir() else [p])
+    files, empty = deck_files(decks)
+    for folder in empty:
+        click.echo(f"{folder}: no *.deck file in this folder", err=True)
     try:
         outdirs = run_outdirs(files, outdir)
     except OutputFolderError as exc:
@@ -313,7 +326,7 @@ def run(
             sys.exit(1)
         on_chunk = _rerun_live()
     compile_notice()
-    bad_deck = failed = 0
+    bad_deck, failed = len(empty), 0
     for path, out in zip(files, outdirs, strict=True):
         try:
             res = run_deck(
@@ -551,7 +564,7 @@ def _resume_command(deck, n, seed, outdir, overrides, extra) -> str:
 @click.option(
     "-o",
     "--outdir",
-    type=click.Path(file_okay=False),
+    type=click.Path(),
     default=None,
     help="Output folder (default: outputs/<deck name>-mc).",
 )
@@ -674,6 +687,9 @@ def mc(
         except ValueError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(1)
+    if outdir is not None and _not_a_folder(Path(outdir)):
+        click.echo(f"error: {_not_a_folder(Path(outdir))}", err=True)
+        sys.exit(1)
     compile_notice()
     try:
         camp = Campaign.prepare(deck, n, seed, outdir, overrides=overrides, outputs=policy)
@@ -851,7 +867,7 @@ def _mc_verify_dt(outdir, n: int, k: int) -> None:
 
 
 @main.command()
-@click.argument("outdir", type=click.Path(exists=True, file_okay=False))
+@click.argument("outdir", type=click.Path())
 @click.argument("run_id", type=int)
 @click.option(
     "--write-deck",
@@ -864,7 +880,7 @@ def _mc_verify_dt(outdir, n: int, k: int) -> None:
     "-o",
     "--outdir",
     "out",
-    type=click.Path(file_okay=False),
+    type=click.Path(),
     default=None,
     help="Write the rerun's products (trajectory, events, summary, plots) here.",
 )
@@ -885,6 +901,10 @@ def replay(outdir, run_id, deck_file, out, overwrite) -> None:
     from posttraj.montecarlo import replay as mcr
     from posttraj.montecarlo.campaign import CampaignError
 
+    if not Path(outdir).is_dir():  # exit 1, as any folder that is not a campaign's
+        what = "does not exist" if not Path(outdir).exists() else "is not a folder"
+        click.echo(f"error: {outdir} {what}: not a Monte Carlo campaign folder", err=True)
+        sys.exit(1)
     key = {"campaign": str(Path(outdir).resolve()), "run_id": int(run_id)}
     if out:
         problem = _replay_outdir_problem(Path(out), Path(outdir), key, overwrite)
@@ -935,13 +955,27 @@ def replay(outdir, run_id, deck_file, out, overwrite) -> None:
         from posttraj.batch import staged_folder
         from posttraj.io.results import write_run
 
-        with staged_folder(Path(out)) as stage:  # replaces the folder as a whole
-            write_run(
-                stage, traj, deck_sha256=plan.deck_sha256, seed=plan.seed, extra={"replay_of": key}
-            )
+        try:
+            with staged_folder(Path(out)) as stage:  # replaces the folder as a whole
+                write_run(
+                    stage,
+                    traj,
+                    deck_sha256=plan.deck_sha256,
+                    seed=plan.seed,
+                    extra={"replay_of": key},
+                )
+        except OSError as exc:
+            click.echo(f"error: cannot write {out}: {_not_a_folder(Path(out)) or exc}", err=True)
+            sys.exit(1)
         click.echo(f"wrote {out}")
     if cmp.has_row and not cmp.identical:
         sys.exit(1)
+
+
+def _not_a_folder(path: Path) -> str | None:
+    from posttraj.batch import not_a_folder
+
+    return not_a_folder(path)
 
 
 def _replay_outdir_problem(out: Path, campaign: Path, key: dict, overwrite: bool) -> str | None:

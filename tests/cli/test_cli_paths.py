@@ -1,0 +1,80 @@
+"""Command-line paths that are not what a command needs: a folder without decks, an
+output folder that is a file or lies under one. Each is a clear message and exit 1 (the
+documented deck / output-folder code), never a traceback, never exit 0 for nothing done,
+never exit 2 (which means a run failed physically)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from posttraj.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+CASE2 = (ROOT / "decks" / "case2_pointmass.deck").read_text()
+
+
+def _invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def _deck(tmp_path, name="short.deck") -> Path:
+    deck = tmp_path / name
+    deck.write_text(
+        CASE2.replace("t_max = 60.0", "t_max = 0.05").replace("value = 60.0", "value = 0.05")
+    )
+    return deck
+
+
+def test_a_folder_without_decks_is_an_error_not_a_silent_ok(tmp_path):
+    empty = tmp_path / "no decks here"
+    empty.mkdir()
+    (empty / "notes.txt").write_text("x")
+    (empty / "sub.deck").mkdir()  # a folder named like a deck is not a deck
+    for command in ("check", "run"):
+        res = _invoke(command, empty)
+        assert res.exit_code == 1, (command, res.output)
+        assert f"{empty}: no *.deck file in this folder" in res.output
+        assert res.exception is None or isinstance(res.exception, SystemExit)
+
+
+def test_an_empty_folder_beside_a_good_deck_still_fails_the_command(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    res = _invoke("check", empty, _deck(tmp_path))
+    assert res.exit_code == 1 and "OK " in res.output and "no *.deck file" in res.output
+
+
+def test_run_output_folder_that_is_a_file_exits_1(tmp_path):
+    deck = _deck(tmp_path)
+    afile = tmp_path / "afile"
+    afile.write_text("keep me")
+    res = _invoke("run", deck, "-o", afile, "--no-plots")
+    assert res.exit_code == 1, res.output  # was click's usage error, exit 2
+    assert "afile exists and is not a folder" in res.output
+    assert afile.read_text() == "keep me"
+
+
+def test_run_output_folder_under_a_file_is_a_message_not_a_traceback(tmp_path):
+    deck = _deck(tmp_path)
+    afile = tmp_path / "afile"
+    afile.write_text("keep me")
+    res = _invoke("run", deck, "-o", afile / "sub" / "deeper", "--no-plots")
+    assert res.exit_code == 1, res.output  # was FileExistsError from mkdir
+    assert not isinstance(res.exception, OSError)
+    assert (
+        f"cannot write the results to {afile / 'sub' / 'deeper'}: {afile} is a file" in res.output
+    )
+    assert afile.read_text() == "keep me"
+
+
+def test_mc_and_replay_folders_that_are_files_exit_1(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    res = _invoke("mc", _deck(tmp_path), "-n", "2", "-o", afile / "x")
+    assert res.exit_code == 1 and f"{afile} is a file, not a folder" in res.output
+    for folder in (afile, tmp_path / "missing"):
+        res = _invoke("replay", folder, "1")
+        assert res.exit_code == 1, res.output  # 'not a campaign folder' is exit 1
+        assert "not a Monte Carlo campaign folder" in res.output
