@@ -36,6 +36,15 @@ _DIGITS = frozenset("0123456789")
 _LETTERS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_")
 _LOGICAL_DOT = re.compile(r"\.(true|false|t|f)\.", re.IGNORECASE)
 _BARE_LOGICALS = {"t": True, "f": False, "true": True, "false": False}
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+
+
+def split_lines(text: str) -> list[str]:
+    """The lines of ``text`` for any line ending: LF, CRLF, or a lone CR (classic Mac
+    OS; split on LF alone, such a file was one line, and its first ``!`` comment hid
+    every later line)."""
+    return _LINE_BREAK.split(text)
+
 
 Value = int | float | str | bool
 
@@ -110,7 +119,7 @@ def _number(text: str):
 
 def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Problem]]:
     """Split deck text into tokens; problems (bad numbers, strings, characters) are listed."""
-    lines = text.split("\n")
+    lines = split_lines(text)
     probs = _Problems(source, lines)
     toks: list[Token] = []
     for ln, line in enumerate(lines, start=1):
@@ -206,7 +215,7 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
 class _Parser:
     def __init__(self, text: str, source: str):
         self.source = source
-        self.lines = text.split("\n")
+        self.lines = split_lines(text)
         self.toks, first = tokenize(text, source)
         self.probs = _Problems(source, self.lines)
         self.probs.items.extend(first)

@@ -17,6 +17,7 @@ import math
 import re
 
 from posttraj.deck.errors import Problem
+from posttraj.deck.parse import split_lines
 from posttraj.deck.reader import Context
 from posttraj.units import UNIT_TO_SI, split_unit
 
@@ -102,7 +103,7 @@ def parse_table(ctx: Context, label: str, text: str, columns: dict, required) ->
     the CSV's own lines.
     """
     report = _Report(ctx, label)
-    lines = text.split("\n")
+    lines = split_lines(text)
     head_no = 0
     for i, line in enumerate(lines):
         s = line.strip(" \t\r")
