@@ -36,14 +36,15 @@ _DIGITS = frozenset("0123456789")
 _LETTERS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_")
 _LOGICAL_DOT = re.compile(r"\.(true|false|t|f)\.", re.IGNORECASE)
 _BARE_LOGICALS = {"t": True, "f": False, "true": True, "false": False}
-_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
 def split_lines(text: str) -> list[str]:
-    """The lines of ``text`` for any line ending: LF, CRLF, or a lone CR (classic Mac
-    OS; split on LF alone, such a file was one line, and its first ``!`` comment hid
-    every later line)."""
-    return _LINE_BREAK.split(text)
+    """The lines of ``text``: split on LF (a CRLF line keeps its CR, read as blank
+    space), or on CR in a file with no LF at all (classic Mac OS line endings; split on LF
+    alone, such a file was one line, and its first ``!`` comment hid every later line).
+    A lone CR inside an LF file stays what it was (blank space in a deck, an error in a
+    table row)."""
+    return text.split("\n") if "\n" in text or "\r" not in text else text.split("\r")
 
 
 Value = int | float | str | bool

@@ -30,8 +30,7 @@ def test_a_deck_with_classic_mac_line_endings_reads_like_the_lf_one():
     lf = load(CASE2).run
     cr = load(CASE2.replace("\n", "\r")).run
     assert cr == lf
-    mixed = CASE2.replace("\n", "\r", 12).replace("\n", "\r\n", 12)
-    assert load(mixed).run == lf
+    assert load(CASE2.replace("\n", "\r\n")).run == lf
 
 
 def test_errors_in_a_cr_deck_point_at_the_right_line():
