@@ -1147,24 +1147,48 @@ def _direction(ctx, r: GroupReader) -> int:
     return 0
 
 
+_SET_FORM = "'set' takes a quoted path and its value: set = 'parachute.cd', 0.5"
+
+
+def _set_cells(run: RunSpec, path: str) -> set:
+    """The model values ``path`` writes (``parachute.ixx`` and ``parachute.inertia[0]``
+    write one; ``parachute.cp`` writes ``parachute.cp[0..2]``)."""
+    ref = paths.resolve(run, path)
+    if ref.virtual in paths._INERTIA_INDEX:
+        return {ref.steps + (i,) for i in paths._INERTIA_INDEX[ref.virtual]}
+    if ref.kind == "vector":
+        return {ref.steps + (i,) for i in range(ref.size)}
+    return {ref.steps}
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
 def _read_sets(ctx, r: GroupReader, run: RunSpec) -> list:
+    """``set = 'path', value`` (repeatable; several pairs in one entry; a vector path
+    takes all its values: ``set = 'parachute.cp', 1.0, 0.0, 0.0``).  A value set twice
+    in one phase is an error: only the later one would act."""
     out: list[tuple[str, Any]] = []
+    written: dict = {}  # model value -> (path, loc) of the set that writes it
     for entry, _ in r.entries("set"):
         vals = entry.values
-        if not vals or len(vals) % 2:
-            ctx.error(
-                entry.loc,
-                "'set' takes pairs of a quoted path and a value: set = 'parachute.cd', 0.5",
-            )
+        if not vals:
+            ctx.error(entry.loc, _SET_FORM)
             continue
-        for i in range(0, len(vals), 2):
-            p, v = vals[i], vals[i + 1]
+        i = 0
+        while i < len(vals):
+            p = vals[i]
+            i += 1
             if not isinstance(p.value, str):
-                ctx.error(
-                    p.loc,
-                    "'set' takes pairs of a quoted path and a value: set = 'parachute.cd', 0.5",
-                )
+                ctx.error(p.loc, _SET_FORM)
+                while i < len(vals) and not isinstance(vals[i].value, str):
+                    i += 1
                 continue
+            nums = []  # the values after the path, up to the next quoted text
+            while i < len(vals) and not isinstance(vals[i].value, str):
+                nums.append(vals[i])
+                i += 1
             path, factor = p.value, 1.0
             if not paths.is_phase_path(run, path):
                 got = _unit_path(run, path)
@@ -1176,25 +1200,76 @@ def _read_sets(ctx, r: GroupReader, run: RunSpec) -> list:
                     continue
                 path, factor = got
             kind = paths.path_kind(run, path)
+            value: Any
             if kind == "str":
-                if not isinstance(v.value, str):
-                    ctx.error(v.loc, f"'{path}' takes quoted text, not {v.value!r}")
+                if nums or i >= len(vals):
+                    bad = nums[0] if nums else None
+                    ctx.error(
+                        bad.loc if bad else p.loc,
+                        f"'{path}' takes quoted text"
+                        + (f", not {bad.value!r}" if bad else ": set = 'path', 'text'"),
+                    )
                     continue
+                v = vals[i]
+                i += 1
                 if path.endswith(".model") and v.value not in CONFLUENCE_MODELS:
                     ctx.error(
                         v.loc, f"confluence model must be one of {', '.join(CONFLUENCE_MODELS)}"
                     )
                     continue
-                out.append((path, v.value))
-            elif (
-                kind in ("float", "int")
-                and isinstance(v.value, int | float)
-                and not isinstance(v.value, bool)
-            ):
-                out.append((path, float(v.value) * factor if kind == "float" else v.value))
-            else:
-                ctx.error(v.loc, f"'{path}' takes a number here, not {v.value!r}")
+                value = v.value
+            elif kind not in ("float", "int", "vector"):
+                ctx.error(
+                    p.loc,
+                    f"'{path}' is a {kind} of values: a phase sets one of them, as "
+                    f"set = '{path}[0]', value",
+                )
                 continue
+            else:
+                want = paths.resolve(run, path).size if kind == "vector" else 1
+                if not nums and i < len(vals) and not paths.is_path(run, vals[i].value):
+                    ctx.error(vals[i].loc, f"'{path}' takes a number here, not {vals[i].value!r}")
+                    i += 1
+                    continue
+                wrong = next((v for v in nums if not _is_number(v.value)), None)
+                if wrong is not None:
+                    ctx.error(wrong.loc, f"'{path}' takes a number here, not {wrong.value!r}")
+                    continue
+                if len(nums) != want:
+                    what = f"{want} values" if kind == "vector" else "one value"
+                    ctx.error(
+                        nums[want].loc if len(nums) > want else p.loc,
+                        f"'set' path '{path}' takes {what}, got {len(nums)}"
+                        + (
+                            f": set = '{path}', {', '.join(['0.0'] * want)}"
+                            if kind == "vector"
+                            else f" (a vector path takes all its values; '{path}' is one value)"
+                            if len(nums) > 1
+                            else ""
+                        ),
+                    )
+                    continue
+                if kind == "vector":
+                    value = tuple(float(v.value) * factor for v in nums)
+                elif kind == "float":
+                    value = float(nums[0].value) * factor
+                else:
+                    value = nums[0].value
+            cells = _set_cells(run, path)
+            twice = next((written[c] for c in cells if c in written), None)
+            if twice is not None:
+                first = f"line {twice[1].line}, column {twice[1].col}"
+                ctx.error(
+                    p.loc,
+                    f"this phase sets '{path}' twice (first on {first}): only the later "
+                    "would act; set it once"
+                    if twice[0] == path
+                    else f"this phase sets '{path}' and '{twice[0]}' ({first}), which write "
+                    "the same value: only the later would act; set it once",
+                )
+                continue
+            written.update(dict.fromkeys(cells, (path, p.loc)))
+            out.append((path, value))
             ctx.prov[f"{r.prefix}set.{path}"] = p.loc
     return out
 

@@ -243,7 +243,7 @@ def runspec_to_deck(
         if ph.end.target:
             items.append(("target", ph.end.target))
         items.append(("direction", ph.end.direction))
-        items += [("set", (p, v)) for p, v in ph.set]
+        items += [("set", (p, *v) if isinstance(v, tuple) else (p, v)) for p, v in ph.set]
         if ph.release:
             items.append(("release", ph.release))
         if ph.fill:

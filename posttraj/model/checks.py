@@ -104,6 +104,13 @@ def check_system(system: System) -> list[tuple[str, str]]:
             add(f"{b.name}.cd", f"cd of '{b.name}' must be >= 0, not {b.cd!r}")
         if not b.sref >= 0:
             add(f"{b.name}.sref", f"sref of '{b.name}' must be >= 0, not {b.sref!r} m^2")
+        elif b.sref == 0 and (b.cd > 0 or any(c > 0 for c in b.cd_values)) and not b.ca:
+            cd = f"cd = {b.cd:g}" if b.cd > 0 else "a CD table"
+            add(
+                f"{b.name}.sref",
+                f"sref of '{b.name}' is 0 m^2 with {cd}: its drag CD*S would be 0; give the "
+                "reference area (sref > 0), or cd = 0 for a body without drag",
+            )
         if b.dof == 6:
             msg = inertia_problem(b.inertia)
             if msg:

@@ -57,3 +57,88 @@ def test_a_table_with_cr_line_endings_reads_and_locates(tmp_path):
     (tmp_path / "atm.csv").write_bytes(b"altitude_km,density\r0,0.015\r10,0.008\r")
     atm = load_deck(deck).run.system.atmosphere
     assert tuple(atm.altitude) == (0.0, 10000.0) and tuple(atm.density) == (0.015, 0.008)
+
+
+# -- values the model could not use as written ----------------------------------------
+@pytest.mark.parametrize(
+    ("old", "new", "key_line"),
+    [
+        ("cd = 0.46, sref = 178.47", "cd = 0.46, sref = 0.0", "sref = 0.0"),
+        ("cd = 0.46, sref = 178.47", "cd = 0.46", "$body"),  # sref left out: 0
+    ],
+)
+def test_a_drag_coefficient_without_a_reference_area_is_refused(old, new, key_line):
+    """cd 0.46 with sref 0 (given or left out) passed check and flew without drag."""
+    text = edit(CASE2, old, new)
+    (p,) = problems(text)
+    assert p.line == line_of(text, key_line)
+    assert "sref of 'parachute' is 0 m^2 with cd = 0.46" in p.message
+    assert "its drag CD*S would be 0" in p.message
+    load(edit(CASE2, old, "cd = 0.0, sref = 0.0"))  # no drag, said so: fine
+
+
+# -- $phase set ---------------------------------------------------------------------
+DESCENT = "$phase  name = 'descent', end = 'time', value = 60.0  $end"
+FIRST = "$phase name = 'a', end = 'time', value = 0.2 $end\n"
+
+
+def _phases(second: str) -> str:
+    return edit(CASE2, DESCENT, FIRST + second).replace("t_max = 60.0", "t_max = 0.4")
+
+
+def test_a_phase_sets_a_vector_path_with_all_its_values():
+    """'parachute.cp', 1.0, 0.5, 0.0 was refused with "'parachute.cp' takes a number
+    here, not 1.0"; decks/README.md says a vector path without an index takes all its
+    values. The vector set acts as the three element sets do, bit for bit, and the
+    effective deck writes it back."""
+    from posttraj.deck.writer import runspec_to_deck
+    from posttraj.executive.run import simulate
+
+    end = ", end = 'time', value = 0.4 $end"
+    whole = load(_phases("$phase name = 'b', set = 'parachute.cp', 1.0, 0.5, 0.0" + end)).run
+    each = load(
+        _phases(
+            "$phase name = 'b', set = 'parachute.cp[0]', 1.0, 'parachute.cp[1]', 0.5,\n"
+            "  set = 'parachute.cp[2]', 0.0" + end
+        )
+    ).run
+    assert whole.phases[1].set == (("parachute.cp", (1.0, 0.5, 0.0)),)
+    assert load(runspec_to_deck(whole)).run == whole
+    a, b = simulate(whole), simulate(each)
+    after = a["time"] > 0.2 + 1e-9
+    assert after.any()
+    for name in ("parachute.aero_moment_B[1]", "parachute.aero_moment_B[2]", "lander.altitude"):
+        assert a[name].tobytes() == b[name].tobytes(), name
+    nominal = simulate(load(_phases("$phase name = 'b'" + end)).run)
+    moment = "parachute.aero_moment_B[2]"  # cp off the axis: a yawing moment
+    assert (nominal[moment][after] == 0.0).all()
+    assert (abs(a[moment][after]) > 0.1).all()  # q Sref CD x 0.5 m at ~2-3 m/s
+
+
+@pytest.mark.parametrize(
+    ("sets", "message"),
+    [
+        (
+            "set = 'parachute.cd', 0.5, set = 'parachute.cd', 0.6",
+            "this phase sets 'parachute.cd' twice (first on line",
+        ),
+        (
+            "set = 'parachute.ixx', 300.0, set = 'parachute.inertia[0]', 310.0",
+            "this phase sets 'parachute.inertia[0]' and 'parachute.ixx'",
+        ),
+        (
+            "set = 'parachute.cp', 1.0, 0.0, 0.0, 'parachute.cp[1]', 0.2",
+            "this phase sets 'parachute.cp[1]' and 'parachute.cp'",
+        ),
+        ("set = 'parachute.cp', 1.0, 0.0", "'set' path 'parachute.cp' takes 3 values, got 2"),
+        ("set = 'parachute.cd', 0.5, 0.6", "'set' path 'parachute.cd' takes one value, got 2"),
+        ("set = 'parachute.cd', 'x'", "'parachute.cd' takes a number here, not 'x'"),
+        ("set = 0.5", "'set' takes a quoted path and its value"),
+    ],
+)
+def test_phase_set_mistakes_are_one_located_error(sets, message):
+    """The same value set twice in one phase passed check (the later silently won)."""
+    text = _phases(f"$phase name = 'b', {sets}, end = 'time', value = 0.4 $end")
+    (p,) = problems(text)
+    assert message in p.message
+    assert p.line == line_of(text, "name = 'b'")
