@@ -140,6 +140,20 @@ def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
     return out
 
 
+def unused_confluence_initials(run: RunSpec, dispersed=()) -> list[str]:
+    """Confluences with an $initial that no run reads: equilibrium points in the deck and
+    at the start (after the first phase's ``set``; the point is solved from its lines,
+    and a later switch to a point mass starts from the solved point), whose model no
+    dispersion among the targets ``dispersed`` chooses."""
+    start = paths.set_values(run, run.phases[0].set) if run.phases and run.phases[0].set else run
+    pm = {c.name for s in (run, start) for c in s.system.confluences if c.model == "point_mass"}
+    return [
+        ci.name
+        for ci in run.initial.confluences
+        if ci.name not in pm and f"{ci.name}.model" not in set(dispersed)
+    ]
+
+
 def _point_mass_initials(run: RunSpec, where: str) -> list[tuple[str, str]]:
     """A confluence the first phase makes a point mass needs an $initial (its state)."""
     have = {ci.name for ci in run.initial.confluences}

@@ -188,6 +188,7 @@ def validate(
                 )
             if d.loc is not None:
                 seen.setdefault(d.target, d.loc)
+        _unused_confluence_initials(ctx, run, dispersions)
         if not ctx.problems:
             from posttraj.deck.dispersions import overlapping_dispersions
 
@@ -1000,6 +1001,20 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
         bodies=tuple(bodies[b] for b in order),
         confluences=tuple(confs[c] for c in names.confluences if c in confs),
     )
+
+
+def _unused_confluence_initials(ctx, run: RunSpec, dispersions) -> None:
+    """An $initial for a confluence that starts as an equilibrium point is never read:
+    it was accepted and silently ignored."""
+    from posttraj.deck.checks import unused_confluence_initials
+
+    for name in unused_confluence_initials(run, [d.target for d in dispersions]):
+        ctx.error(
+            ctx.prov.get(f"initial.{name}"),
+            f"confluence '{name}' starts as an equilibrium point (its position is solved "
+            "from its lines), so this $initial would not be used: remove it, or make the "
+            "confluence model = 'point_mass'",
+        )
 
 
 # -- phases -------------------------------------------------------------------

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from posttraj.deck.canopy import canopy_group_items
+from posttraj.deck.checks import unused_confluence_initials
 from posttraj.deck.parse import RawDeck
 from posttraj.deck.spec import DispersionSpec, MonteCarloSpec
 from posttraj.model.spec import (
@@ -220,7 +221,10 @@ def runspec_to_deck(
             ("omega", bi.omega_B),
         ]
         parts.append(_group("initial", items))
+    unused = set(unused_confluence_initials(run, [d.target for d in dispersions]))
     for ci in run.initial.confluences:
+        if ci.name in unused:  # a run that drew the equilibrium model: not read
+            continue
         parts.append(
             _group(
                 "initial",

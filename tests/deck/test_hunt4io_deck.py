@@ -142,3 +142,42 @@ def test_phase_set_mistakes_are_one_located_error(sets, message):
     (p,) = problems(text)
     assert message in p.message
     assert p.line == line_of(text, "name = 'b'")
+
+
+# -- $initial of an equilibrium point --------------------------------------------------
+CONF_INITIAL = (
+    "$initial confluence = 'confluence', relative_to = 'lander', offset_enu = 0.0, 0.0, 1.5 $end\n"
+)
+
+
+def test_an_initial_state_for_an_equilibrium_point_is_refused():
+    """It was accepted and never read (the point is solved from its lines)."""
+    text = CASE2 + CONF_INITIAL
+    (p,) = problems(text)
+    assert p.line == line_of(text, "$initial confluence")
+    assert "confluence 'confluence' starts as an equilibrium point" in p.message
+
+
+def test_an_initial_state_a_run_can_read_is_kept():
+    from posttraj.deck.writer import runspec_to_deck
+
+    # the first phase makes the point a point mass: its $initial is its state
+    pm = edit(
+        CASE2,
+        "$phase  name = 'descent', end",
+        "$phase  name = 'descent', dt = 0.001, output_dt = 0.01,\n"
+        "  set = 'confluence.model', 'point_mass', 'confluence.mass', 1.0, end",
+    )
+    run = load(pm + CONF_INITIAL).run
+    assert [c.name for c in run.initial.confluences] == ["confluence"]
+    assert load(runspec_to_deck(run)).run == run
+    # a dispersion may choose the point mass: kept, and written back with it
+    disp = (
+        CASE2 + CONF_INITIAL + "$dispersion target = 'confluence.model', distribution = 'choice',\n"
+        "  choices = 'equilibrium', 'point_mass' $end\n"
+    )
+    deck = load(disp)
+    text = runspec_to_deck(deck.run, deck.dispersions)
+    assert "confluence = 'confluence'" in text
+    assert "confluence = 'confluence'" not in runspec_to_deck(deck.run)  # a drawn run
+    load(runspec_to_deck(deck.run))  # which a replay's --write-deck writes: loads
