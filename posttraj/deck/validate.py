@@ -1242,7 +1242,7 @@ def _read_sets(ctx, r: GroupReader, run: RunSpec) -> list:
                 continue
             else:
                 want = paths.resolve(run, path).size if kind == "vector" else 1
-                if not nums and i < len(vals) and not paths.is_path(run, vals[i].value):
+                if not nums and i < len(vals) and not paths.is_path(run, str(vals[i].value)):
                     ctx.error(vals[i].loc, f"'{path}' takes a number here, not {vals[i].value!r}")
                     i += 1
                     continue
