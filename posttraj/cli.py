@@ -152,6 +152,8 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
             path = export_rrd(outdir, rrd, run=choice)
         except (FileNotFoundError, ValueError) as exc:
             raise click.ClickException(str(exc)) from exc
+        except OSError as exc:  # the file's folder is a file, read-only, ...
+            raise click.ClickException(f"cannot write {rrd}: {_write_problem(rrd, exc)}") from exc
         click.echo(f"wrote {path}  (open with: rerun {path})")
     if viser_file:
         from viewer.viser_app import export_viser
@@ -160,6 +162,10 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
             path = export_viser(outdir, viser_file, run=choice)
         except (FileNotFoundError, ValueError) as exc:
             raise click.ClickException(str(exc)) from exc
+        except OSError as exc:
+            raise click.ClickException(
+                f"cannot write {viser_file}: {_write_problem(viser_file, exc)}"
+            ) from exc
         click.echo(
             f"wrote {path}; play it with: python -m http.server -b 127.0.0.1 -d "
             f"{path.parent} 8000  then open "
@@ -970,6 +976,11 @@ def replay(outdir, run_id, deck_file, out, overwrite) -> None:
         click.echo(f"wrote {out}")
     if cmp.has_row and not cmp.identical:
         sys.exit(1)
+
+
+def _write_problem(file: str, exc: OSError) -> str:
+    """Why writing ``file`` failed: a parent that is a file, or the OS error."""
+    return _not_a_folder(Path(file).parent) or exc.strerror or str(exc)
 
 
 def _not_a_folder(path: Path) -> str | None:

@@ -49,7 +49,16 @@ def events_columns(traj) -> tuple[dict, dict]:
         "target": np.array([e.target for e in ev], dtype=object).astype(str),
         "value": np.array([e.value for e in ev], dtype=float),
     }
-    units = {"time": {"unit": "s"}, "value": {"unit": "SI of the criterion"}}
+    units = {
+        "time": {"unit": "s", "description": "event time (located inside the step)"},
+        "event": {"unit": "", "description": "event name, e.g. single_riser.taut, phase_end"},
+        "phase": {"unit": "", "description": "phase in which the event happened"},
+        "target": {"unit": "", "description": "line or body the event concerns, if any"},
+        "value": {
+            "unit": "SI of the criterion",
+            "description": "criterion value (m, m/s, Pa, N, ...; docs/FORMATS.md)",
+        },
+    }
     return cols, units
 
 
