@@ -309,11 +309,12 @@ def run(
     """Run DECKS (files or folders of *.deck) and write their results.
 
     Exit codes: 0 every run ended well, 1 a deck or output-folder problem, 2 a run failed
-    (its partial results are written and marked partial).
+    (its partial results are written and marked partial), 130 interrupted (Ctrl-C: the
+    deck being run is not written, its folder keeps what it held).
     """
     import sys
 
-    from posttraj.batch import OutputFolderError, run_deck, run_outdirs
+    from posttraj.batch import OutputFolderError, default_outdir, run_deck, run_outdirs
     from posttraj.deck.errors import DeckError
 
     files, empty = deck_files(decks)
@@ -354,6 +355,15 @@ def run(
             bad_deck += 1
             click.echo(f"{path}: {exc}", err=True)
             continue
+        except KeyboardInterrupt:
+            where = out or default_outdir(path)
+            done = files.index(path)
+            click.echo(
+                f"interrupted: {path} was not written ({where} keeps what it held before)"
+                + (f"; the {done} deck(s) before it are written" if done else ""),
+                err=True,
+            )
+            sys.exit(EXIT_INTERRUPTED)
         s = res.summary
         ok = res.trajectory.status.ok
         failed += not ok

@@ -40,7 +40,7 @@ from posttraj.core.planet import (
     rotate_P_to_N,
 )
 from posttraj.core.rhs import TRAPEZOID, Memory, advance_memory, rhs
-from posttraj.executive import canopy
+from posttraj.executive import canopy, interrupt
 from posttraj.executive.ranges import altitude_tolerance, range_exits
 from posttraj.executive.result import (
     EventRecord,
@@ -289,6 +289,7 @@ def _initial_memory(P, t0, y0, h) -> Memory:
     return Memory(t0 - h, out.lengths.copy(), mem_p, out.peaks.copy())
 
 
+@interrupt.deferred_interrupts
 def simulate(
     run: RunSpec,
     *,
@@ -456,6 +457,7 @@ def simulate(
                 phase_peaks,
                 guard,
             )
+            interrupt.check()  # a Ctrl-C during the call: raised here, not inside it
             code, t, y, mem, side, st, fail = (
                 res.code,
                 res.t,

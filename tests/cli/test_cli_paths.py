@@ -78,3 +78,17 @@ def test_mc_and_replay_folders_that_are_files_exit_1(tmp_path):
         res = _invoke("replay", folder, "1")
         assert res.exit_code == 1, res.output  # 'not a campaign folder' is exit 1
         assert "not a Monte Carlo campaign folder" in res.output
+
+
+def test_run_interrupted_says_what_is_kept_and_exits_130(tmp_path, monkeypatch):
+    """Ctrl-C in posttraj run was click's 'Aborted!' (exit 1, the bad-deck code) or,
+    inside a compiled phase, a segfault (tests/cli/test_interrupt.py)."""
+    import posttraj.batch
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(posttraj.batch, "run_deck", interrupted)
+    res = _invoke("run", _deck(tmp_path), "-o", tmp_path / "out")
+    assert res.exit_code == 130, res.output
+    assert "interrupted:" in res.output and "keeps what it held before" in res.output

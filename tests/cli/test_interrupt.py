@@ -1,0 +1,74 @@
+"""Ctrl-C during a run: a KeyboardInterrupt (``posttraj run``: a message and exit 130),
+never a segmentation fault. Python ran the SIGINT handler at the first bytecode after
+the signal, inside the compiled phase loop's return (numba boxes its result tuple with
+Python calls), and the KeyboardInterrupt raised there made the kernel release buffers
+it borrows: SIGSEGV, exit -11 (posttraj.executive.interrupt).
+
+The signal is sent from a thread 0.3 s into a run whose one compiled call lasts
+about a second; on a machine so loaded that the call starts later, the interrupt lands
+in plain Python and the test still passes (it never fails by timing)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SCRIPT = r"""
+import os, signal, sys, threading, time
+from posttraj.deck.load import loads_deck
+from posttraj.executive.run import simulate
+run = loads_deck(sys.stdin.read()).run
+def send():
+    time.sleep(0.3)
+    os.kill(os.getpid(), signal.SIGINT)
+threading.Thread(target=send, daemon=True).start()
+try:
+    simulate(run)
+except KeyboardInterrupt:
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    print("interrupted")
+    sys.exit(0)
+print("not interrupted")
+sys.exit(3)
+"""
+
+
+def test_ctrl_c_during_a_compiled_phase_is_a_keyboard_interrupt_not_a_crash():
+    deck = (ROOT / "decks" / "case2_pointmass.deck").read_text()
+    deck = deck.replace("t_max = 60.0", "t_max = 3.0").replace("value = 60.0", "value = 3.0")
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT],
+        input=deck,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, (proc.returncode, proc.stdout, proc.stderr[-2000:])
+    assert proc.stdout.strip() == "interrupted"
+
+
+def test_a_sigint_handler_of_the_caller_is_left_alone():
+    """A caller's own SIGINT handler (not Python's default) is not replaced."""
+    import signal
+
+    from posttraj.deck.load import loads_deck
+    from posttraj.executive.run import simulate
+
+    text = (ROOT / "decks" / "case2_equilibrium.deck").read_text()
+    run = loads_deck(
+        text.replace("t_max = 60.0", "t_max = 0.2").replace("value = 60.0", "value = 0.2")
+    ).run
+    seen = []
+
+    def mine(signum, frame):
+        seen.append(signum)
+
+    previous = signal.signal(signal.SIGINT, mine)
+    try:
+        simulate(run)
+        assert signal.getsignal(signal.SIGINT) is mine
+    finally:
+        signal.signal(signal.SIGINT, previous)
