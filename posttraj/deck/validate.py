@@ -1169,6 +1169,8 @@ def _set_cells(run: RunSpec, path: str) -> set:
     """The model values ``path`` writes (``parachute.ixx`` and ``parachute.inertia[0]``
     write one; ``parachute.cp`` writes ``parachute.cp[0..2]``)."""
     ref = paths.resolve(run, path)
+    if ref.virtual in ("horizontal_speed", "heading"):  # independent of each other
+        return {ref.steps + (ref.virtual,)}
     if ref.virtual in paths._INERTIA_INDEX:
         return {ref.steps + (i,) for i in paths._INERTIA_INDEX[ref.virtual]}
     if ref.kind == "vector":
@@ -1320,6 +1322,7 @@ def _set_path_message(run: RunSpec, path: str) -> str:
 
 # -- overrides ----------------------------------------------------------------
 def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
+    written: dict = {}  # model value -> (path, label) of the --set that writes it
     for i, text in enumerate(overrides, start=1):
         label = f"--set#{i}"
         ctx.lines[label] = (text,)
@@ -1361,6 +1364,16 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
         except paths.PathError as exc:
             ctx.error(loc, str(exc))
             continue
+        cells = _set_cells(run, path)
+        twice = next((written[c] for c in cells if c in written), None)
+        if twice is not None:
+            ctx.error(
+                loc,
+                f"--set {path} and {twice[1]} ({twice[0]}) write the same value: only the "
+                "later would act; give it once",
+            )
+            continue
+        written.update(dict.fromkeys(cells, (path, label)))
         for key in list(ctx.prov):
             if key == path or key.startswith(path + "["):
                 ctx.prov[key] = loc

@@ -181,3 +181,32 @@ def test_an_initial_state_a_run_can_read_is_kept():
     assert "confluence = 'confluence'" in text
     assert "confluence = 'confluence'" not in runspec_to_deck(deck.run)  # a drawn run
     load(runspec_to_deck(deck.run))  # which a replay's --write-deck writes: loads
+
+
+@pytest.mark.parametrize(
+    ("first", "second"),
+    [
+        ("parachute.mass=3", "parachute.mass=4"),
+        ("parachute.ixx=300", "parachute.inertia[0]=310"),
+        ("initial.lander.velocity_enu=1,0,0", "initial.lander.velocity_enu[1]=2"),
+        ("initial.lander.altitude_km=8", "initial.lander.altitude=8100"),
+    ],
+)
+def test_two_overrides_of_one_value_are_refused(first, second):
+    """--set X=3 --set X=4 was accepted and the later silently won."""
+    with pytest.raises(DeckError) as err:
+        loads_deck(CASE2, source="x.deck", overrides=(first, second))
+    (p,) = err.value.problems
+    assert p.file == "--set#2" and "write the same value" in p.message
+
+
+def test_speed_and_heading_overrides_are_independent():
+    run = loads_deck(
+        CASE2,
+        overrides=(
+            "initial.lander.horizontal_speed=2",
+            "initial.lander.heading=1.5707963267948966",
+        ),
+    ).run
+    v = next(b for b in run.initial.bodies if b.name == "lander").velocity_enu
+    assert v[0] == pytest.approx(2.0) and v[1] == pytest.approx(0.0, abs=1e-12)
