@@ -106,9 +106,15 @@ class OutputFolder:
         return str(row["status"].iloc[0]) if len(row) else ""
 
     def resolve_run(self, run: str | int | None) -> int | None:
-        """Run id from a user choice: None or WORST -> the worst run; an id -> itself."""
+        """Run id from a user choice: None or WORST -> the worst run; an id -> itself.
+        A folder of one run has no ids: an id given for it is an error (it was ignored)."""
         if not self.is_montecarlo:
-            return None
+            if run is None or run == WORST:
+                return None
+            raise ValueError(
+                f"{self.path} holds one run, not a Monte Carlo campaign: --run {run} does "
+                "not apply (leave it out)"
+            )
         if run is None or run == WORST:
             return self.worst_run_id()
         rid = int(run)

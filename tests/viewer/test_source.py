@@ -13,7 +13,9 @@ def test_single_run_folder(run_dir):
     assert f.kind == "run" and not f.is_montecarlo
     df, meta = load_run(f)
     assert len(df) == 301 and [b["name"] for b in meta["bodies"]] == ["parachute", "lander"]
-    assert f.resolve_run(None) is None
+    assert f.resolve_run(None) is None and f.resolve_run(WORST) is None
+    with pytest.raises(ValueError, match="holds one run, not a Monte Carlo campaign: --run 3"):
+        f.resolve_run("3")  # was ignored: the one run shown as if it were run 3
 
 
 def test_montecarlo_folder_and_worst_run(mc_dir):
