@@ -711,14 +711,17 @@ def _check_names(ctx, bodies, confluences, groups) -> _Names:
     items += [("line", g) for g in groups.get("line", [])]
     for kind, group in items:
         name = peek_text(group, "name")
-        if not name:
+        if name is None:
             continue
         loc = group.loc
         if not _NAME_RE.match(name):
+            shown = "is empty" if not name else f"'{name}'"
             ctx.error(
                 loc,
-                f"{kind} name '{name}' must be letters, digits and _ (it is used in value paths)",
+                f"{kind} name {shown}: a name must be letters, digits and _, not starting "
+                "with a digit (it is used in value paths)",
             )
+            ctx.broken.add(name)  # no follow-on errors about it
         elif name in paths.RESERVED:
             ctx.error(loc, f"'{name}' is a reserved word and cannot name a {kind}")
         elif name in seen:
@@ -848,7 +851,7 @@ def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
     if end in names.confluences:
         return True
     body, _, point = end.partition(".")
-    if body in ctx.broken:
+    if body in ctx.broken or any(end.startswith(b + ".") for b in ctx.broken if "." in b):
         return False
     if body in names.bodies:
         points = [p for p, _ in names.bodies[body].attach]
@@ -907,15 +910,16 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
             if not (r.has("body") or r.has("confluence")) or (body and conf):
                 ctx.error(g.loc, "$initial needs exactly one of body = '...' or confluence = '...'")
             continue
-        name = body or conf
+        name = body if body is not None else conf
+        assert name is not None
         if name in locs:
             ctx.error(g.loc, f"'{name}' has two $initial groups (first on line {locs[name].line})")
             continue
-        pool = names.bodies if body else names.confluences
+        pool = names.bodies if body is not None else names.confluences
         if name in ctx.broken:
             continue
         if name not in pool:
-            kind = "body" if body else "confluence"
+            kind = "body" if body is not None else "confluence"
             ctx.error(
                 r.loc(kind),
                 f"$initial names {kind} '{name}', which does not exist{suggest(name, pool)}",

@@ -210,3 +210,29 @@ def test_speed_and_heading_overrides_are_independent():
     ).run
     v = next(b for b in run.initial.bodies if b.name == "lander").velocity_enu
     assert v[0] == pytest.approx(2.0) and v[1] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("name", "shown"), [("", "body name is empty"), ("para.chute", "body name 'para.chute'")]
+)
+def test_a_bad_body_name_is_one_error_not_a_cascade(name, shown):
+    """name = '' said only "body '' has no $initial group" at 1:1; 'para.chute' added
+    "did you mean 'para.chute.riser'?" for the very line end the deck wrote."""
+    text = CASE2.replace("'parachute", f"'{name}")
+    found = problems(text)
+    assert shown + ": a name must be letters, digits and _" in found[0].message
+    assert found[0].line == line_of(text, "$body")
+    assert not any("has no $initial group" in p.message for p in found)
+    if name:
+        assert len(found) == 1
+
+
+def test_an_initial_naming_an_empty_body_is_located_not_a_traceback():
+    """$initial body = '' raised TypeError from difflib (the name was read as None)."""
+    text = edit(CASE2, "body = 'parachute', relative_to", "body = '', relative_to")
+    found = problems(text)
+    assert any(
+        p.line == line_of(text, "body = '', relative_to")
+        and "$initial names body '', which does not exist" in p.message
+        for p in found
+    )
