@@ -170,16 +170,18 @@ def _events(pm: PhaseModel, phase: Phase, ground_altitude: float = 0.0, triggers
                 (f"{ln.name}.taut", f"{ln.name}.slack", "line", ln.name, float("nan")),
             )
         )
-    # the end of the damping ramp of a damped line at an equilibrium point, where its
-    # tension rises by C L_dot within ~1e-5 m of stretch: stepped onto (not logged), so
-    # that no step straddles the jump (kinematic rate only; docs/PHYSICS.md)
-    if system.solver.damping_rate == "bdf2":
-        eps = {c.name for c in system.confluences if pm.conf_model(c.name) == "equilibrium"}
-        for i, ln in enumerate(system.lines):
-            if ln.name not in pm.released and ln.c > 0 and ({ln.end_a, ln.end_b} & eps):
-                rows.append(
-                    (ci.EV_DAMPING_ONSET, i, 0.0, 1, False, ("", "", "onset", ln.name, 0.0))
-                )
+    # the end of the damping ramp of a damped line, where its tension rises by C L_dot
+    # within ~1e-5 m of stretch: stepped onto (not logged), so that no step straddles
+    # the jump (docs/PHYSICS.md).  Every damped line whose rate is kinematic: a line
+    # between bodies or point-mass confluences always (its L_dot is exact), a line at
+    # an equilibrium point with the BDF2 rate (not the paper's backward difference)
+    eps = {c.name for c in system.confluences if pm.conf_model(c.name) == "equilibrium"}
+    kinematic_ep = system.solver.damping_rate == "bdf2"
+    for i, ln in enumerate(system.lines):
+        if ln.name in pm.released or not ln.c > 0:
+            continue
+        if kinematic_ep or not ({ln.end_a, ln.end_b} & eps):
+            rows.append((ci.EV_DAMPING_ONSET, i, 0.0, 1, False, ("", "", "onset", ln.name, 0.0)))
     nb = len(body_names)
     for rc in system.recontacts:
         a, b = body_names.index(rc.body_a), body_names.index(rc.body_b)
