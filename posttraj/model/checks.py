@@ -738,6 +738,67 @@ def _effective_mass(body, attach: str) -> float:
     return 1.0 / (1.0 / body.mass + max(lam, 0.0))
 
 
+def _loading_curve(mat) -> tuple[np.ndarray, np.ndarray]:
+    """A material's loading curve as nodes (strain [-], load [N]); EA as (0, 0), (1, EA)."""
+    if mat.ea is not None:
+        return np.array([0.0, 1.0]), np.array([0.0, float(mat.ea)])
+    return np.asarray(mat.strain, dtype=float), np.asarray(mat.load, dtype=float)
+
+
+def line_stiffness_bounds(ln) -> tuple[float, float]:
+    """(least, largest) dT/dL [N/m] that line ``ln``'s elastic law can present while taut:
+    K for a linear line; for a material the loading table's flattest and steepest segment
+    over L0 (EA / L0 for EA), the largest also over the unloading branch of a hysteretic
+    one (``core.confluence._unloading``): with a loss factor the power law's slope at its
+    peak, T_m p / e_m (p = T_m e_m / ((1 - eta) W(e_m)) - 1, taken at the table's nodes,
+    midpoints and on its extension, where it tends to K (1 + eta) / (1 - eta) for a linear
+    material), with an unloading curve its steepest normalised slope times the loading
+    curve's (T_m / e_m, a secant from the origin, is at most the steepest segment)."""
+    mat = ln.material
+    if mat is None:
+        return float(ln.k), float(ln.k)
+    l0 = float(ln.l0)
+    strain, load = _loading_curve(mat)
+    slopes = np.diff(load) / np.diff(strain)
+    least, most = float(slopes.min()), float(slopes.max())
+    if len(mat.unload_strain) > 0:
+        us = np.asarray(mat.unload_strain, dtype=float)
+        ul = np.asarray(mat.unload_load, dtype=float)
+        most *= float(np.max(np.diff(ul) / np.diff(us))) * us[-1] / ul[-1]
+    elif mat.loss_factor > 0.0:
+        mids = 0.5 * (strain[1:] + strain[:-1])
+        peaks = np.concatenate([strain[1:], mids, strain[-1] * np.array([2.0, 10.0, 1e3])])
+        cum = np.concatenate([[0.0], np.cumsum(np.diff(strain) * 0.5 * (load[1:] + load[:-1]))])
+        for e_m in peaks:
+            t_m = (
+                float(np.interp(e_m, strain, load))
+                if e_m <= strain[-1]
+                else float(load[-1] + slopes[-1] * (e_m - strain[-1]))
+            )
+            i = min(int(np.searchsorted(strain, e_m)) - 1, len(strain) - 2)
+            t_i = load[i]
+            w = cum[i] + (e_m - strain[i]) * 0.5 * (t_i + t_m)
+            if t_m > 0.0 and w > 0.0:
+                p = t_m * e_m / ((1.0 - mat.loss_factor) * w) - 1.0
+                most = max(most, t_m * p / e_m)
+    return least / l0, most / l0
+
+
+def line_loading_tension(ln, stretch: float) -> float:
+    """Elastic tension [N] of line ``ln`` at ``stretch`` = L - L0 [m] on its loading curve
+    (virgin line, no damping): K x, or the material's table (last segment extended)."""
+    if stretch <= 0.0:
+        return 0.0
+    mat = ln.material
+    if mat is None:
+        return float(ln.k) * stretch
+    strain, load = _loading_curve(mat)
+    e = stretch / float(ln.l0)
+    if e <= strain[-1]:
+        return float(np.interp(e, strain, load))
+    return float(load[-1] + (load[-1] - load[-2]) / (strain[-1] - strain[-2]) * (e - strain[-1]))
+
+
 def stiffest_modes(system, released=frozenset(), conf_models=None):
     """Line modes of ``system`` (a phase's model): a list of (what, omega [rad/s], damping
     ratio, eigenvalue [1/s]).  Each line between bodies or point-mass confluences is a
@@ -758,7 +819,9 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
         body, _, att = end.partition(".")
         return _effective_mass(bodies[body], att)
 
-    lines = [ln for ln in system.lines if ln.name not in released and ln.k > 0]
+    # each line's stiffest elastic slope (a material's steepest segment, unloading too)
+    stiff = {ln.name: line_stiffness_bounds(ln)[1] for ln in system.lines}
+    lines = [ln for ln in system.lines if ln.name not in released and stiff[ln.name] > 0]
     out = []
 
     def add(what, m, c, k):
@@ -774,7 +837,7 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
                 f"line '{ln.name}' between {ln.end_a} ({ma:.4g} kg) and {ln.end_b} ({mb:.4g} kg)",
                 1.0 / (1.0 / ma + 1.0 / mb),
                 ln.c,
-                ln.k,
+                stiff[ln.name],
             )
     for name, conf in confs.items():
         at = [ln for ln in lines if name in (ln.end_a, ln.end_b)]
@@ -783,7 +846,7 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
                 f"point-mass confluence '{name}' ({conf.mass:.4g} kg on {len(at)} lines)",
                 conf.mass,
                 sum(ln.c for ln in at),
-                sum(ln.k for ln in at),
+                sum(stiff[ln.name] for ln in at),
             )
             continue
         far = {ln.name: mass_of(ln.end_b if ln.end_a == name else ln.end_a) for ln in at}
@@ -793,9 +856,9 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
             m_o = [far[o.name] for o in others if far[o.name] is not None]
             if m_i is None or not m_o:
                 continue
-            k_o = sum(o.k for o in others)
+            k_o = sum(stiff[o.name] for o in others)
             c_o = sum(o.c for o in others)
-            k_s = ln.k * k_o / (ln.k + k_o)
+            k_s = stiff[ln.name] * k_o / (stiff[ln.name] + k_o)
             c_s = ln.c * c_o / (ln.c + c_o) if ln.c > 0 and c_o > 0 else 0.0
             m_r = 1.0 / (1.0 / m_i + 1.0 / min(m_o))
             add(
@@ -928,12 +991,13 @@ def initial_load_problems(run) -> list[tuple[str, str]]:
         if xa is None or xb is None:
             continue
         stretch = float(np.linalg.norm(xb - xa)) - ln.l0
-        if ln.k * stretch > bound:
+        load = line_loading_tension(ln, stretch)
+        if load > bound:
             out.append(
                 (
                     where(ln.end_b),
                     f"the initial state stretches line '{ln.name}' by {stretch:.6g} m: "
-                    f"{ln.k * stretch:.4g} N at t = 0, more than {INITIAL_LOAD_FACTOR:g} x the "
+                    f"{load:.4g} N at t = 0, more than {INITIAL_LOAD_FACTOR:g} x the "
                     f"system weight ({weight:.4g} N); check the initial positions",
                 )
             )
@@ -947,10 +1011,12 @@ def initial_load_problems(run) -> list[tuple[str, str]]:
                 fa = la.end_b if la.end_a == name else la.end_a
                 fb = lb.end_b if lb.end_a == name else lb.end_a
                 xa, xb = position(fa), position(fb)
-                if xa is None or xb is None or not (la.k > 0 and lb.k > 0):
+                # the flattest slopes: T >= k_min x on a curve from (0, 0), a lower bound
+                ka, kb = line_stiffness_bounds(la)[0], line_stiffness_bounds(lb)[0]
+                if xa is None or xb is None or not (ka > 0 and kb > 0):
                     continue
                 stretch = float(np.linalg.norm(xb - xa)) - (la.l0 + lb.l0)
-                load = la.k * lb.k / (la.k + lb.k) * stretch
+                load = ka * kb / (ka + kb) * stretch
                 if load > bound and (worst is None or load > worst[0]):
                     worst = (load, stretch, la, lb, fa, fb)
         if worst is not None:

@@ -99,3 +99,52 @@ def test_damping_rate_is_a_solver_key(tmp_path):
     with pytest.raises(DeckError) as info:
         load_deck(deck)
     assert "paper_rate.deck:" in str(info.value) and "damping_rate" in str(info.value)
+
+
+def _material_deck(tmp_path, factor=100.0, extra=""):
+    """case3_equilibrium.deck with every line given by EA = factor x K x L0 (so K is
+    factor x the deck's) instead of k, plus ``extra`` keys on every line."""
+    text = (DECKS / "case3_equilibrium.deck").read_text()
+    for k, l0 in ((60000.0, 1.832), (47000.0, 0.71524)):
+        text = text.replace(f"k = {k}", f"ea = {factor * k * l0!r}{extra}")
+    deck = tmp_path / "case3_ea.deck"
+    deck.write_text(text)
+    return deck
+
+
+def test_lines_given_by_a_material_are_in_the_stability_estimate(tmp_path):
+    """A line with a material (EA, or a load-strain table) has k = 0 in the model: the
+    estimate left such lines out, so case 3 with EA lines 100 x stiff passed `check` at dt
+    0.01 s (and stopped NUMERICAL_INSTABILITY at run time).  Now the same refusal and
+    largest stable dt as the k lines, and a hysteretic line's stiffer unloading branch
+    (loss factor eta: (1 + eta) / (1 - eta) x K for a linear material) refuses a dt the
+    loading curve alone allows (at 0.0035 s with eta = 0.5 the run ends COMPLETED with a
+    single-riser peak of 570 N; 731 N converged)."""
+    with pytest.raises(DeckError) as info:
+        load_deck(_material_deck(tmp_path))
+    msg = str(info.value)
+    assert "outside RK4's stability region" in msg and "single_riser" in msg
+    h = float(msg.split("largest stable dt is ")[1].split(" s")[0])
+    assert h == float(_refusal("case3_equilibrium.deck", STIFF).split("dt is ")[1].split(" s")[0])
+    load_deck(_material_deck(tmp_path), [f"run.dt={0.9 * h}"])  # accepted
+    with pytest.raises(DeckError, match="outside RK4's stability region"):
+        load_deck(_material_deck(tmp_path, extra=", loss_factor = 0.5"), [f"run.dt={0.9 * h}"])
+    # a table's steepest segment counts: 0.1 strain at 0.5 x, then 1.5 x the EA slope
+    table = ", strain = 0.0, 0.1, 0.2, load = 0.0, {a!r}, {b!r}"
+    text = (DECKS / "case3_equilibrium.deck").read_text()
+    for k, l0 in ((60000.0, 1.832), (47000.0, 0.71524)):
+        ea = 100 * k * l0
+        text = text.replace(f"k = {k}", table.format(a=0.05 * ea, b=0.2 * ea)[2:])
+    deck = tmp_path / "case3_table.deck"
+    deck.write_text(text)
+    with pytest.raises(DeckError) as info:
+        load_deck(deck, [f"run.dt={0.9 * h}"])
+    h_table = float(str(info.value).split("largest stable dt is ")[1].split(" s")[0])
+    assert h_table == pytest.approx(h / math.sqrt(1.5), rel=0.1)
+
+
+def test_an_initial_stretch_of_a_material_line_is_refused(tmp_path):
+    with pytest.raises(DeckError) as info:
+        load_deck(_material_deck(tmp_path, 1.0), ["initial.parachute.offset_enu=0,0,31.333415"])
+    msg = str(info.value)
+    assert "single_riser" in msg and "19.79" in msg and "100 x the system weight" in msg
