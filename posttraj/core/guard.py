@@ -94,6 +94,11 @@ from posttraj.core.params import (
 )
 
 FAST_RATIO = 4.0
+# the gravity [m/s^2] that sets the floors (the system's weight, 1 g) is at least this:
+# in weightlessness (a test in vacuum on a planet with mu ~ 0) the weight is no load
+# scale, and floors of ~1e-20 N flagged lines grazing their free length at 1e-9 N, where
+# the loose-line rule of an equilibrium point lets a few nanometres of stretch come and go
+MIN_FLOOR_GRAVITY = 0.01 * 9.80665
 FAST_STEPS = 4
 WINDOW = 16
 SLOW_HF = 0.65  # window mean of |r_n - r_(n-1)| / (|r_n| + |r_(n-1)|): < 5 steps a period

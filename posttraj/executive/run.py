@@ -889,7 +889,8 @@ def _check_phases(run: RunSpec) -> None:
 
 def _guard_array(run: RunSpec, pm: PhaseModel, y) -> np.ndarray:
     """The instability guard's state (``core.guard``): its floors are the system's weight
-    [N] and the gravity [m/s^2] at body 0's start (mu / r^2)."""
+    [N] and the gravity [m/s^2] at body 0's start (mu / r^2, at least
+    ``core.guard.MIN_FLOOR_GRAVITY``)."""
     system = run.system
     o = pm.layout.slice(f"{system.bodies[0].name}.r_BN_N")
     r = math.hypot(*(float(v) for v in y[o]))  # no overflow warning on absurd states
@@ -899,6 +900,7 @@ def _guard_array(run: RunSpec, pm: PhaseModel, y) -> np.ndarray:
         g = 9.80665
     if not (math.isfinite(g) and g > 0):
         g = 9.80665
+    g = max(g, cg.MIN_FLOOR_GRAVITY)  # weightless: the floors keep a load scale
     mass = sum(float(b.mass) for b in system.bodies)
     return cg.guard_array(len(system.lines), len(system.bodies), mass * g, g)
 
