@@ -236,6 +236,18 @@ def check_magnitudes(system: System) -> list[tuple[str, str]]:
         if _finite(trace) and trace > 0:
             sizes.append(math.sqrt(trace / (2.0 * b.mass)))  # radius of gyration
         size = max(x for x in sizes if math.isfinite(x))
+        own = max(x for x in sizes[:2] + sizes[2 + len(b.attach) :] if math.isfinite(x))
+        for point, r in b.attach:  # a rigid point far outside the body: a unit slip
+            d = math.hypot(*r)
+            if math.isfinite(d) and d > CP_SIZE_FACTOR * own:
+                out.append(
+                    (
+                        f"{b.name}.attach.{point}",
+                        f"attach point '{point}' of '{b.name}' is {d:.6g} m from its CG, more "
+                        f"than {CP_SIZE_FACTOR:g} times the body's size ({own:.3g} m: radius of "
+                        "gyration, sqrt(sref), 1 m), yet rigidly fixed to it; is the unit m?",
+                    )
+                )
         if math.isfinite(cp) and cp > CP_SIZE_FACTOR * size:
             out.append(
                 (

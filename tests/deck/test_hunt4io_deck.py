@@ -236,3 +236,14 @@ def test_an_initial_naming_an_empty_body_is_located_not_a_traceback():
         and "$initial names body '', which does not exist" in p.message
         for p in found
     )
+
+
+def test_an_attach_point_far_outside_its_body_is_refused():
+    """An attach point 800 m from the canopy's CG (mm typed as m, or a lost decimal
+    point) with the canopy placed to match passed check: a rigid 800 m arm."""
+    text = edit(CASE2, "attach = 'riser', -8.0", "attach = 'riser', -800.0")
+    text = edit(text, "offset_enu = 0.0, 0.0, 11.333415", "offset_enu = 0.0, 0.0, 803.333415")
+    (p,) = problems(text)
+    assert p.line == line_of(text, "attach = 'riser'")
+    assert "attach point 'riser' of 'parachute' is 800 m from its CG" in p.message
+    assert "is the unit m?" in p.message
