@@ -152,7 +152,15 @@ def open_folder(outdir) -> OutputFolder:
 def load_run(folder: OutputFolder, run_id: int | None = None):
     """``(DataFrame, meta)`` of one run of the folder (the worst one by default for a campaign)."""
     if folder.is_montecarlo:
-        return folder.read_run(run_id)
-    from posttraj.io.parquet import read_trajectory
+        df, meta = folder.read_run(run_id)
+    else:
+        from posttraj.io.parquet import read_trajectory
 
-    return read_trajectory(folder.trajectory_path(run_id))
+        df, meta = read_trajectory(folder.trajectory_path(run_id))
+    if len(df) == 0:  # the scene needs a row (the viewer raised a pandas IndexError)
+        which = folder.path if run_id is None else f"run {run_id} of {folder.path}"
+        why = f": {meta.get('status')}, {meta.get('reason')}" if meta.get("reason") else ""
+        raise ValueError(
+            f"{which} has no trajectory rows (the run ended before its first row{why})"
+        )
+    return df, meta

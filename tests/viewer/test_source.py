@@ -33,3 +33,27 @@ def test_montecarlo_folder_and_worst_run(mc_dir):
 def test_not_an_output_folder(tmp_path):
     with pytest.raises(FileNotFoundError, match="neither"):
         open_folder(tmp_path)
+
+
+def test_a_run_without_rows_is_a_message_not_an_index_error(run_dir, tmp_path):
+    """A run that failed before its first row (its folder has a 0-row trajectory): view
+    and export raised a pandas IndexError traceback from the scene's reference point."""
+    import json
+    import shutil
+
+    import pyarrow.parquet as pq
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    empty = tmp_path / "failed"
+    shutil.copytree(run_dir, empty)
+    table = pq.read_table(run_dir / "trajectory.parquet")
+    meta = json.loads(table.schema.metadata[b"posttraj"])
+    meta.update(status="EP_FAILED", reason="solve failed at t = 0")
+    md = {**table.schema.metadata, b"posttraj": json.dumps(meta).encode()}
+    pq.write_table(table.slice(0, 0).replace_schema_metadata(md), empty / "trajectory.parquet")
+    with pytest.raises(ValueError, match="has no trajectory rows .*EP_FAILED, solve failed"):
+        load_run(open_folder(empty))
+    res = CliRunner().invoke(main, ["export", str(empty), "--viser", str(tmp_path / "x.viser")])
+    assert res.exit_code == 1 and "has no trajectory rows" in res.output, res.output
