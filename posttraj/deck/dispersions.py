@@ -257,6 +257,13 @@ def _normal_uniform(ctx, r, spec, nominal, dist):
             return None
         if sigma is not None and low is None and high is None:
             low, high = mean - k * sigma, mean + k * sigma
+    reported = r.suggested  # keys given but refused (a unit that does not fit): said once
+    sigma_keys = ("sigma", "sigma_percent", "three_sigma", "three_sigma_percent")
+    refused = sigma is None and any(r.has(k) or k in reported for k in sigma_keys)
+    if dist in ("normal", "truncated_normal") and refused:
+        return None  # the sigma given was refused, and said why: one error, not two
+    if dist in ("uniform", "truncated_normal") and any(k in reported for k in ("low", "high")):
+        return None
     if dist in ("normal", "truncated_normal") and sigma is None:
         ctx.error(
             r.group.loc,

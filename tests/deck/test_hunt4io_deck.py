@@ -247,3 +247,24 @@ def test_an_attach_point_far_outside_its_body_is_refused():
     assert p.line == line_of(text, "attach = 'riser'")
     assert "attach point 'riser' of 'parachute' is 800 m from its CG" in p.message
     assert "is the unit m?" in p.message
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ("distribution = 'normal', sigma = -0.01", "sigma must be >= 0"),
+        ("distribution = 'normal', sigma_km = 1", "unit 'km' does not fit 'sigma'"),
+        (
+            "distribution = 'normal', sigma_percent = 10",  # of a nominal 0 below
+            "'sigma_percent' is relative to a nominal of 0",
+        ),
+        ("distribution = 'uniform', low_km = 1, high = 20", "unit 'km' does not fit 'low'"),
+    ],
+)
+def test_a_refused_dispersion_parameter_is_one_error(params, message):
+    """Each also said "distribution 'normal' needs sigma" (or "needs low and high"),
+    a cascade of the one mistake."""
+    target = "initial.lander.velocity_enu[0]" if "percent" in params else "parachute.mass"
+    text = CASE2 + f"$dispersion target = '{target}', {params} $end\n"
+    (p,) = problems(text)
+    assert message in p.message
