@@ -118,18 +118,28 @@ def run_deck(
     return DeckRun(Path(deck_path), outdir, summary, traj, time.perf_counter() - t0)
 
 
+def _outside_tables(deck) -> list[str]:
+    """Table names of ``deck`` that leave its folder (``../x.csv``, absolute; read with
+    ``--allow-path``): a run folder cannot hold them at those names."""
+    return [n for n, _ in deck.tables if Path(n).is_absolute() or ".." in Path(n).parts]
+
+
 def effective_deck_text(deck, overrides) -> str:
-    """The deck as run: its own text when there are no overrides, else a deck written from
-    the validated model (every value SI, tables inline) headed by the overrides."""
-    if not overrides:
+    """The deck as run: its own text when there are no overrides and every table it reads
+    lies in its folder, else a deck written from the validated model (every value SI,
+    tables inline) headed by the overrides and the tables written inline. A table from
+    outside the folder (``--allow-path``) is not copied, so the deck's own text would not
+    run from the run folder (it named '../x.csv' relative to the wrong place)."""
+    outside = _outside_tables(deck)
+    if not overrides and not outside:
         return deck.text
     from posttraj.deck.writer import runspec_to_deck
 
-    header = (
-        f"effective deck of {Path(deck.source).name} (sha256 {deck.sha256})\n"
-        + "with overrides: "
-        + ", ".join(overrides)
-    )
+    header = f"effective deck of {Path(deck.source).name} (sha256 {deck.sha256})"
+    if overrides:
+        header += "\nwith overrides: " + ", ".join(overrides)
+    if outside:
+        header += "\ntables from outside the deck's folder, written inline: " + ", ".join(outside)
     return runspec_to_deck(deck.run, deck.dispersions, deck.montecarlo, header=header)
 
 
@@ -140,10 +150,11 @@ def copy_tables(deck, folder: Path) -> list[str]:
     from posttraj.io.atomic import write_bytes
 
     copied = []
+    outside = set(_outside_tables(deck))
     for name, resolved in deck.tables:
-        rel = Path(name)
-        if rel.is_absolute() or ".." in rel.parts:
+        if name in outside:  # written inline in the effective deck instead
             continue
+        rel = Path(name)
         write_bytes(folder / rel, Path(resolved).read_bytes())
         copied.append(name)
     return copied

@@ -71,3 +71,37 @@ def test_export_into_a_folder_that_is_a_file_is_a_message(run_dir, tmp_path, opt
     assert not isinstance(res.exception, OSError)
     assert f"cannot write {afile / 'x.out'}: {afile} is a file, not a folder" in res.output
     assert afile.read_text() == "keep"
+
+
+def test_a_run_with_a_table_from_outside_its_folder_is_reproduced_by_its_copied_deck(tmp_path):
+    """A table read with --allow-path ('../ext/atm.csv') was not copied and the deck
+    was copied verbatim: running the run folder's deck failed ('table path leaves the
+    deck's folder'), the run was not traceable (issue 8 #4). The effective deck now
+    writes such tables inline."""
+    (tmp_path / "ext").mkdir()
+    (tmp_path / "ext" / "atm.csv").write_text(
+        "altitude_km,density,speed_of_sound\n0,0.015,240\n10,0.008,235\n20,0.004,230\n"
+    )
+    (tmp_path / "src").mkdir()
+    deck = tmp_path / "src" / "outside.deck"
+    text = (ROOT / "decks" / "case2_equilibrium.deck").read_text()
+    deck.write_text(
+        text.replace(
+            "$atmosphere  model = 'constant', density = 0.0135  $end",
+            "$atmosphere  model = 'table', file = '../ext/atm.csv'  $end",
+        )
+        .replace("t_max = 60.0", "t_max = 0.3")
+        .replace("value = 60.0", "value = 0.3")
+    )
+    first = run_deck(deck, tmp_path / "first", allow_outside_paths=[tmp_path / "ext"], plots=False)
+    copied = first.outdir / deck.name
+    assert "written inline: ../ext/atm.csv" in copied.read_text()
+    second = run_deck(copied, tmp_path / "second", plots=False)  # no --allow-path needed
+    for name in ("trajectory.parquet", "events.parquet"):
+        a, b = pq.read_table(first.outdir / name), pq.read_table(second.outdir / name)
+        assert a.column_names == b.column_names
+        for col in a.column_names:
+            x, y = a.column(col).to_numpy(), b.column(col).to_numpy()
+            if x.dtype.kind == "f":  # bit for bit, NaN included
+                x, y = x.view(np.uint64), y.view(np.uint64)
+            assert np.array_equal(x, y), col
