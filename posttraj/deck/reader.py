@@ -260,6 +260,9 @@ class GroupReader:
             return default
         v = entry.values[0]
         if choices is not None and v.value not in choices:
+            folded = [c for c in choices if isinstance(c, str) and c.lower() == v.value.lower()]
+            if len(folded) == 1:  # 'RK4', 'Constant': keywords are case-insensitive
+                return folded[0]
             opts = ", ".join(f"'{c}'" for c in choices)
             self.ctx.error(
                 v.loc, f"'{key}' must be one of {opts}, not '{v.value}'{suggest(v.value, choices)}"

@@ -1116,13 +1116,20 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
                         "its drag area (and added mass); give the inflation as a $stage "
                         "(law = 'exponent', n = 1 is a linear fill) instead of a phase fill",
                     )
+                elif _fills_nothing(names.bodies[v.value]):
+                    ctx.error(
+                        v.loc,
+                        f"fill names '{v.value}', which has no drag area (cd * sref = 0, no "
+                        "CD or coefficient table) and no added mass: the fill would change "
+                        "nothing; fill the canopy body",
+                    )
                 else:
                     fill.append(v.value)
         fill_time = r.number("fill_time", default=0.0)
         fraction = r.number("fill_initial_fraction", default=0.0)
         if fill and not r.has("fill_time"):
             ctx.error(r.loc("fill"), "fill needs fill_time = <seconds>")
-        if (r.has("fill_time") or r.has("fill_initial_fraction")) and not fill:
+        if (r.has("fill_time") or r.has("fill_initial_fraction")) and not r.has("fill"):
             ctx.error(
                 r.loc("fill_time" if r.has("fill_time") else "fill_initial_fraction"),
                 "fill_time and fill_initial_fraction need fill = '<body>'",
@@ -1148,14 +1155,21 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
     return phases
 
 
+def _fills_nothing(body) -> bool:
+    """A phase fill scales the drag area (and a geometric added mass): nothing for a body
+    with neither."""
+    drag = body.cd * body.sref > 0 or any(body.cd_values) or body.has_coefficient_table
+    return not drag and body.added_mass_model == "none"
+
+
 def _direction(ctx, r: GroupReader) -> int:
     if not r.has("direction"):
         return 0
     entry = r.found["direction"][0][0]
     ctx.prov[r.prefix + "direction"] = entry.loc
     v = entry.values[0].value if len(entry.values) == 1 else None
-    if isinstance(v, str) and v in DIRECTIONS:
-        return DIRECTIONS[v]
+    if isinstance(v, str) and v.lower() in DIRECTIONS:
+        return DIRECTIONS[v.lower()]
     if isinstance(v, int) and not isinstance(v, bool) and v in (-1, 0, 1):
         return v
     ctx.error(

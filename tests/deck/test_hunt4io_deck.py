@@ -268,3 +268,40 @@ def test_a_refused_dispersion_parameter_is_one_error(params, message):
     text = CASE2 + f"$dispersion target = '{target}', {params} $end\n"
     (p,) = problems(text)
     assert message in p.message
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("integrator = 'rk4'", "integrator = 'RK4'"),
+        ("model = 'constant'", "model = 'Constant'"),
+        ("shape = 'canopy'", "shape = 'CANOPY'"),
+        ("end = 'time'", "end = 'TIME'"),
+    ],
+)
+def test_keyword_values_are_case_insensitive_like_keys(old, new):
+    """'RK4' (a namelist user's habit) was refused with no suggestion, while the keys
+    and group names around it are case-insensitive."""
+    assert load(edit(CASE2, old, new)).run == load(CASE2).run
+
+
+def test_direction_words_are_case_insensitive():
+    text = edit(
+        CASE2,
+        "$phase  name = 'descent', end = 'time', value = 60.0  $end",
+        "$phase name = 'descent', end = 'altitude', target = 'lander', value = 8000.0,"
+        " direction = '{}' $end",
+    )
+    assert load(text.format("Falling")).run == load(text.format("falling")).run
+
+
+def test_a_fill_of_a_body_without_drag_or_added_mass_is_refused():
+    """fill = 'lander' (no drag area, no added mass) passed check and changed nothing."""
+    text = edit(
+        CASE2,
+        "$phase  name = 'descent', end",
+        "$phase  name = 'descent', fill = 'lander', fill_time = 2.0, end",
+    )
+    (p,) = problems(text)
+    assert "fill names 'lander', which has no drag area" in p.message
+    load(text.replace("fill = 'lander'", "fill = 'parachute'"))
