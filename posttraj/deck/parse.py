@@ -404,6 +404,13 @@ class _Parser:
         if tok.kind == "KEY":
             if tok.value in _BARE_LOGICALS:
                 return [RawValue(_BARE_LOGICALS[tok.value], self.loc(tok))]
+            if tok.value in ("inf", "infinity", "nan"):
+                self.error(
+                    tok,
+                    f"'{tok.text}' is not a number a deck takes: every value must be finite "
+                    "(give the value, or leave the key out for its default)",
+                )
+                return [RawValue("", self.loc(tok))]
             self.error(
                 tok, f"unquoted text '{tok.text}': put strings in quotes, as in '{tok.text}'"
             )

@@ -305,3 +305,13 @@ def test_a_fill_of_a_body_without_drag_or_added_mass_is_refused():
     (p,) = problems(text)
     assert "fill names 'lander', which has no drag area" in p.message
     load(text.replace("fill = 'lander'", "fill = 'parachute'"))
+
+
+@pytest.mark.parametrize("word", ["inf", "NaN", "Infinity"])
+def test_inf_and_nan_are_refused_as_numbers_not_as_unquoted_text(word):
+    """'mass = inf' said "put strings in quotes, as in 'inf'", which only leads to
+    "'mass' takes a number, got text 'inf'"."""
+    text = edit(CASE2, "mass = 16.0", f"mass = {word}")
+    (p,) = problems(text)
+    assert f"'{word}' is not a number a deck takes: every value must be finite" in p.message
+    assert (p.line, p.col) == (line_of(text, f"mass = {word}"), 39)
