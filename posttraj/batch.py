@@ -100,7 +100,7 @@ def run_deck(
     t0 = time.perf_counter()
     deck = load_deck(deck_path, overrides=overrides, allow_outside_paths=allow_outside_paths)
     outdir = Path(outdir) if outdir else default_outdir(deck_path)
-    check_outdir(outdir, deck_path, overwrite)
+    check_outdir(outdir, deck_path, overwrite, keep=[path for _, path in deck.tables])
     run = dataclasses.replace(deck.run, strict=True) if strict else deck.run
     traj = simulate(run, on_chunk=on_chunk)
     extra = {}
@@ -186,24 +186,67 @@ def write_products(folder: Path, deck, deck_path, overrides, traj, plots, t0, ex
     )
 
 
-def check_outdir(outdir: Path, deck_path, overwrite: bool) -> None:
-    """Refuse an output folder that holds something other than this deck's earlier run."""
+def never_replace(outdir: Path, keep=()) -> str | None:
+    """Why ``outdir`` must not be replaced as a whole, ``--overwrite`` or not: it is, or
+    holds, the working folder, or it holds a file of ``keep`` (the deck being run, the
+    tables it reads). ``posttraj run deck -o . --overwrite`` deleted the working folder,
+    the deck and the user's files in it included."""
+    target = Path(outdir).resolve()
+    cwd = Path.cwd().resolve()
+    if target == cwd or target in cwd.parents:
+        return (
+            f"{outdir} is or holds the working folder {cwd}: a run folder is replaced as a "
+            "whole, so it must be a folder of its own; choose one with -o"
+        )
+    for f in keep:
+        if target in Path(f).resolve().parents:
+            return f"{outdir} holds {f}, which this run reads: choose another folder with -o"
+    return None
+
+
+def folder_owner(outdir: Path) -> dict | None:
+    """The summary.json of a posttraj run (or replay) folder, or None for any other
+    folder (files posttraj did not write)."""
     import json
 
-    if overwrite or not outdir.exists():
+    try:
+        summary = json.loads((Path(outdir) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if isinstance(summary, dict) and (summary.get("deck_path") or summary.get("replay_of")):
+        return summary
+    return None
+
+
+def foreign_files(outdir: Path, limit: int = 3) -> str:
+    names = sorted(p.name for p in Path(outdir).iterdir())
+    return ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
+
+
+def check_outdir(outdir: Path, deck_path, overwrite: bool, keep=()) -> None:
+    """Refuse an output folder that holds something other than this deck's earlier run:
+    another deck's run unless ``overwrite``; files posttraj did not write, the working
+    folder, or the deck and tables being run (``keep``) whatever ``overwrite`` says."""
+    if not outdir.exists():
         return
     if not outdir.is_dir():
         raise OutputFolderError(f"{outdir} exists and is not a folder")
+    problem = never_replace(outdir, (deck_path, *keep))
+    if problem:
+        raise OutputFolderError(problem)
     if not any(outdir.iterdir()):
         return
-    summary = outdir / "summary.json"
-    try:
-        owner = json.loads(summary.read_text()).get("deck_path")
-    except (OSError, ValueError, AttributeError):
-        owner = None
-    if owner == str(Path(deck_path).resolve()):
-        return  # the same deck's earlier run: replaced as a whole
-    what = f"the results of {owner}" if owner else "files that are not a posttraj run of this deck"
+    summary = folder_owner(outdir)
+    if summary is None:
+        raise OutputFolderError(
+            f"{outdir} holds files that are not a posttraj run ({foreign_files(outdir)}): "
+            "a run folder is replaced as a whole, so posttraj does not write there, "
+            "--overwrite or not; choose another folder with -o"
+        )
+    owner = summary.get("deck_path")
+    if overwrite or owner == str(Path(deck_path).resolve()):
+        return  # the same deck's earlier run (or --overwrite): replaced as a whole
+    what = f"the results of {owner}" if owner else "the replay of a Monte Carlo run"
     raise OutputFolderError(
         f"{outdir} holds {what}; a run folder holds one run: give --overwrite to replace "
         "it, or choose another folder with -o"

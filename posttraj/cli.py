@@ -288,7 +288,8 @@ def deck_files(names) -> tuple[list[Path], list[Path]]:
     "--overwrite",
     is_flag=True,
     help="Replace an output folder that holds another deck's results (a folder of the "
-    "same deck's earlier run is always replaced as a whole).",
+    "same deck's earlier run is always replaced as a whole; a folder of other files, the "
+    "working folder, or one holding the deck or its tables never is).",
 )
 @click.option(
     "--strict",
@@ -1006,14 +1007,27 @@ def _replay_outdir_problem(out: Path, campaign: Path, key: dict, overwrite: bool
     --overwrite (it once kept another deck's run beside the replay's files)."""
     import json
 
+    from posttraj.batch import folder_owner, foreign_files, never_replace
+
     o, c = out.resolve(), campaign.resolve()
     if o == c or c.is_relative_to(o):
         return f"-o {out} is or holds the campaign folder {campaign}: choose another folder"
-    if overwrite or not o.exists():
+    if not o.exists():
         return None
     if not o.is_dir():
         return f"{out} exists and is not a folder"
+    problem = never_replace(out)
+    if problem:
+        return problem
     if not any(o.iterdir()):
+        return None
+    if folder_owner(o) is None:
+        return (
+            f"{out} holds files that are not a posttraj run ({foreign_files(o)}): a run "
+            "folder is replaced as a whole, so posttraj does not write there, --overwrite "
+            "or not; choose another folder with -o"
+        )
+    if overwrite:
         return None
     try:
         summary = json.loads((o / "summary.json").read_text())

@@ -92,3 +92,35 @@ def test_run_interrupted_says_what_is_kept_and_exits_130(tmp_path, monkeypatch):
     res = _invoke("run", _deck(tmp_path), "-o", tmp_path / "out")
     assert res.exit_code == 130, res.output
     assert "interrupted:" in res.output and "keeps what it held before" in res.output
+
+
+def test_overwrite_never_replaces_the_working_folder_the_deck_or_foreign_files(
+    tmp_path, monkeypatch
+):
+    """`posttraj run my.deck -o . --overwrite` (the refusal without it said "give
+    --overwrite to replace it") replaced the working folder as a whole: the deck and the
+    user's notes.txt beside it were deleted."""
+    proj = tmp_path / "proj"
+    proj.mkdir()
+    deck = _deck(proj, "my.deck")
+    (proj / "notes.txt").write_text("precious")
+    (proj / "foreign").mkdir()
+    (proj / "foreign" / "a.txt").write_text("mine")
+    monkeypatch.chdir(proj)
+    for target, message in [
+        (".", "is or holds the working folder"),
+        ("..", "is or holds the working folder"),
+        ("foreign", "holds files that are not a posttraj run (a.txt)"),
+    ]:
+        res = _invoke("run", "my.deck", "-o", target, "--overwrite", "--no-plots")
+        assert res.exit_code == 1 and message in res.output, (target, res.output)
+    assert (proj / "notes.txt").read_text() == "precious" and deck.is_file()
+    assert (proj / "foreign" / "a.txt").read_text() == "mine"
+    # a run folder: a deck run from inside it may not replace it either
+    assert _invoke("run", "my.deck", "-o", "out", "--no-plots").exit_code == 0
+    res = _invoke("run", "out/my.deck", "-o", "out", "--overwrite", "--no-plots")
+    assert res.exit_code == 1 and "holds out/my.deck, which this run reads" in res.output
+    # another deck's run folder is still replaced with --overwrite
+    other = _deck(proj, "other.deck")
+    assert _invoke("run", other, "-o", "out", "--overwrite", "--no-plots").exit_code == 0
+    assert (proj / "out" / "other.deck").is_file() and not (proj / "out" / "my.deck").exists()
