@@ -2,8 +2,8 @@
 
 ``verify_dt(run, traj)`` reruns ``run`` with every fixed step (the run's ``dt`` and each
 phase's) halved, and for each peak of the run (every line's tension, every body's dynamic
-pressure) reports the change ``P(dt/2) - P(dt)`` and the Richardson estimate of the error
-of ``P(dt)``::
+pressure and acceleration, the true peaks of ``Trajectory.peaks``) reports the change
+``P(dt/2) - P(dt)`` and the Richardson estimate of the error of ``P(dt)``::
 
     err(P(dt)) ~ (P(dt) - P(dt/2)) 2^p / (2^p - 1),   p = 2
 
@@ -29,8 +29,9 @@ def halve_steps(run):
 
 
 def peaks(traj) -> dict[str, tuple[float, float]]:
-    """Peaks of a trajectory: name -> (value, time [s]) for every line's tension [N] and
-    every body's dynamic pressure [Pa].
+    """Peaks of a trajectory: name -> (value, time [s]) for every line's tension [N],
+    every body's dynamic pressure [Pa] and acceleration [m/s^2] (non-gravitational specific
+    force; true peaks only: no output column holds it).
 
     These are the run's true peaks (``traj.peaks``: every accepted step and located
     event), the figures summary.json reports, so the change is that of the reported
@@ -41,6 +42,13 @@ def peaks(traj) -> dict[str, tuple[float, float]]:
         out = {f"{k}.tension": (p.value, p.time) for k, p in true.tension.items()}
         out.update(
             {f"{k}.dynamic_pressure": (p.value, p.time) for k, p in true.dynamic_pressure.items()}
+        )
+        out.update(
+            {
+                f"{k}.acceleration": (p.value, p.time)
+                for k, p in true.acceleration.items()
+                if np.isfinite(p.value)
+            }
         )
         return out
     out = {}

@@ -112,3 +112,17 @@ def test_run_verify_dt_reports_in_table_and_summary(tmp_path, how):
     assert rec["error_estimate"] >= true_err > 0
     assert rec["peak_half_dt"] == pytest.approx(ref.peaks.tension["single_riser"].value, rel=1e-3)
     assert "lander.dynamic_pressure" in v["peaks"]
+
+
+def test_verify_dt_reports_every_bodys_peak_acceleration():
+    """Issue 10's peaks are line tensions, body accelerations (g-loads) and dynamic
+    pressures; the step check compared only the first and the last."""
+    run = snatch_run(0.02, t_end=0.03)
+    traj = simulate(run)
+    peaks = verify_dt(run, traj)["peaks"]
+    fine = simulate(halve_steps(run)).peaks.acceleration
+    for body in ("parachute", "lander"):
+        rec = peaks[f"{body}.acceleration"]
+        assert rec["peak"] == traj.peaks.acceleration[body].value > 0
+        assert rec["peak_time"] == traj.peaks.acceleration[body].time
+        assert rec["peak_half_dt"] == fine[body].value
