@@ -675,6 +675,7 @@ def solve_ep_into(
     f_norm = _norm(F)
     if not np.isfinite(f_norm):
         return x, 0, f_norm, EP_NONFINITE
+    s_max_t = s_max
     for it in range(max_iter + 1):
         if _is_converged(f_norm, force_tolerance(f_tol, f_rel, t_sum)):
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
@@ -774,11 +775,7 @@ def solve_ep_into(
         if _is_stalled(alpha * step, x_tol):
             # steps below x_tol: converged if |F| is what the float64 resolution of the
             # point's coordinates explains (stiffness x 64 ulp), else a failure
-            x_max = 1.0
-            for j in range(n_ep):
-                for a in range(3):
-                    x_max = max(x_max, abs(base[j, a] + x[j, a]))
-            if not _is_converged(f_norm, max(tol, s_max_t * 64.0 * 2.220446049250313e-16 * x_max)):
+            if not _is_converged(f_norm, _resolution_tol(tol, s_max_t, base, x, n_ep)):
                 return x, it + 1, f_norm, EP_STALLED
             status = EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
             return x, it + 1, f_norm, status
@@ -786,4 +783,24 @@ def solve_ep_into(
             ep_forces_into(
                 x, base, pts, line_topo, line_f, onset, len_prev, inv_dt, clip, 1, F, J, peaks
             )
+    # out of iterations with |F| below what the float64 resolution explains: converged as
+    # far as the coordinates can say (near-collinear lines give Newton a near-singular
+    # lateral direction, so its steps need not shrink below x_tol while a 1e9 N/m line's
+    # force hops by ulps at its free length)
+    if _is_converged(
+        f_norm, _resolution_tol(force_tolerance(f_tol, f_rel, t_sum), s_max_t, base, x, n_ep)
+    ):
+        return x, max_iter, f_norm, EP_CONVERGED if n_taut > 0 else EP_ALL_SLACK
     return x, max_iter, f_norm, EP_MAX_ITER
+
+
+@jit
+def _resolution_tol(tol, stiffness, base, x, n_ep):
+    """The force tolerance [N] raised to what the float64 resolution of the points'
+    coordinates explains: 64 ulp of the largest coordinate times the stiffest line's
+    dT/dL ``stiffness`` [N/m]."""
+    x_max = 1.0
+    for j in range(n_ep):
+        for a in range(3):
+            x_max = max(x_max, abs(base[j, a] + x[j, a]))
+    return max(tol, stiffness * 64.0 * 2.220446049250313e-16 * x_max)
