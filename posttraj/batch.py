@@ -108,6 +108,11 @@ def run_deck(
         from posttraj.verify import verify_dt as _verify
 
         extra["verify_dt"] = _verify(run, traj, simulate)
+        from posttraj.verify import unresolved_warning
+
+        unresolved = unresolved_warning(extra["verify_dt"])
+        if unresolved:  # a peak the step does not resolve: WARN, not a clean OK
+            traj = dataclasses.replace(traj, warnings=(*traj.warnings, unresolved))
     try:
         with staged_folder(outdir) as stage:
             summary = write_products(stage, deck, deck_path, overrides, traj, plots, t0, extra)

@@ -20,6 +20,10 @@ import dataclasses
 import numpy as np
 
 ORDER = 2  # the scheme's order in dt (docs/PHYSICS.md, damping rate 'bdf2')
+# a peak that moves by more than this fraction at dt/2 is not resolved by the step: the run
+# is outside the asymptotic range (the Richardson estimate does not hold either), and
+# `posttraj run --verify-dt` says so as a warning (WARN, not OK)
+UNRESOLVED_CHANGE = 0.10
 
 
 def halve_steps(run):
@@ -115,3 +119,22 @@ def verify_dt(run, traj, simulate=None) -> dict:
         name = max(res["peaks"], key=lambda k: res["peaks"][k]["error_estimate_rel"])
         res["worst"] = {"name": name, **res["peaks"][name]}
     return res
+
+
+def unresolved_warning(result: dict) -> str | None:
+    """A warning for ``verify_dt``'s ``result`` when a peak moved by more than
+    ``UNRESOLVED_CHANGE`` at dt/2 (the worst one named), else None."""
+    bad = {
+        k: v for k, v in result.get("peaks", {}).items() if abs(v["change_rel"]) > UNRESOLVED_CHANGE
+    }
+    if not bad:
+        return None
+    name = max(bad, key=lambda k: abs(bad[k]["change_rel"]))
+    rec = bad[name]
+    more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+    return (
+        f"verify-dt: the peak {name} moved {100 * rec['change_rel']:+.1f} % at dt/2 "
+        f"({rec['peak']:.6g} -> {rec['peak_half_dt']:.6g}){more}: the step does not resolve "
+        f"it (more than {100 * UNRESOLVED_CHANGE:.0f} %, outside the asymptotic range); "
+        f"reduce dt"
+    )

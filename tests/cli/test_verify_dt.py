@@ -126,3 +126,38 @@ def test_verify_dt_reports_every_bodys_peak_acceleration():
         assert rec["peak"] == traj.peaks.acceleration[body].value > 0
         assert rec["peak_time"] == traj.peaks.acceleration[body].time
         assert rec["peak_half_dt"] == fine[body].value
+
+
+SNATCH = """
+$run  t_max = 0.1, dt = 0.01, output_dt = 0.01  $end
+$planet  mu = 1.0d-20, r_equator = 1.0, r_polar = 1.0  $end
+$atmosphere  model = 'constant', density = 0.0  $end
+$body  name = 'a', dof = 3, mass = 10.0, attach = 'p', 0, 0, 0  $end
+$body  name = 'b', dof = 3, mass = 30.0, attach = 'p', 0, 0, 0  $end
+$line  name = 'line', from = 'a.p', to = 'b.p', l0 = 1.0, k = 2.0d5  $end
+$initial  body = 'a', altitude = 5.0, velocity_enu = 0, 0, -15.0  $end
+$initial  body = 'b', relative_to = 'a', offset_enu = 0, 0, 0.5, velocity_enu = 0, 0, 5.0  $end
+$phase  name = 'snatch', end = 'time', value = 0.1  $end
+"""
+
+
+def test_a_peak_the_step_does_not_resolve_is_a_warning(tmp_path):
+    """Two bodies on one undamped line, separating at 20 m/s: the snatch lasts
+    pi sqrt(mu / K) = 19.2 ms, two steps of 0.01 s (inside RK4's stability region,
+    omega dt = 1.63), and its peak v sqrt(K mu) = 24495 N falls between them: 17778 N at
+    dt, 24362 N at dt/2 (+27 %).  The run said OK with that table; now WARN, the peak
+    named in the summary's warnings (a change within 10 % is no warning)."""
+    from posttraj.batch import run_deck
+
+    deck = tmp_path / "snatch.deck"
+    deck.write_text(SNATCH)
+    res = run_deck(deck, tmp_path / "o", plots=False, verify_dt=True)
+    assert res.trajectory.status.ok
+    rec = res.summary["verify_dt"]["peaks"]["line.tension"]
+    assert rec["change_rel"] > 0.2
+    assert any("line.tension moved +27.0 %" in w for w in res.summary["warnings"])
+    fine = deck.with_name("fine.deck")
+    fine.write_text(SNATCH.replace("dt = 0.01,", "dt = 1.0d-4,"))
+    res = run_deck(fine, tmp_path / "f", plots=False, verify_dt=True)
+    assert res.summary["verify_dt"]["worst"]["change_rel"] < 1e-3
+    assert not res.summary["warnings"]
