@@ -951,6 +951,8 @@ def _dcm_from_quaternion(q) -> np.ndarray:
 # An initial state that already loads a line beyond this many times the system's weight
 # is refused: a mistake (a canopy placed metres too far), not a trajectory.
 INITIAL_LOAD_FACTOR = 100.0
+# longest chain of lines through equilibrium points the initial-load check follows
+MAX_PATH_LINES = 8
 
 
 def initial_load_problems(run) -> list[tuple[str, str]]:
@@ -1013,34 +1015,55 @@ def initial_load_problems(run) -> list[tuple[str, str]]:
                     f"system weight ({weight:.4g} N); check the initial positions",
                 )
             )
-    for name in confs:
-        if pm.conf_model(name) != "equilibrium":
-            continue
-        at = [ln for ln in lines if name in (ln.end_a, ln.end_b)]
-        worst = None
-        for i, la in enumerate(at):
-            for lb in at[i + 1 :]:
-                fa = la.end_b if la.end_a == name else la.end_a
-                fb = lb.end_b if lb.end_a == name else lb.end_a
-                xa, xb = position(fa), position(fb)
-                # the flattest slopes: T >= k_min x on a curve from (0, 0), a lower bound
-                ka, kb = line_stiffness_bounds(la)[0], line_stiffness_bounds(lb)[0]
-                if xa is None or xb is None or not (ka > 0 and kb > 0):
-                    continue
-                stretch = float(np.linalg.norm(xb - xa)) - (la.l0 + lb.l0)
-                load = ka * kb / (ka + kb) * stretch
-                if load > bound and (worst is None or load > worst[0]):
-                    worst = (load, stretch, la, lb, fa, fb)
-        if worst is not None:
-            load, stretch, la, lb, fa, fb = worst
-            rel = [e for e in (fa, fb) if where(e).endswith("offset_enu")]
-            out.append(
-                (
-                    where(rel[0] if rel else fb),
-                    f"the initial state stretches lines '{la.name}' and '{lb.name}' (through "
-                    f"equilibrium point '{name}') by {stretch:.6g} m together: at least "
-                    f"{load:.4g} N at t = 0, more than {INITIAL_LOAD_FACTOR:g} x the system "
-                    f"weight ({weight:.4g} N); check the initial positions",
-                )
+    # known end -> (equilibrium points) -> known end: the lines' joint stretch S (their
+    # lengths sum to at least the ends' distance) loads one of them to at least S times
+    # their series stiffness (the flattest slopes: T >= k_min x on a curve from (0, 0));
+    # one report per set of points passed, its worst path
+    eps = [n for n in confs if pm.conf_model(n) == "equilibrium"]
+    order = {n: i for i, n in enumerate(eps)}
+
+    def other(ln, end):
+        return ln.end_b if ln.end_a == end else ln.end_a
+
+    worst: dict[frozenset, tuple] = {}
+    for first in lines:
+        for fa in (first.end_a, first.end_b):
+            mid = other(first, fa)
+            if fa in order or mid not in order or position(fa) is None:
+                continue
+            stack = [(mid, [first], [mid])]
+            while stack:
+                node, path, via = stack.pop()
+                for ln in lines:
+                    if ln in path or node not in (ln.end_a, ln.end_b):
+                        continue
+                    fb = other(ln, node)
+                    if fb in order:
+                        if fb not in via and len(path) < MAX_PATH_LINES - 1:
+                            stack.append((fb, [*path, ln], [*via, fb]))
+                        continue
+                    xa, xb = position(fa), position(fb)
+                    ks = [line_stiffness_bounds(x)[0] for x in (*path, ln)]
+                    if xb is None or not all(k > 0 for k in ks):
+                        continue
+                    stretch = float(np.linalg.norm(xb - xa)) - sum(x.l0 for x in (*path, ln))
+                    load = stretch / sum(1.0 / k for k in ks)
+                    key = frozenset(via)
+                    if load > bound and (key not in worst or load > worst[key][0]):
+                        worst[key] = (load, stretch, [*path, ln], via, fa, fb)
+    for key in sorted(worst, key=lambda k: sorted(order[n] for n in k)):
+        load, stretch, path, via, fa, fb = worst[key]
+        rel = [e for e in (fa, fb) if where(e).endswith("offset_enu")]
+        names = [f"'{x.name}'" for x in path]
+        points = ", ".join(f"'{n}'" for n in via)
+        out.append(
+            (
+                where(rel[0] if rel else fb),
+                f"the initial state stretches lines {', '.join(names[:-1])} and {names[-1]} "
+                f"(through equilibrium point{'s' if len(via) > 1 else ''} {points}) by "
+                f"{stretch:.6g} m together: at least {load:.4g} N at t = 0, more than "
+                f"{INITIAL_LOAD_FACTOR:g} x the system weight ({weight:.4g} N); check the "
+                "initial positions",
             )
+        )
     return out

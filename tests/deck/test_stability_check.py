@@ -148,3 +148,27 @@ def test_an_initial_stretch_of_a_material_line_is_refused(tmp_path):
         load_deck(_material_deck(tmp_path, 1.0), ["initial.parachute.offset_enu=0,0,31.333415"])
     msg = str(info.value)
     assert "single_riser" in msg and "19.79" in msg and "100 x the system weight" in msg
+
+
+def test_an_initial_stretch_through_two_equilibrium_points_in_series_is_refused(tmp_path):
+    """Case 2 with the single riser ending at a second equilibrium point 'swivel', joined to
+    the confluence by a 1 m bridle: the pair check looked only at two lines of one point
+    with known far ends, so the canopy placed 20 m too far (a 4e5 N snatch at t = 0) passed
+    check.  The chain single_riser -> swivel -> bridle -> confluence -> riser_1 is stretched
+    by its ends' distance less its free lengths: at least that times the chain's series
+    stiffness."""
+    text = (DECKS / "case2_equilibrium.deck").read_text()
+    text = text.replace("to = 'confluence',\n", "to = 'swivel',\n")
+    text += (
+        "\n$confluence  name = 'swivel', model = 'equilibrium'  $end\n"
+        "$line  name = 'bridle', from = 'swivel', to = 'confluence', l0 = 1.0, k = 1.2d5,"
+        " c = 300.0  $end\n"
+    )
+    deck = tmp_path / "chain.deck"
+    deck.write_text(text)
+    load_deck(deck, ["initial.parachute.offset_enu=0,0,12.4"])  # slack: accepted
+    with pytest.raises(DeckError) as info:
+        load_deck(deck, ["initial.parachute.offset_enu=0,0,32.333415"])
+    msg = str(info.value)
+    assert "'single_riser', 'bridle' and 'riser_1'" in msg, msg
+    assert "equilibrium points 'swivel', 'confluence'" in msg and "19.79" in msg
