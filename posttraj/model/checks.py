@@ -851,6 +851,18 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
                 ln.c,
                 stiff[ln.name],
             )
+
+    def other(ln, end):
+        return ln.end_b if ln.end_a == end else ln.end_a
+
+    # groups of equilibrium points joined by lines (a point alone is its own group)
+    component = {n: {n} for n in confs if model(n) == "equilibrium"}
+    for ln in lines:
+        a, b = ln.end_a, ln.end_b
+        if a in component and b in component and component[a] is not component[b]:
+            merged = component[a] | component[b]
+            for n in merged:
+                component[n] = merged
     for name, conf in confs.items():
         at = [ln for ln in lines if name in (ln.end_a, ln.end_b)]
         if model(name) == "point_mass":
@@ -861,6 +873,8 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
                 sum(stiff[ln.name] for ln in at),
             )
             continue
+        if len(component[name]) > 1:
+            continue  # points in series: below
         far = {ln.name: mass_of(ln.end_b if ln.end_a == name else ln.end_a) for ln in at}
         for ln in at:
             others = [o for o in at if o is not ln]
@@ -880,7 +894,63 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
                 c_s,
                 k_s,
             )
+    # equilibrium points joined by lines (in series): each line from a known end into the
+    # group sees the group's network against the other known ends held still, its
+    # stiffness (and damping) that of the network between them (the single point's
+    # series formula generalised: node balance, a Laplacian solve)
+    groups = {frozenset(g) for g in component.values() if len(g) > 1}
+    for group in sorted(groups, key=lambda g: sorted(g)):
+        nodes = sorted(group)
+        idx = {n: i for i, n in enumerate(nodes)}
+        inner = [ln for ln in lines if ln.end_a in group and ln.end_b in group]
+        terms = [ln for ln in lines if (ln.end_a in group) != (ln.end_b in group)]
+        ends = {ln.name: (ln.end_a if ln.end_a in group else ln.end_b) for ln in terms}
+        far = {ln.name: mass_of(other(ln, ends[ln.name])) for ln in terms}
+        for ln in terms:
+            m_i = far[ln.name]
+            m_o = [far[o.name] for o in terms if o is not ln and far[o.name] is not None]
+            if m_i is None or not m_o:
+                continue
+            k_s, c_s = (
+                _network_stiffness(nodes, idx, inner, terms, ends, ln, w)
+                for w in (lambda x: stiff[x.name], lambda x: x.c)
+            )
+            m_r = 1.0 / (1.0 / m_i + 1.0 / min(m_o))
+            points = ", ".join(f"'{n}'" for n in nodes)
+            add(
+                f"line '{ln.name}' through equilibrium points {points} "
+                f"(in series with the lines beyond, {m_r:.4g} kg reduced mass)",
+                m_r,
+                c_s,
+                k_s,
+            )
     return out
+
+
+def _network_stiffness(nodes, idx, inner, terms, ends, line, weight) -> float:
+    """Stiffness (or damping, by ``weight``) [N/m] between ``line``'s known end and the
+    other known ends of a group of massless points: the end moved by 1 and the others
+    held, each point's ``weight``-weighted balance solved (a Laplacian), the force in
+    ``line``."""
+    n = len(nodes)
+    lap = np.zeros((n, n))
+    rhs = np.zeros(n)
+    for ln in inner:
+        i, j = idx[ln.end_a], idx[ln.end_b]
+        w = float(weight(ln))
+        if i != j:
+            lap[i, i] += w
+            lap[j, j] += w
+            lap[i, j] -= w
+            lap[j, i] -= w
+    for ln in terms:
+        i, w = idx[ends[ln.name]], float(weight(ln))
+        lap[i, i] += w
+        if ln is line:
+            rhs[i] += w  # its known end displaced by 1, the other ends at 0
+    phi = np.linalg.lstsq(lap, rhs, rcond=None)[0]
+    w = float(weight(line))
+    return w * (1.0 - float(phi[idx[ends[line.name]]])) if w > 0 else 0.0
 
 
 def stability_problems(run) -> list[tuple[str, str]]:

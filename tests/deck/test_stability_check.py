@@ -150,15 +150,12 @@ def test_an_initial_stretch_of_a_material_line_is_refused(tmp_path):
     assert "single_riser" in msg and "19.79" in msg and "100 x the system weight" in msg
 
 
-def test_an_initial_stretch_through_two_equilibrium_points_in_series_is_refused(tmp_path):
+def _chain_deck(tmp_path):
     """Case 2 with the single riser ending at a second equilibrium point 'swivel', joined to
-    the confluence by a 1 m bridle: the pair check looked only at two lines of one point
-    with known far ends, so the canopy placed 20 m too far (a 4e5 N snatch at t = 0) passed
-    check.  The chain single_riser -> swivel -> bridle -> confluence -> riser_1 is stretched
-    by its ends' distance less its free lengths: at least that times the chain's series
-    stiffness."""
+    the confluence by a 1 m bridle (1.2e5 N/m)."""
     text = (DECKS / "case2_equilibrium.deck").read_text()
     text = text.replace("to = 'confluence',\n", "to = 'swivel',\n")
+    text = text.replace("offset_enu = 0.0, 0.0, 11.333415", "offset_enu = 0.0, 0.0, 12.333415")
     text += (
         "\n$confluence  name = 'swivel', model = 'equilibrium'  $end\n"
         "$line  name = 'bridle', from = 'swivel', to = 'confluence', l0 = 1.0, k = 1.2d5,"
@@ -166,9 +163,40 @@ def test_an_initial_stretch_through_two_equilibrium_points_in_series_is_refused(
     )
     deck = tmp_path / "chain.deck"
     deck.write_text(text)
+    return deck
+
+
+def test_an_initial_stretch_through_two_equilibrium_points_in_series_is_refused(tmp_path):
+    """The pair check looked only at two lines of one point with known far ends, so the
+    canopy of the chain deck placed 20 m too far (a 4e5 N snatch at t = 0) passed check.
+    The chain single_riser -> swivel -> bridle -> confluence -> riser_1 is stretched by its
+    ends' distance less its free lengths: at least that times its series stiffness."""
+    deck = _chain_deck(tmp_path)
     load_deck(deck, ["initial.parachute.offset_enu=0,0,12.4"])  # slack: accepted
     with pytest.raises(DeckError) as info:
         load_deck(deck, ["initial.parachute.offset_enu=0,0,32.333415"])
     msg = str(info.value)
     assert "'single_riser', 'bridle' and 'riser_1'" in msg, msg
     assert "equilibrium points 'swivel', 'confluence'" in msg and "19.79" in msg
+
+
+def test_lines_through_equilibrium_points_in_series_are_in_the_stability_estimate(tmp_path):
+    """Every K x 100 on the chain deck at dt 0.01 s passed check: a line into a point was
+    estimated only against known far ends of that point, and the bridle's far end is
+    another point.  Run anyway it ended COMPLETED at 6 s with an 11 kN single-riser peak
+    (450 N at dt 0.001 s).  Now each line from a known end into the group of points sees
+    their network against the other known ends (a Laplacian solve; for one point it is the
+    series formula): refused with the largest stable dt, accepted below it."""
+    deck = _chain_deck(tmp_path)
+    stiff = [f"{n}.k={k}" for n, k in (("single_riser", 6e6), ("bridle", 1.2e7))] + [
+        f"riser_{i}.k=4.7e6" for i in (1, 2, 3)
+    ]
+    load_deck(deck)  # the nominal chain passes
+    with pytest.raises(DeckError) as info:
+        load_deck(deck, stiff)
+    msg = str(info.value)
+    assert "through equilibrium points 'confluence', 'swivel'" in msg, msg
+    h = float(msg.split("largest stable dt is ")[1].split(" s")[0])
+    h_one = float(_refusal("case2_equilibrium.deck", STIFF).split("dt is ")[1].split(" s")[0])
+    assert h_one < h < 1.2 * h_one  # the bridle in series: a little softer than one point
+    load_deck(deck, [*stiff, f"run.dt={0.9 * h}"])
