@@ -4,9 +4,11 @@ the signal, inside the compiled phase loop's return (numba boxes its result tupl
 Python calls), and the KeyboardInterrupt raised there made the kernel release buffers
 it borrows: SIGSEGV, exit -11 (posttraj.executive.interrupt).
 
-The signal is sent from a thread 0.3 s into a run whose one compiled call lasts
-about a second; on a machine so loaded that the call starts later, the interrupt lands
-in plain Python and the test still passes (it never fails by timing)."""
+The signal is sent from a thread 0.3 s after the script starts running the deck again
+and again (one run, ~0.12 s of compiled loop once the kernels are loaded, could end
+before the signal on a quiet machine: "not interrupted"); it lands inside a compiled call
+or, on a loaded machine, in plain Python, and the test passes either way (it never fails
+by timing)."""
 
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ def send():
     os.kill(os.getpid(), signal.SIGINT)
 threading.Thread(target=send, daemon=True).start()
 try:
-    simulate(run)
+    for _ in range(100):  # until the signal comes: one run can end before 0.3 s
+        simulate(run)
 except KeyboardInterrupt:
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     print("interrupted")
