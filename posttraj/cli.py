@@ -398,7 +398,9 @@ def compile_notice() -> None:
 def _rerun_live():
     """An ``on_chunk`` callback streaming each block of rows to a rerun viewer as it is
     computed: to $POSTTRAJ_RERUN_URL if set (e.g. rerun+http://127.0.0.1:9876/proxy),
-    else to a spawned native viewer."""
+    else to a spawned native viewer. If the viewer cannot be reached, one warning and
+    the run goes on."""
+    import contextlib
     import os
 
     state: dict = {}
@@ -408,18 +410,47 @@ def _rerun_live():
 
         from viewer.rerun_app import TrajectoryStreamer, blueprint, recording
 
-        if "streamer" not in state:
-            rec = recording(recording_id=str(meta.get("title") or "run"))
-            url = os.environ.get("POSTTRAJ_RERUN_URL")
-            if url:
-                rec.connect_grpc(url, default_blueprint=blueprint())
-            else:
-                rec.spawn(default_blueprint=blueprint())
-            state["streamer"] = TrajectoryStreamer(rec, meta)
-        state["streamer"].log(pd.DataFrame(columns))
-        state["streamer"].rec.flush(timeout_sec=10.0)
+        if state.get("off"):
+            return
+        try:
+            if "streamer" not in state:
+                rec = recording(recording_id=str(meta.get("title") or "run"))
+                url = os.environ.get("POSTTRAJ_RERUN_URL")
+                if url:
+                    rec.connect_grpc(url, default_blueprint=blueprint())
+                else:
+                    _rerun_on_path()
+                    rec.spawn(default_blueprint=blueprint())
+                state["streamer"] = TrajectoryStreamer(rec, meta)
+            state["streamer"].log(pd.DataFrame(columns))
+            state["streamer"].rec.flush(timeout_sec=10.0)
+        except Exception as exc:  # noqa: BLE001 - no viewer executable, nothing listening
+            # the run goes on without the viewer: it was a traceback that lost the run
+            state["off"] = True
+            why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            click.echo(
+                f"warning: cannot stream to a rerun viewer ({why}); the run goes on and "
+                "writes its results (view them later: posttraj export OUTDIR --rrd FILE)",
+                err=True,
+            )
+            if "streamer" in state:
+                with contextlib.suppress(Exception):
+                    state["streamer"].rec.disconnect()
 
     return on_chunk
+
+
+def _rerun_on_path() -> None:
+    """Put the ``rerun`` viewer that rerun-sdk installs beside this interpreter on PATH:
+    rerun's spawn looks it up on PATH only, so a virtual environment used without
+    activating it (``.venv/bin/posttraj run --rerun``) found no viewer."""
+    import os
+    import sys
+
+    here = Path(sys.executable).parent
+    path = os.environ.get("PATH", "")
+    if (here / "rerun").exists() and str(here) not in path.split(os.pathsep):
+        os.environ["PATH"] = str(here) + (os.pathsep + path if path else "")
 
 
 def _fmt(value, spec: str, missing: str = "-") -> str:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from posttraj.cli import main
@@ -124,3 +125,22 @@ def test_overwrite_never_replaces_the_working_folder_the_deck_or_foreign_files(
     other = _deck(proj, "other.deck")
     assert _invoke("run", other, "-o", "out", "--overwrite", "--no-plots").exit_code == 0
     assert (proj / "out" / "other.deck").is_file() and not (proj / "out" / "my.deck").exists()
+
+
+def test_run_rerun_without_a_reachable_viewer_warns_and_keeps_the_run(tmp_path, monkeypatch):
+    """`posttraj run --rerun` with no viewer executable on PATH (a virtual environment
+    used without activating it) or nothing listening at $POSTTRAJ_RERUN_URL raised a
+    RuntimeError traceback at the first block of rows and lost the run."""
+    pytest.importorskip("rerun")
+    import viewer.rerun_app
+
+    class Unreachable:
+        def connect_grpc(self, url, default_blueprint=None):
+            raise RuntimeError("gRPC has been unable to connect for 6s\nmore lines")
+
+    monkeypatch.setattr(viewer.rerun_app, "recording", lambda **kw: Unreachable())
+    monkeypatch.setenv("POSTTRAJ_RERUN_URL", "rerun+http://127.0.0.1:1/proxy")
+    res = _invoke("run", _deck(tmp_path), "-o", tmp_path / "out", "--rerun", "--no-plots")
+    assert res.exit_code == 0, res.output
+    assert res.output.count("warning: cannot stream to a rerun viewer (gRPC has been") == 1
+    assert (tmp_path / "out" / "trajectory.parquet").is_file()
