@@ -222,7 +222,7 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         click.echo(f"OK {path}: {', '.join(parts)}; sha256 {deck.sha256[:12]}")
         from posttraj.executive.ranges import initial_range_warnings
 
-        for warning in initial_range_warnings(deck.run):
+        for warning in initial_range_warnings(deck.run) + _time_limit_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
         if deck.dispersions:
             from posttraj.deck.dispersions import tail_warnings
@@ -233,6 +233,30 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
                 click.echo(f"warning: {path}: {warning}", err=True)
     if failed:
         sys.exit(1)
+
+
+def _time_limit_warnings(run) -> list[str]:
+    """A phase that ends at a time after run.t_max cannot end: the run stops at
+    t_max first, status MAX_TIME (a failure, exit 2). Said by check (a warning: a short
+    --set run.t_max is a quick look on purpose)."""
+    out = []
+    t = float(run.initial.time)
+    for ph in run.phases:
+        end = ph.end
+        if end.kind == "time":
+            t_end = float(end.value)
+        elif end.kind == "phase_time":
+            t_end = t + float(end.value)
+        else:
+            return out  # an event's time is not known before the run
+        if t_end > run.t_max:
+            out.append(
+                f"phase '{ph.name}' ends at t = {t_end:g} s, after run.t_max = "
+                f"{run.t_max:g} s: the run will stop at t_max with status MAX_TIME (a failure)"
+            )
+            return out
+        t = t_end
+    return out
 
 
 def deck_files(names) -> tuple[list[Path], list[Path]]:

@@ -144,3 +144,17 @@ def test_run_rerun_without_a_reachable_viewer_warns_and_keeps_the_run(tmp_path, 
     assert res.exit_code == 0, res.output
     assert res.output.count("warning: cannot stream to a rerun viewer (gRPC has been") == 1
     assert (tmp_path / "out" / "trajectory.parquet").is_file()
+
+
+def test_check_warns_of_a_phase_ending_after_t_max(tmp_path):
+    """A phase ending at t = 100 s with t_max = 60 s passed check with a plain OK; every
+    run of it stops at t_max, status MAX_TIME, exit 2."""
+    deck = tmp_path / "late.deck"
+    deck.write_text(CASE2.replace("value = 60.0", "value = 100.0"))
+    res = _invoke("check", deck)
+    assert res.exit_code == 0 and "OK " in res.output
+    assert (
+        "phase 'descent' ends at t = 100 s, after run.t_max = 60 s: the run will stop "
+        "at t_max with status MAX_TIME" in res.output
+    )
+    assert "warning" not in _invoke("check", ROOT / "decks" / "case2_pointmass.deck").output
