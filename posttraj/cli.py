@@ -239,7 +239,7 @@ def _time_limit_warnings(run) -> list[str]:
     """A phase that ends at a time after run.t_max cannot end: the run stops at
     t_max first, status MAX_TIME (a failure, exit 2). Said by check (a warning: a short
     --set run.t_max is a quick look on purpose)."""
-    out = []
+    out: list[str] = []
     t = float(run.initial.time)
     for ph in run.phases:
         end = ph.end
