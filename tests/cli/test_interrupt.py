@@ -4,11 +4,10 @@ the signal, inside the compiled phase loop's return (numba boxes its result tupl
 Python calls), and the KeyboardInterrupt raised there made the kernel release buffers
 it borrows: SIGSEGV, exit -11 (posttraj.executive.interrupt).
 
-The signal is sent from a thread 0.3 s after the script starts running the deck again
-and again (one run, ~0.12 s of compiled loop once the kernels are loaded, could end
-before the signal on a quiet machine: "not interrupted"); it lands inside a compiled call
-or, on a loaded machine, in plain Python, and the test passes either way (it never fails
-by timing)."""
+The signal is sent by an outside process started after the first compiled call of a
+run chunked into about 15 (on_chunk, chunk_s = 2 s of 30 s): it lands while one of the
+next calls runs, whatever the machine's load (a kill process taking longer than the
+whole remaining run, seconds, is the only way to miss)."""
 
 from __future__ import annotations
 
@@ -19,17 +18,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 SCRIPT = r"""
-import os, signal, sys, threading, time
+import os, signal, subprocess, sys
 from posttraj.deck.load import loads_deck
 from posttraj.executive.run import simulate
 run = loads_deck(sys.stdin.read()).run
-def send():
-    time.sleep(0.3)
-    os.kill(os.getpid(), signal.SIGINT)
-threading.Thread(target=send, daemon=True).start()
+sent = []
+def on_chunk(columns, units, meta):
+    # after the first compiled call: an outside process sends SIGINT, which lands while
+    # one of the next (about 15) compiled calls runs
+    if not sent:
+        sent.append(subprocess.Popen(["kill", "-INT", str(os.getpid())]))
 try:
-    for _ in range(100):  # until the signal comes: one run can end before 0.3 s
-        simulate(run)
+    simulate(run, on_chunk=on_chunk, chunk_s=2.0)
 except KeyboardInterrupt:
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     print("interrupted")
@@ -41,7 +41,7 @@ sys.exit(3)
 
 def test_ctrl_c_during_a_compiled_phase_is_a_keyboard_interrupt_not_a_crash():
     deck = (ROOT / "decks" / "case2_pointmass.deck").read_text()
-    deck = deck.replace("t_max = 60.0", "t_max = 3.0").replace("value = 60.0", "value = 3.0")
+    deck = deck.replace("t_max = 60.0", "t_max = 30.0").replace("value = 60.0", "value = 30.0")
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT],
         input=deck,
