@@ -34,6 +34,7 @@ class DeckRun:
     summary: dict
     trajectory: Trajectory
     wall_s: float
+    dispersions: int = 0  # the deck's $dispersion groups (posttraj run runs the nominal)
 
 
 def safe_stem(deck_path) -> str:
@@ -120,7 +121,9 @@ def run_deck(
         raise OutputFolderError(
             f"cannot write the results to {outdir}: {_why(exc, outdir)}"
         ) from exc
-    return DeckRun(Path(deck_path), outdir, summary, traj, time.perf_counter() - t0)
+    return DeckRun(
+        Path(deck_path), outdir, summary, traj, time.perf_counter() - t0, len(deck.dispersions)
+    )
 
 
 def _outside_tables(deck) -> list[str]:

@@ -395,6 +395,12 @@ def run(
         click.echo(_summary_line(path.name, s, ok))
         if len(files) == 1:
             _print_run_table(s)
+        if res.dispersions:
+            click.echo(
+                f"     note: this is the nominal run; the deck's {res.dispersions} "
+                f"dispersion(s) are drawn by posttraj mc {path}",
+                err=True,
+            )
         for warning in s.get("warnings", []):  # e.g. a table's range left: not a clean OK
             click.echo(f"     warning: {warning}", err=True)
         if not ok:

@@ -158,3 +158,20 @@ def test_check_warns_of_a_phase_ending_after_t_max(tmp_path):
         "at t_max with status MAX_TIME" in res.output
     )
     assert "warning" not in _invoke("check", ROOT / "decks" / "case2_pointmass.deck").output
+
+
+def test_run_of_a_deck_with_dispersions_says_it_is_the_nominal_run(tmp_path):
+    """posttraj run of a Monte Carlo deck ran the nominal and said nothing of its
+    dispersions (a user could take one OK for the campaign)."""
+    text = (ROOT / "decks" / "case3_montecarlo.deck").read_text()
+    deck = tmp_path / "mc.deck"
+    deck.write_text(
+        text.replace("t_max = 60.0", "t_max = 0.05").replace("value = 60.0", "value = 0.05")
+    )
+    res = _invoke("run", deck, "-o", tmp_path / "out", "--no-plots")
+    assert res.exit_code == 0, res.output
+    assert "note: this is the nominal run; the deck's" in res.output
+    assert "dispersion(s) are drawn by posttraj mc" in res.output
+    assert (
+        "note:" not in _invoke("run", _deck(tmp_path), "-o", tmp_path / "o2", "--no-plots").output
+    )
