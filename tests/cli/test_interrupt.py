@@ -7,7 +7,7 @@ it borrows: SIGSEGV, exit -11 (posttraj.executive.interrupt).
 The signal is sent by an outside process started after the first compiled call of a
 run chunked into about 15 (on_chunk, chunk_s = 2 s of 30 s): it lands while one of the
 next calls runs, whatever the machine's load (a kill process taking longer than the
-whole remaining run, seconds, is the only way to miss)."""
+whole remaining run lands in a rerun of the deck: the script runs it until interrupted)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ def on_chunk(columns, units, meta):
     if not sent:
         sent.append(subprocess.Popen(["kill", "-INT", str(os.getpid())]))
 try:
-    simulate(run, on_chunk=on_chunk, chunk_s=2.0)
+    for _ in range(20):  # a kill slower than the rest of the run lands in a later run
+        simulate(run, on_chunk=on_chunk, chunk_s=2.0)
 except KeyboardInterrupt:
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     print("interrupted")
