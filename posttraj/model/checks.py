@@ -761,10 +761,10 @@ def line_stiffness_bounds(ln) -> tuple[float, float]:
     """(least, largest) dT/dL [N/m] that line ``ln``'s elastic law can present while taut:
     K for a linear line; for a material the loading table's flattest and steepest segment
     over L0 (EA / L0 for EA), the largest also over the unloading branch of a hysteretic
-    one (``core.confluence._unloading``): with a loss factor the power law's slope at its
-    peak, T_m p / e_m (p = T_m e_m / ((1 - eta) W(e_m)) - 1, taken at the table's nodes,
+    one: with a loss factor the engine's power law's slope at its peak strain e_m
+    (``core.confluence._unloading``, T_m p / e_m), taken with e_m at the table's nodes,
     midpoints and on its extension, where it tends to K (1 + eta) / (1 - eta) for a linear
-    material), with an unloading curve its steepest normalised slope times the loading
+    material; with an unloading curve its steepest normalised slope times the loading
     curve's (T_m / e_m, a secant from the origin, is at most the steepest segment)."""
     mat = ln.material
     if mat is None:
@@ -778,37 +778,30 @@ def line_stiffness_bounds(ln) -> tuple[float, float]:
         ul = np.asarray(mat.unload_load, dtype=float)
         most *= float(np.max(np.diff(ul) / np.diff(us))) * us[-1] / ul[-1]
     elif mat.loss_factor > 0.0:
+        from posttraj.core.confluence import _unloading  # the engine's law (numba: imported late)
+        from posttraj.model.system import line_rows
+
+        row = line_rows([ln])[0]
         mids = 0.5 * (strain[1:] + strain[:-1])
-        peaks = np.concatenate([strain[1:], mids, strain[-1] * np.array([2.0, 10.0, 1e3])])
-        cum = np.concatenate([[0.0], np.cumsum(np.diff(strain) * 0.5 * (load[1:] + load[:-1]))])
-        for e_m in peaks:
-            t_m = (
-                float(np.interp(e_m, strain, load))
-                if e_m <= strain[-1]
-                else float(load[-1] + slopes[-1] * (e_m - strain[-1]))
-            )
-            i = min(int(np.searchsorted(strain, e_m)) - 1, len(strain) - 2)
-            t_i = load[i]
-            w = cum[i] + (e_m - strain[i]) * 0.5 * (t_i + t_m)
-            if t_m > 0.0 and w > 0.0:
-                p = t_m * e_m / ((1.0 - mat.loss_factor) * w) - 1.0
-                most = max(most, t_m * p / e_m)
+        for e_m in np.concatenate([strain[1:], mids, strain[-1] * np.array([2.0, 10.0, 1e3])]):
+            most = max(most, float(_unloading(e_m, e_m, row)[1]))
     return least / l0, most / l0
 
 
 def line_loading_tension(ln, stretch: float) -> float:
     """Elastic tension [N] of line ``ln`` at ``stretch`` = L - L0 [m] on its loading curve
-    (virgin line, no damping): K x, or the material's table (last segment extended)."""
+    (virgin line, no damping): K x, or the material's table (last segment extended), as
+    the engine's ``core.confluence.elastic_tension`` gives it."""
     if stretch <= 0.0:
         return 0.0
-    mat = ln.material
-    if mat is None:
-        return float(ln.k) * stretch
-    strain, load = _loading_curve(mat)
-    e = stretch / float(ln.l0)
-    if e <= strain[-1]:
-        return float(np.interp(e, strain, load))
-    return float(load[-1] + (load[-1] - load[-2]) / (strain[-1] - strain[-2]) * (e - strain[-1]))
+    from posttraj.core.confluence import elastic_tension  # numba: imported late
+    from posttraj.core.params import LF_K, LF_MODEL, MAT_LINEAR
+    from posttraj.model.system import line_rows
+
+    row = line_rows([ln])[0]
+    if row[LF_MODEL] == MAT_LINEAR:
+        return float(row[LF_K]) * stretch
+    return float(elastic_tension(stretch / float(ln.l0), row, 0.0)[0])
 
 
 def stiffest_modes(system, released=frozenset(), conf_models=None):
