@@ -50,7 +50,6 @@ from posttraj.core.kinematics import dcm_NB
 from posttraj.core.params import (
     AF_AXIS,
     AI_TABLE,
-    ATM_CONSTANT,
     BI_CAN_LEN,
     BI_CANOPY,
     BI_CDT_LEN,
@@ -725,7 +724,7 @@ def _table_drag(b, t, y, P):
     D = np.eye(3)
     if P.body_i[b, BI_DOF] == 6:
         D = dcm_NB(y[o + S_Q : o + S_Q + 4])
-    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and P.wind_on == 0
+    still_air = core_rhs.is_still_air(P)
     st = core_rhs.table_aero_state(t, y, P, b, D, still_air)
     s = P.aero_f[b, AF_AXIS]
     a, phi = st[6], st[7]  # F_B at 10..12; in A: (s F_x, s F_y, F_z), V_A / V below
@@ -744,8 +743,8 @@ def _canopy_drag(b, t, y, P):
     speed, q, alt = air_speed_qbar(y[o + S_R : o + S_R + 3], y[o + S_V : o + S_V + 3], t, P)
     mach = np.nan
     if P.body_i[b, BI_CDT_LEN] > 0:
-        still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
-        mach = speed / (P.atm_sound if still_air else speed_of_sound(alt, P))
+        uniform = core_rhs.is_uniform_air(P)
+        mach = speed / (P.atm_sound if uniform else speed_of_sound(alt, P))
     return q * drag_area(t, P, b, mach)
 
 
@@ -1256,7 +1255,7 @@ def air_speed_qbar(r_N, v_N, t, P):
     density, no wind) the altitude, which nothing then needs, is 0.  What the output
     columns and the peaks of dynamic pressure both use (the same bits).  Inlined into its
     callers: a call per output row passed P by value, 15x the time of the loop."""
-    if P.atm_kind == ATM_CONSTANT and P.wind_on == 0:
+    if core_rhs.is_uniform_air(P):
         w = P.omega_planet
         rho = P.atm_rho0 * P.atm_scale
         va0 = v_N[0] + w * r_N[1]
@@ -1278,8 +1277,8 @@ def body_air_rows(r_N, v_N, t, P):
     speed = np.empty(n)
     qbar = np.empty(n)
     mach = np.empty(n)
-    still_air = P.atm_kind == ATM_CONSTANT and P.wind_on == 0
+    uniform = core_rhs.is_uniform_air(P)
     for i in range(n):
         speed[i], qbar[i], alt = air_speed_qbar(r_N[i], v_N[i], t[i], P)
-        mach[i] = speed[i] / (P.atm_sound if still_air else speed_of_sound(alt, P))
+        mach[i] = speed[i] / (P.atm_sound if uniform else speed_of_sound(alt, P))
     return speed, qbar, mach

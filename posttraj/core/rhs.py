@@ -1085,7 +1085,7 @@ def rhs_into(t, y, P, mem, work):
         force_on_pt[ib, 2] -= T * u2
 
     # --- bodies --------------------------------------------------------------
-    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and P.wind_on == 0
+    still_air = is_still_air(P)
     for i in range(nb):
         o = P.body_i[i, BI_OFFSET]
         m = P.body_f[i, BF_MASS]
@@ -1221,6 +1221,20 @@ def rhs_into(t, y, P, mem, work):
 
 
 @jit_inline
+def is_uniform_air(P):
+    """True if the air is the same everywhere: a constant atmosphere (density, speed of
+    sound) and no wind.  On a rotating planet it still turns with the planet."""
+    return P.atm_kind == ATM_CONSTANT and P.wind_on == 0
+
+
+@jit_inline
+def is_still_air(P):
+    """True if the air is also at rest in the inertial frame N: uniform air
+    (:func:`is_uniform_air`) over a planet that does not rotate."""
+    return is_uniform_air(P) and P.omega_planet == 0.0
+
+
+@jit_inline
 def cg_air_B(t, y, P, i, D):
     """Air-relative velocity (u, v, w) [m/s] of the CG of body i in its aerodynamic axes:
     in B, with u and v flipped for a body whose axis points aft (``AF_AXIS``).  D (3, 3)
@@ -1303,7 +1317,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
     y = np.zeros(P.n_state)
     dcms = np.zeros((nb, 3, 3))
     nbs = min(Y.shape[1], P.n_state)
-    still_air = P.atm_kind == ATM_CONSTANT and P.omega_planet == 0.0 and P.wind_on == 0
+    still_air = is_still_air(P)
     for k in range(n):
         y[:nbs] = Y[k, :nbs]
         dcms[:] = 0.0
