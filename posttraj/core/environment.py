@@ -167,3 +167,26 @@ def wind_enu(alt, t, P):
             out[1] += shape * P.gust_n
             out[2] += shape * P.gust_u
     return out
+
+
+@jit
+def wind_rate_enu(alt, alt_dot, t, P):
+    """Rate of the wind (3,) [m/s^2] in local east, north, up seen along a path whose
+    altitude changes at ``alt_dot`` [m/s]: the table's slope (a central difference over
+    +-1 m, as :func:`posttraj.core.aero.density_rate`) times ``alt_dot`` plus the 1-cosine
+    gust's time derivative.  The local axes' own turn is not in it (the caller's)."""
+    out = np.zeros(3)
+    if alt_dot != 0.0:
+        for i in range(3):
+            hi = np.interp(alt + 1.0, P.wind_table[:, 0], P.wind_table[:, 1 + i])
+            lo = np.interp(alt - 1.0, P.wind_table[:, 0], P.wind_table[:, 1 + i])
+            out[i] = (hi - lo) * 0.5 * alt_dot * P.wind_scale
+    if P.gust_duration > 0.0:
+        tau = t - P.gust_t0
+        if 0.0 <= tau <= P.gust_duration:
+            w = 2.0 * np.pi / P.gust_duration
+            rate = 0.5 * w * np.sin(w * tau)
+            out[0] += rate * P.gust_e
+            out[1] += rate * P.gust_n
+            out[2] += rate * P.gust_u
+    return out

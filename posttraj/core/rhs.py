@@ -40,7 +40,13 @@ from posttraj.core.confluence import (
     offset_stretch,
     solve_ep_params,
 )
-from posttraj.core.environment import density, drag_coefficient, speed_of_sound, wind_enu
+from posttraj.core.environment import (
+    density,
+    drag_coefficient,
+    speed_of_sound,
+    wind_enu,
+    wind_rate_enu,
+)
 from posttraj.core.kinematics import dcm_NB_into, quat_dot_into
 from posttraj.core.params import (
     ADDED_NONE,
@@ -291,9 +297,10 @@ def added_mass_state(t, y, P, i, D):
     -------
     out : (12,) u (3) air-relative velocity of the CG [m/s, B]; M_a u (3) [kg m/s, B];
         m_ax, m_lat [kg]; the extra force (3) [N, B]
-        -(dM_a/dt u + omega x (M_a u) - M_a (omega x u)) + M_a C_BN (Omega x v),
-        the air's acceleration along the path being Omega x v (rotating atmosphere;
-        wind gradients neglected); density at the CG [kg/m^3]; and (14,) the lateral
+        -(dM_a/dt u + omega x (M_a u) - M_a (omega x u)) + M_a C_BN a_air, a_air the
+        air's acceleration along the CG's path (Omega x v of the rotating atmosphere;
+        in a wind also the wind's rate along the path, its altitude gradient times
+        h_dot and a gust's time rate, and Omega x wind); density at the CG [kg/m^3]; and (14,) the lateral
         apparent moment of inertia [kg m^2] and its rate [kg m^2/s] (6DOF)
     """
     o = P.body_i[i, BI_OFFSET]
@@ -316,7 +323,21 @@ def added_mass_state(t, y, P, i, D):
     p0, p1, p2 = m_ax * u[0], m_lat * u[1], m_lat * u[2]
     wp = _cross(w0, w1, w2, p0, p1, p2)
     wu = _cross(w0, w1, w2, u[0], u[1], u[2])
-    ab = _mtv(D, -W * v[1], W * v[0], 0.0)
+    # the air's acceleration along the CG's path [m/s^2, N]: Omega x v (the atmosphere
+    # turning with the planet) plus, in a wind, the wind's rate along the path (its
+    # altitude gradient times h_dot, a gust's time rate) and Omega x wind (the wind
+    # vector turns with the planet); the local axes' turn as the body moves over the
+    # planet (~ V / R of the wind) is neglected
+    a0, a1, a2 = -W * v[1], W * v[0], 0.0
+    if P.wind_on:
+        lat, lon, _h = geodetic_N(r, t, W, P.r_eq, P.r_pol)
+        L = dcm_PL(lat, lon)
+        w_N = rotate_P_to_N(L @ wind_enu(alt, t, P), W, t)
+        dw_N = rotate_P_to_N(L @ wind_rate_enu(alt, h_dot, t, P), W, t)
+        a0 += dw_N[0] - W * w_N[1]
+        a1 += dw_N[1] + W * w_N[0]
+        a2 += dw_N[2]
+    ab = _mtv(D, a0, a1, a2)
     out = np.empty(14)
     out[12], out[13] = body_added_inertia(P, i, t, rho, rho_dot) if six else (0.0, 0.0)
     out[0], out[1], out[2] = u[0], u[1], u[2]
