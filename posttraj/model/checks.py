@@ -370,6 +370,25 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                     out.append((sp + ".tau", "tau must start at 0 and increase strictly"))
                 elif frac[0] != 0.0 or any(not f >= 0 for f in frac):
                     out.append((sp + ".cds_fraction", "the curve must start at 0 and stay >= 0"))
+                elif tau[-1] > 1.0:
+                    out.append(
+                        (
+                            sp + ".tau",
+                            f"the curve goes on to tau = {tau[-1]!r}, but a fill ends at "
+                            "tau = 1 (its fill time): points after 1 would never be read; "
+                            "end the curve at tau = 1 (scale fill_time instead)",
+                        )
+                    )
+                elif abs(float(np.interp(1.0, tau, frac)) - 1.0) > 1e-9:
+                    out.append(
+                        (
+                            sp + ".cds_fraction",
+                            f"the curve is {float(np.interp(1.0, tau, frac))!r} at tau = 1 "
+                            "(the end of the fill), where the drag area becomes the stage's "
+                            "own: it would jump there; the curve must end at 1 (an "
+                            "overshoot belongs before tau = 1)",
+                        )
+                    )
     for dep in system.deployments:
         pre = f"deploy.{dep.bag}"
         for role in ("bag", "vehicle"):

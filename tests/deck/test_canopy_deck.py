@@ -126,6 +126,18 @@ def test_disreef_event_and_table_curve_with_units():
             "speed = 5.0",
             "bag 'main' has a $deploy group already: one per bag",
         ),
+        (  # a curve past tau = 1: its tail was never read, the drag area jumped to cds
+            "law = 'exponent', n = 2, fill_time",
+            "law = 'table', tau = 0, 0.5, 1.0, 1.5, cds_fraction = 0, 0.6, 1.3, 1.0, fill_time",
+            "tau = 0, 0.5",
+            "the curve goes on to tau = 1.5, but a fill ends at tau = 1",
+        ),
+        (  # a curve ending at 1.3: the drag area jumped from 1.3 to 1 x cds at tau = 1
+            "law = 'exponent', n = 2, fill_time",
+            "law = 'table', tau = 0, 0.5, 0.8, cds_fraction = 0, 0.6, 1.3, fill_time",
+            "cds_fraction = 0, 0.6",
+            "the curve is 1.3 at tau = 1 (the end of the fill)",
+        ),
         (  # an exponent the table law ignores (it was accepted silently)
             "law = 'exponent', n = 2, fill_time",
             "law = 'table', tau = 0, 1, cds_fraction = 0, 1, n = 2, fill_time",
