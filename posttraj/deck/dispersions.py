@@ -368,12 +368,13 @@ def _choice(ctx, r, spec, kind, run=None):
                 f"'{spec.target}' is a number: choices must be numbers, not {describe(v.value)}",
             )
             return None
+        value = v.value if kind == "str" else float(v.value) * factor
         if kind == "str" and run is not None:
-            problem = _text_choice_problem(run, spec.target, v.value)
+            value = paths.fold_keyword(value, paths.get_value(run, spec.target))
+            problem = _text_choice_problem(run, spec.target, value)
             if problem:
                 ctx.error(v.loc, f"choice {v.value!r}: {problem}")
                 return None
-        value = v.value if kind == "str" else float(v.value) * factor
         if kind != "str" and run is not None:
             problem = _value_problem(run, spec.target, value)
             if problem:

@@ -1247,12 +1247,12 @@ def _read_sets(ctx, r: GroupReader, run: RunSpec) -> list:
                     continue
                 v = vals[i]
                 i += 1
-                if path.endswith(".model") and v.value not in CONFLUENCE_MODELS:
+                value = paths.fold_keyword(v.value, paths.get_value(run, path))
+                if path.endswith(".model") and value not in CONFLUENCE_MODELS:
                     ctx.error(
                         v.loc, f"confluence model must be one of {', '.join(CONFLUENCE_MODELS)}"
                     )
                     continue
-                value = v.value
             elif kind not in ("float", "int", "vector"):
                 ctx.error(
                     p.loc,

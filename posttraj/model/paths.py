@@ -69,7 +69,18 @@ import re
 from dataclasses import dataclass, fields, is_dataclass, replace
 from typing import Any
 
-from posttraj.model.spec import RunSpec, System
+from posttraj.model.spec import (
+    CONFLUENCE_MODELS,
+    DAMPING_RATES,
+    INTEGRATORS,
+    STANDARD_ATMOSPHERES,
+    TOUCHDOWN,
+    RunSpec,
+    System,
+)
+
+# text values that are keywords: like a deck's keyword values, case-insensitive
+_KEYWORD_SETS = (CONFLUENCE_MODELS, DAMPING_RATES, INTEGRATORS, STANDARD_ATMOSPHERES, TOUCHDOWN)
 
 RESERVED = ("run", "planet", "atmosphere", "wind", "gust", "solver", "initial", "phase")
 #: path heads a ``$phase set`` may change (plus the names of bodies, lines, confluences)
@@ -614,6 +625,16 @@ def _coerce_number(path: str, kind: str, value):
     return float(value)
 
 
+def fold_keyword(value: str, old) -> str:
+    """``value`` in the spelling of the keyword it names if ``old`` (the value it
+    replaces) is a keyword of a choice (a confluence model, an integrator, ...) that
+    ``value`` names in any case: 'Point_Mass' -> 'point_mass'; else ``value``."""
+    for keywords in _KEYWORD_SETS:
+        if old in keywords:
+            return next((k for k in keywords if k.lower() == value.lower()), value)
+    return value
+
+
 def _coerce(ref: Ref, value, old):
     path = ref.path
     if value is None and ref.optional:
@@ -621,7 +642,7 @@ def _coerce(ref: Ref, value, old):
     if ref.kind == "str":
         if not isinstance(value, str):
             raise PathError(f"'{path}' takes text, not {value!r}")
-        return value
+        return fold_keyword(value, old)
     if ref.kind in ("vector", "table"):
         if isinstance(value, str) or not hasattr(value, "__len__"):
             raise PathError(f"'{path}' takes a list of numbers, not {value!r}")

@@ -315,3 +315,25 @@ def test_inf_and_nan_are_refused_as_numbers_not_as_unquoted_text(word):
     (p,) = problems(text)
     assert f"'{word}' is not a number a deck takes: every value must be finite" in p.message
     assert (p.line, p.col) == (line_of(text, f"mass = {word}"), 39)
+
+
+def test_text_choices_are_case_insensitive_like_keyword_values():
+    """A deck's keyword values fold case (model = 'Equilibrium'); a phase ``set`` of a
+    confluence model, a dispersion's text choices and ``--set run.integrator=DP54`` did
+    not ('must be one of equilibrium, point_mass' for 'Point_Mass')."""
+    pm = "  set = 'confluence.model', 'point_mass', 'confluence.mass', 1.0, end"
+    phase = "$phase  name = 'descent', dt = 0.001, output_dt = 0.01,\n"
+    lower = load(edit(CASE2, "$phase  name = 'descent', end", phase + pm) + CONF_INITIAL).run
+    upper = load(
+        edit(CASE2, "$phase  name = 'descent', end", phase + pm.replace("point_mass", "Point_Mass"))
+        + CONF_INITIAL
+    ).run
+    assert upper == lower and upper.phases[0].set[0] == ("confluence.model", "point_mass")
+    disp = (
+        CASE2 + CONF_INITIAL + "$dispersion target = 'confluence.model', distribution = 'choice',\n"
+        "  choices = 'EQUILIBRIUM', 'Point_Mass' $end\n"
+    )
+    (spec,) = load(disp).dispersions
+    assert spec.choices == ("equilibrium", "point_mass")
+    run = loads_deck(CASE2, source="x.deck", overrides=("run.integrator=DP54",)).run
+    assert run.integrator == "dp54"
