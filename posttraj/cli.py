@@ -225,11 +225,11 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         for warning in initial_range_warnings(deck.run) + _time_limit_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
         if deck.dispersions:
-            from posttraj.deck.dispersions import tail_warnings
+            from posttraj.deck.dispersions import dispersion_warnings
             from posttraj.deck.spec import MonteCarloSpec
 
             mc_n = (deck.montecarlo or MonteCarloSpec()).n
-            for warning in tail_warnings(deck.run, deck.dispersions, mc_n):
+            for warning in dispersion_warnings(deck.run, deck.dispersions, mc_n):
                 click.echo(f"warning: {path}: {warning}", err=True)
     if failed:
         sys.exit(1)
@@ -777,9 +777,9 @@ def mc(
     except CampaignError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
-    from posttraj.deck.dispersions import tail_warnings
+    from posttraj.deck.dispersions import dispersion_warnings
 
-    for warning in tail_warnings(camp.spec.run, camp.plan.dispersions, camp.n):
+    for warning in dispersion_warnings(camp.spec.run, camp.plan.dispersions, camp.n):
         click.echo(f"warning: {warning}", err=True)
     try:
         if rule is not None:

@@ -436,6 +436,45 @@ def overlapping_dispersions(run, dispersions) -> list[tuple]:
 TAIL_P = 1e-6
 
 
+def dispersion_warnings(run, dispersions, n_runs: int) -> list[str]:
+    """What ``check`` and ``mc`` say of a campaign's dispersions before it runs:
+    :func:`tail_warnings` and :func:`overwritten_warnings`."""
+    return tail_warnings(run, dispersions, n_runs) + overwritten_warnings(run, dispersions)
+
+
+def overwritten_warnings(run, dispersions) -> list[str]:
+    """Warnings for dispersed values that a phase's ``set`` replaces: each run flies its
+    drawn value only until that phase starts (not at all if it is the first phase), then
+    the phase's value, the same in every run."""
+
+    def steps(path):
+        try:
+            return paths.resolve(run, path).steps
+        except paths.PathError:
+            return None
+
+    out = []
+    for d in dispersions:
+        target = steps(d.target)
+        if target is None:
+            continue
+        for k, ph in enumerate(run.phases):
+            hit = next((v for p, v in ph.set if steps(p) == target), None)
+            if hit is None:
+                continue
+            until = (
+                "so no run flies the drawn value (it is the first phase)"
+                if k == 0
+                else "so each run flies the drawn value only until that phase starts"
+            )
+            out.append(
+                f"dispersion of '{d.target}': phase '{ph.name}' sets it to {hit!r}, {until}; "
+                "from then on every run has the phase's value"
+            )
+            break
+    return out
+
+
 def tail_warnings(run, dispersions, n_runs: int) -> list[str]:
     """Warnings for unbounded dispersions (normal, lognormal) whose tails hold values no
     run can use (a normal mass with sigma = 40 % reaches 0 kg at 2.5 sigma): where the

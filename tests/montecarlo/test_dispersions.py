@@ -166,3 +166,36 @@ def test_check_says_how_many_runs_an_unbounded_tail_will_fail(tmp_path):
     assert tail_warnings(nominal.run, nominal.dispersions, 1000) == []
     r = CliRunner().invoke(main, ["check", str(bad)])
     assert r.exit_code == 0 and "draws below 0 (2.5 sigma)" in r.output
+
+
+def test_check_says_when_a_phase_set_replaces_a_dispersed_value(tmp_path):
+    """A phase that sets a dispersed value gives every run the phase's value from its
+    start: the dispersion then acts only before that phase (or never, in the first), and
+    check and mc said nothing (the spread of the campaign was silently smaller)."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+    from posttraj.deck.dispersions import overwritten_warnings
+    from posttraj.deck.load import load_deck
+
+    deck = Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck"
+    text = deck.read_text()
+    old = "$phase  name = 'descent', end = 'time', value = 60.0  $end"
+    assert old in text
+    two = tmp_path / "two.deck"
+    two.write_text(
+        text.replace(
+            old,
+            "$phase  name = 'early', set = 'single_riser.k', 5.0d4, end = 'time', value = 1.0 $end\n"
+            "$phase  name = 'late', set = 'parachute.cd', 0.5, end = 'time', value = 60.0 $end",
+        )
+    )
+    spec = load_deck(two)
+    cd, riser = overwritten_warnings(spec.run, spec.dispersions)
+    assert "'parachute.cd': phase 'late' sets it to 0.5" in cd and "only until" in cd
+    assert "'single_riser.k': phase 'early' sets it to 50000.0" in riser
+    assert "no run flies the drawn value" in riser
+    nominal = load_deck(deck)
+    assert overwritten_warnings(nominal.run, nominal.dispersions) == []
+    r = CliRunner().invoke(main, ["check", str(two)])
+    assert r.exit_code == 0 and "phase 'late' sets it to 0.5" in r.output
