@@ -10,6 +10,7 @@ table files the deck reads, at the relative paths the deck names them by.
 from __future__ import annotations
 
 import dataclasses
+import glob
 import hashlib
 import os
 import shutil
@@ -263,7 +264,13 @@ def check_outdir(outdir: Path, deck_path, overwrite: bool, keep=()) -> None:
 
 class staged_folder:
     """Context manager: a temporary folder beside ``target`` that replaces ``target`` as
-    a whole on success (and is removed on failure)."""
+    a whole on success (and is removed on failure).
+
+    The hidden folders are named ``.<target>.<pid>.*`` (the stage) and
+    ``.<target>.old.<pid>.*`` (the replaced run, for the instant of the swap).  A process
+    killed by a signal that cannot be caught (SIGKILL) leaves them: the next stage for the
+    same target removes those of processes no longer alive, and puts back a replaced run
+    whose new one never arrived."""
 
     def __init__(self, target: Path):
         self.target = Path(target)
@@ -271,7 +278,9 @@ class staged_folder:
     def __enter__(self) -> Path:
         parent = self.target.resolve().parent
         parent.mkdir(parents=True, exist_ok=True)
-        self.stage = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=parent))
+        _clean_stale_stages(self.target.resolve())
+        pid = os.getpid()
+        self.stage = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.{pid}.", dir=parent))
         os.chmod(self.stage, 0o777 & ~_umask())
         return self.stage
 
@@ -282,11 +291,42 @@ class staged_folder:
         target = self.target.resolve()
         old = None
         if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+            prefix = f".{target.name}.old.{os.getpid()}."
+            old = Path(tempfile.mkdtemp(prefix=prefix, dir=target.parent))
             os.replace(target, old / "run")
         os.replace(self.stage, target)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    """True if process ``pid`` exists (this user's or another's)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _clean_stale_stages(target: Path) -> None:
+    """Remove the hidden stage folders of ``target`` (absolute) left by dead processes
+    (:class:`staged_folder`); a replaced run among them goes back to ``target`` if
+    ``target`` is missing (the process died between the two renames of the swap)."""
+    head = f".{target.name}."
+    for folder in sorted(target.parent.glob(f"{glob.escape(head)}*")):
+        rest = folder.name[len(head) :].split(".")
+        is_old = rest[0] == "old"
+        if is_old:
+            rest = rest[1:]
+        if len(rest) != 2 or not rest[0].isdigit() or not folder.is_dir():
+            continue  # not a stage of this naming (or another target's whose name has dots)
+        if int(rest[0]) == os.getpid() or _alive(int(rest[0])):
+            continue
+        if is_old and (folder / "run").is_dir() and not target.exists():
+            os.replace(folder / "run", target)
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def not_a_folder(path: Path) -> str | None:

@@ -105,3 +105,39 @@ def test_a_run_with_a_table_from_outside_its_folder_is_reproduced_by_its_copied_
             if x.dtype.kind == "f":  # bit for bit, NaN included
                 x, y = x.view(np.uint64), y.view(np.uint64)
             assert np.array_equal(x, y), col
+
+
+def test_a_killed_runs_hidden_stage_folders_are_cleaned_and_its_replaced_run_put_back(tmp_path):
+    """SIGKILL of `posttraj run` (no handler runs) left its hidden stage folder beside
+    the output folder for good; killed between the two renames of the swap it left the
+    output folder missing, the earlier run inside a hidden folder.  The next stage for the
+    same folder removes the folders of dead processes and puts that run back."""
+    import os
+    import subprocess
+    import sys
+
+    from posttraj.batch import staged_folder
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    pid = int(dead.stdout)  # exited: no process has this pid now (short of reuse)
+    target = tmp_path / "out"
+    stale = tmp_path / f".out.{pid}.abc123"
+    (stale / "sub").mkdir(parents=True)
+    swapped = tmp_path / f".out.old.{pid}.def456"
+    (swapped / "run").mkdir(parents=True)
+    (swapped / "run" / "summary.json").write_text("{}")
+    live = tmp_path / f".out.{os.getppid()}.ghi789"  # a live process's stage: kept
+    live.mkdir()
+    other = tmp_path / f".out2.{pid}.jkl012"  # another folder's: not this target's
+    other.mkdir()
+    try:
+        with staged_folder(target) as stage:
+            assert not stale.exists() and not swapped.exists()
+            assert (target / "summary.json").read_text() == "{}"  # the earlier run is back
+            assert live.exists() and other.exists()
+            assert stage.name.startswith(f".out.{os.getpid()}.")
+            raise RuntimeError("this run fails")
+    except RuntimeError:
+        pass
+    assert (target / "summary.json").exists() and not stage.exists()  # still the earlier run
