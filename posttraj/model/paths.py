@@ -625,10 +625,12 @@ def _coerce_number(path: str, kind: str, value):
     return float(value)
 
 
-def fold_keyword(value: str, old) -> str:
+def fold_keyword(value, old):
     """``value`` in the spelling of the keyword it names if ``old`` (the value it
     replaces) is a keyword of a choice (a confluence model, an integrator, ...) that
     ``value`` names in any case: 'Point_Mass' -> 'point_mass'; else ``value``."""
+    if not isinstance(value, str):
+        return value
     for keywords in _KEYWORD_SETS:
         if old in keywords:
             return next((k for k in keywords if k.lower() == value.lower()), value)
