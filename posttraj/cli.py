@@ -10,6 +10,22 @@ from typing import Any
 
 import click
 
+# options that several commands share
+_set_option = click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="PATH=VALUE",
+    help="Override a deck value (SI), e.g. --set parachute.cd=0.5; repeatable.",
+)
+_allow_path_option = click.option(
+    "--allow-path",
+    "allow_paths",
+    multiple=True,
+    type=click.Path(),
+    help="Let tables name files under this path outside the deck's folder.",
+)
+
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="posttraj")
@@ -177,20 +193,8 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
 # `check` (issue 3, deck language): validate decks without running them.
 @main.command()
 @click.argument("decks", nargs=-1, required=True, type=click.Path())
-@click.option(
-    "--set",
-    "overrides",
-    multiple=True,
-    metavar="PATH=VALUE",
-    help="Override a deck value (SI), e.g. --set parachute.cd=0.5; repeatable.",
-)
-@click.option(
-    "--allow-path",
-    "allow_paths",
-    multiple=True,
-    type=click.Path(),
-    help="Let tables name files under this path outside the deck's folder.",
-)
+@_set_option
+@_allow_path_option
 def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple[str, ...]) -> None:
     """Validate DECKS (files or folders of *.deck); print problems and exit 1 if any."""
     import sys
@@ -287,20 +291,8 @@ def deck_files(names) -> tuple[list[Path], list[Path]]:
     help="Output folder (default outputs/<deck name>/); with several decks, "
     "each goes to OUTDIR/<deck name>/.",
 )
-@click.option(
-    "--set",
-    "overrides",
-    multiple=True,
-    metavar="PATH=VALUE",
-    help="Override a deck value (SI), e.g. --set parachute.cd=0.5; repeatable.",
-)
-@click.option(
-    "--allow-path",
-    "allow_paths",
-    multiple=True,
-    type=click.Path(),
-    help="Let tables name files under this path outside the deck's folder.",
-)
+@_set_option
+@_allow_path_option
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option(
     "--rerun",
