@@ -113,9 +113,16 @@ def bin_reduce(t, y, edges):
 
 
 def tension_envelope(
-    outdir, lines: list[str], n_bins: int = 1500, block: int = 250, run_peaks: dict | None = None
+    outdir,
+    lines: list[str],
+    n_bins: int = 1500,
+    block: int = 250,
+    run_peaks: dict | None = None,
+    run_ids=None,
 ):
-    """Envelope of ``<line>.tension`` over every trajectory of the campaign in ``outdir``.
+    """Envelope of ``<line>.tension`` over every trajectory of the campaign in ``outdir``
+    (or over the runs ``run_ids`` only: the report passes the runs its statistics use,
+    so that a failed run's trajectory, e.g. a numerical blow-up, is not drawn as a load).
 
     ``run_peaks[run_id][line] = (peak, time)`` (from ``samples.parquet``) are added to
     the bins of the runs that have a trajectory.
@@ -135,7 +142,8 @@ def tension_envelope(
     centers = 0.5 * (edges[:-1] + edges[1:])
     from posttraj.io.campaign import trajectory_run_ids
 
-    n = len(trajectory_run_ids(outdir))
+    keep = None if run_ids is None else {int(i) for i in run_ids}
+    n = len([i for i in trajectory_run_ids(outdir) if keep is None or int(i) in keep])
     env: dict = {}
     peaks: dict = {ln: (-math.inf, None, math.nan) for ln in lines}
     used: list[int] = []
@@ -157,6 +165,8 @@ def tension_envelope(
                     continue
 
         for run_id, t in runs():
+            if keep is not None and int(run_id) not in keep:
+                continue
             if row >= n:
                 break
             time = t["time"].to_numpy()

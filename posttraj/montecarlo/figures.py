@@ -27,9 +27,10 @@ def short(name: str) -> str:
     return name[6:] if name.startswith("input.") else name
 
 
-def envelope_figure(title, centers, env, lines, n_runs, nominal=None, spans=(), events=()):
+def envelope_figure(title, centers, env, lines, runs, nominal=None, spans=(), events=()):
     """Tension envelope per line (deck order): min-max and p1-p99 bands, median, the
-    nominal run (min/max decimated), phases and first events of the nominal run."""
+    nominal run (min/max decimated), phases and first events of the nominal run.
+    ``runs`` says which runs it covers ('40 runs'; an int N is 'N runs')."""
     plt = _plt()
     fig, axes = plt.subplots(
         len(lines), 1, figsize=(9, 2.5 * len(lines) + 0.6), sharex=True, squeeze=False
@@ -58,7 +59,9 @@ def envelope_figure(title, centers, env, lines, n_runs, nominal=None, spans=(), 
         ax.set_ylabel(f"{ln}\ntension [N]")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=7)
-    axes[0, 0].set_title(f"{title}: line tension envelope over {n_runs} runs")
+    if isinstance(runs, int):
+        runs = f"{runs} runs"
+    axes[0, 0].set_title(f"{title}: line tension envelope over {runs}")
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
     return fig

@@ -106,6 +106,36 @@ def _nominal_curves(outdir: Path, lines: list[str]):
     return curves, spans, events
 
 
+def envelope(data: an.CampaignData, n_bins: int = 1500):
+    """The report's tension envelope (``envelope.tension_envelope``) over the runs the
+    statistics use (``data.good``: the completed runs, or every run if none completed),
+    each with its true peaks from ``samples.parquet``.  A failed run's trajectory is left
+    out: a numerically unstable run's 1e7 N blow-up was drawn as the envelope's maximum
+    while the statistics (over the completed runs) said 2924 N."""
+    from posttraj.montecarlo import envelope as envm
+
+    ids = data.run_ids[data.good]
+    run_peaks: dict = {}
+    for ln in data.lines:
+        pk, pt = f"{ln}.peak_tension", f"{ln}.peak_tension_time"
+        if pk in data.columns and pt in data.columns:
+            for i, v, tt in zip(ids, data.values(pk), data.values(pt), strict=True):
+                run_peaks.setdefault(int(i), {})[ln] = (float(v), float(tt))
+    return envm.tension_envelope(
+        data.outdir, list(data.lines), n_bins=n_bins, run_peaks=run_peaks, run_ids=ids
+    )
+
+
+def envelope_runs_text(data: an.CampaignData, used) -> str:
+    """Which runs the envelope shows, for its title: '12 runs', or '5 completed runs; 3
+    failed runs left out' (the statistics' runs)."""
+    n_used = len(used)
+    left_out = data.n - int(data.good.sum())
+    if left_out == 0 or not data.good.any():
+        return f"{n_used} runs" + ("" if data.good.any() or not data.n else ", none completed")
+    return f"{n_used} completed runs; {left_out} failed runs left out"
+
+
 def write_report(outdir, until_metric: str | None = None, html: bool = True) -> dict:
     """Analyse the campaign in ``outdir`` and write its tables, plots and report.html.
 
@@ -119,7 +149,6 @@ def write_report(outdir, until_metric: str | None = None, html: bool = True) -> 
 
     from posttraj import __version__
     from posttraj.io.atomic import write_bytes, write_text
-    from posttraj.montecarlo import envelope as envm
     from posttraj.montecarlo import figures as figm
     from posttraj.montecarlo.html import render
 
@@ -173,18 +202,14 @@ def write_report(outdir, until_metric: str | None = None, html: bool = True) -> 
         write_bytes(outdir / "plots" / f"{name}.png", png)
 
     lines = list(data.lines)
-    run_peaks: dict = {}
-    for ln in lines:
-        pk, pt = f"{ln}.peak_tension", f"{ln}.peak_tension_time"
-        if pk in data.columns and pt in data.columns:
-            for i, v, tt in zip(data.run_ids, data.columns[pk], data.columns[pt], strict=True):
-                run_peaks.setdefault(int(i), {})[ln] = (float(v), float(tt))
-    centers, env, used, _peaks = envm.tension_envelope(outdir, lines, run_peaks=run_peaks)
+    centers, env, used, _peaks = envelope(data)
     if centers is not None:
         nominal, spans, events = _nominal_curves(outdir, lines)
         keep(
             "tension_envelope",
-            figm.envelope_figure(title, centers, env, lines, len(used), nominal, spans, events),
+            figm.envelope_figure(
+                title, centers, env, lines, envelope_runs_text(data, used), nominal, spans, events
+            ),
         )
     if heads:
         by_name = {r["metric"]: r for r in stats_rows}

@@ -274,3 +274,24 @@ def test_report_of_an_interrupted_campaign_says_so_and_keeps_units(campaign, tmp
     assert data.units["single_riser.peak_tension"] == "N"
     assert data.units["lander.final_speed"] == "m/s"
     assert "not complete" not in an.load(out).over
+
+
+def test_envelope_leaves_out_the_runs_the_statistics_leave_out(campaign):
+    # a numerically unstable run's blow-up (1.09e7 N) was the envelope's "max" while the
+    # statistics, over the completed runs, said 2924 N: the envelope now covers the
+    # statistics' runs and its title says how many failed runs it leaves out
+    from posttraj.montecarlo import analysis as an
+    from posttraj.montecarlo.report import envelope, envelope_runs_text
+
+    out, _ = campaign
+    data = an.load(out)
+    peak = data.columns["single_riser.peak_tension"]
+    k = int(np.argmax(np.where(data.good, peak, -np.inf)))
+    data.good[k] = False  # as if the largest peak came from a failed run
+    data.status[k] = "numerical_instability"
+    _, env, used, peaks = envelope(data, n_bins=37)
+    assert sorted(used) == sorted(int(i) for i in data.run_ids[data.good])
+    assert int(data.run_ids[k]) not in used and len(used) == N - 2
+    rest = float(peak[data.good].max())
+    assert np.nanmax(env["single_riser"]["max"]) == rest == peaks["single_riser"][0] < peak[k]
+    assert envelope_runs_text(data, used) == f"{N - 2} completed runs; 2 failed runs left out"
