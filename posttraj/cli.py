@@ -54,7 +54,7 @@ def main() -> None:
     "--run",
     "run",
     default=None,
-    help="Monte Carlo run id to show first, or 'worst' (largest peak tension).",
+    help="Monte Carlo run id to show first, or 'worst' (largest peak tension of a completed run).",
 )
 def view(outdir: str, host: str, port: int, run: str | None) -> None:
     """Open a run or Monte Carlo folder in the browser viewer (viser).
@@ -125,6 +125,29 @@ def _view(outdir: str, host: str, port: int, run: str | None, stop) -> None:
         app.stop()
 
 
+def _shown_run(outdir, choice) -> str:
+    """': run 2 (ok, peak tension 5021.3 N)' for a campaign export ('' for one run): the
+    default 'worst' did not say which run, nor that it is the worst completed one."""
+    from viewer.source import GOOD_STATUSES, WORST, open_folder
+
+    try:
+        folder = open_folder(outdir)
+        rid = folder.resolve_run(choice)
+        text = folder.describe_run(rid)
+    except (OSError, ValueError):
+        return ""
+    if not text or rid is None:
+        return ""
+    if choice in (None, WORST):
+        done = folder.status(rid) in GOOD_STATUSES
+        text += (
+            ", the largest peak tension of the completed runs"
+            if done
+            else ", the largest peak tension of all runs: none completed"
+        )
+    return f": {text}"
+
+
 @main.command()
 @click.argument("outdir", type=click.Path(exists=True, file_okay=False))
 @click.option(
@@ -145,7 +168,7 @@ def _view(outdir: str, host: str, port: int, run: str | None, stop) -> None:
     "--run",
     "run",
     default=None,
-    help="Monte Carlo run id to export, or 'worst' (largest peak tension).",
+    help="Monte Carlo run id to export, or 'worst' (largest peak tension of a completed run).",
 )
 def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None) -> None:
     """Export a run for offline viewing: a rerun .rrd and/or a static .viser playback."""
@@ -170,7 +193,7 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
             raise click.ClickException(str(exc)) from exc
         except OSError as exc:  # the file's folder is a file, read-only, ...
             raise click.ClickException(f"cannot write {rrd}: {_write_problem(rrd, exc)}") from exc
-        click.echo(f"wrote {path}  (open with: rerun {path})")
+        click.echo(f"wrote {path}{_shown_run(outdir, choice)}  (open with: rerun {path})")
     if viser_file:
         from viewer.viser_app import export_viser
 
@@ -183,7 +206,8 @@ def export(outdir: str, rrd: str | None, viser_file: str | None, run: str | None
                 f"cannot write {viser_file}: {_write_problem(viser_file, exc)}"
             ) from exc
         click.echo(
-            f"wrote {path}; play it with: python -m http.server -b 127.0.0.1 -d "
+            f"wrote {path}{_shown_run(outdir, choice)}; play it with: python -m http.server "
+            f"-b 127.0.0.1 -d "
             f"{path.parent} 8000  then open "
             f"http://127.0.0.1:8000/index.html?playbackPath=/{path.name}"
         )

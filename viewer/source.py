@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 WORST = "worst peak tension"
+GOOD_STATUSES = ("ok", "landed")  # as posttraj.montecarlo.analysis (not imported: light)
 
 
 @dataclass(frozen=True)
@@ -78,11 +79,17 @@ class OutputFolder:
             yield rid, table.to_pandas()
 
     def worst_run_id(self) -> int:
-        """Run with the largest peak tension of any line (among runs with a trajectory)."""
+        """Run with the largest peak tension of any line among the completed runs with a
+        trajectory (status ok/landed: the runs the report's statistics use; every run
+        with a trajectory if none completed).  A failed run's peak (a numerical blow-up
+        of 1e7 N) is no load: 'worst' opened it as the campaign's worst case."""
         if not self.is_montecarlo:
             raise ValueError("not a Monte Carlo folder")
         s = self.samples
         s = s[s["run_id"].isin(self.run_ids)]
+        if "status" in s.columns:
+            done = s[s["status"].isin(GOOD_STATUSES)]
+            s = done if len(done) else s
         cols = [c for c in s.columns if c.endswith(".peak_tension")]
         if not cols or len(s) == 0:
             return self.run_ids[0]
@@ -98,6 +105,15 @@ class OutputFolder:
         if len(row) == 0 or not cols:
             return None
         return float(np.nanmax(row[cols].to_numpy(np.float64)))
+
+    def describe_run(self, run_id: int | None) -> str:
+        """Which run a view or export shows, in words ('' for a single-run folder):
+        'run 2 (ok, peak tension 5021.3 N)'."""
+        if not self.is_montecarlo or run_id is None:
+            return ""
+        peak = self.peak_tension(int(run_id))
+        peak_txt = f", peak tension {peak:.6g} N" if peak is not None and np.isfinite(peak) else ""
+        return f"run {int(run_id)} ({self.status(int(run_id)) or '?'}{peak_txt})"
 
     def status(self, run_id: int) -> str:
         if not self.is_montecarlo or "status" not in self.samples.columns:

@@ -57,3 +57,34 @@ def test_a_run_without_rows_is_a_message_not_an_index_error(run_dir, tmp_path):
         load_run(open_folder(empty))
     res = CliRunner().invoke(main, ["export", str(empty), "--viser", str(tmp_path / "x.viser")])
     assert res.exit_code == 1 and "has no trajectory rows" in res.output, res.output
+
+
+def test_worst_is_the_worst_completed_run_and_export_says_which(mc_dir, tmp_path):
+    """A failed run's peak (a numerically unstable run's 1.09e7 N blow-up) is no load:
+    'worst' opened and exported it as the campaign's worst case, and export did not say
+    which run it wrote."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from posttraj.cli import _shown_run
+
+    out = tmp_path / "mc"
+    shutil.copytree(mc_dir, out)
+    t = pq.read_table(out / "samples.parquet")
+    peak = t["single_riser.peak_tension"].to_numpy().copy()
+    peak[4] = 1.09e7  # run 4 failed (EP_MAX_ITER) with the largest peak
+    t = t.set_column(t.schema.get_field_index("single_riser.peak_tension"),
+                     "single_riser.peak_tension", pa.array(peak))  # fmt: skip
+    pq.write_table(t, out / "samples.parquet")
+    f = open_folder(out)
+    assert f.worst_run_id() == WORST_RUN and f.resolve_run(WORST) == WORST_RUN
+    assert _shown_run(out, None).startswith(f": run {WORST_RUN} (ok, peak tension ")
+    assert "of the completed runs" in _shown_run(out, None)
+    assert _shown_run(out, "4").startswith(": run 4 (EP_MAX_ITER, peak tension 1.09e+07 N)")
+    t = t.set_column(t.schema.get_field_index("status"), "status",
+                     pa.array(["max_time"] * len(MC_RUNS)))  # fmt: skip
+    pq.write_table(t, out / "samples.parquet")
+    assert open_folder(out).worst_run_id() == 4  # none completed: the largest of all
+    assert "of all runs: none completed" in _shown_run(out, None)
