@@ -184,7 +184,7 @@ def stages(deck: str, overrides, k: int, repeat: int) -> dict:
         for i, d in zip(ids, draws, strict=True):
             run = mcd.apply(plan.base, d)
             t = tick("apply", t)
-            row = {f"input.{x}": v for x, v in mcd.applied_values(run, targets).items()}
+            row = {f"input.{x}": v for x, v in mcd.applied_values(run, targets, d).items()}
             t = tick("read back", t)
             traj = simulate(run, keep_rows=worker._rows_kept(plan.outputs, False, i))
             t = tick("ENGINE (simulate)", t)

@@ -125,6 +125,42 @@ def apply(run: RunSpec, draws: dict) -> RunSpec:
     return set_values(run, list(draws.items()))
 
 
-def applied_values(run: RunSpec, targets: Iterable[str]) -> dict[str, float | str]:
-    """The values of ``targets`` read back from a built ``run`` (what the model got)."""
-    return {t: get_value(run, t) for t in targets}
+def applied_values(
+    run: RunSpec, targets: Iterable[str], draws: dict | None = None
+) -> dict[str, float | str]:
+    """The values of ``targets`` read back from a built ``run`` (what the model got).
+
+    With the run's ``draws``, a virtual polar velocity (``initial.<b>.horizontal_speed``,
+    ``initial.<b>.heading``) is read back in the draws' representation of the same
+    velocity: the heading on the drawn branch (a heading drawn uniform 0..360 deg was
+    read back as atan2 in (-180, 180], so 270 deg showed as -90 deg and the column, its
+    statistics and rank correlations no longer followed the deck's distribution), and
+    a negative drawn speed as negative with the heading turned by pi (hypot read it
+    back as |v|).  The velocity read is the built model's either way."""
+    out = {t: get_value(run, t) for t in targets}
+    if draws:
+        _polar_as_drawn(run, out, draws)
+    return out
+
+
+def _polar_as_drawn(run: RunSpec, out: dict, draws: dict) -> None:
+    """Rewrite ``out``'s polar velocity read-backs in the draws' representation (above)."""
+    bases = {
+        t.rsplit(".", 1)[0]
+        for t in out
+        if t.startswith("initial.") and t.endswith((".horizontal_speed", ".heading"))
+    }
+    for base in sorted(bases):
+        sk, hk = f"{base}.horizontal_speed", f"{base}.heading"
+        speed, heading = float(get_value(run, sk)), float(get_value(run, hk))
+        if not speed > 0:
+            continue  # no horizontal velocity: no direction to read back
+        drawn_speed, drawn_heading = draws.get(sk), draws.get(hk)
+        if isinstance(drawn_speed, float) and drawn_speed < 0:
+            speed, heading = -speed, heading + math.pi
+        if isinstance(drawn_heading, float) and math.isfinite(drawn_heading):
+            heading += 2.0 * math.pi * round((drawn_heading - heading) / (2.0 * math.pi))
+        if sk in out:
+            out[sk] = speed
+        if hk in out:
+            out[hk] = heading

@@ -282,7 +282,7 @@ def run_one(
             draws = mcd.sample_inputs(plan.dispersions, plan.n, plan.seed, ids=[run_id])[0]
         stage = "applying the dispersions"
         run = mcd.apply(plan.base, draws)
-        for t, v in mcd.applied_values(run, targets).items():
+        for t, v in mcd.applied_values(run, targets, draws).items():
             row[f"input.{t}"] = v
         stage = "simulating"
         t1 = time.perf_counter()

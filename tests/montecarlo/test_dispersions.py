@@ -199,3 +199,25 @@ def test_check_says_when_a_phase_set_replaces_a_dispersed_value(tmp_path):
     assert overwritten_warnings(nominal.run, nominal.dispersions) == []
     r = CliRunner().invoke(main, ["check", str(two)])
     assert r.exit_code == 0 and "phase 'late' sets it to 0.5" in r.output
+
+
+def test_polar_velocity_is_read_back_as_drawn(short_deck):
+    # case3_montecarlo's heading is uniform 0..360 deg: a draw of 3.898 rad was read back
+    # as atan2's -2.385 rad (2 in 3 of the first 20 runs), and a negative drawn speed as
+    # |v| with the heading turned: the columns did not follow the deck's distribution
+    from posttraj.model.paths import get_value
+
+    base = short_deck.run
+    for speed, heading in ((2.5, 3.897742203066814), (-1.5, 1.0), (0.75, 6.2), (2.0, -0.5)):
+        draws = {"initial.lander.horizontal_speed": speed, "initial.lander.heading": heading}
+        run = apply(base, draws)
+        got = applied_values(run, list(draws), draws)
+        assert got == pytest.approx(draws, rel=1e-13, abs=1e-13)
+        (v,) = [b.velocity_enu for b in run.initial.bodies if b.name == "lander"]
+        assert math.isclose(v[0], speed * math.sin(heading), abs_tol=1e-13)
+        assert math.isclose(v[1], speed * math.cos(heading), abs_tol=1e-13)
+    # the heading alone keeps the nominal speed (1 m/s east): on the drawn branch too
+    run = apply(base, {"initial.lander.heading": 5.0})
+    got = applied_values(run, ["initial.lander.heading"], {"initial.lander.heading": 5.0})
+    assert got["initial.lander.heading"] == pytest.approx(5.0, abs=1e-13)
+    assert get_value(run, "initial.lander.heading") == pytest.approx(5.0 - 2 * math.pi)
