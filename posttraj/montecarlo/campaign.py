@@ -614,9 +614,13 @@ class Campaign:
         )
 
     # ---------------------------------------------------------------- ending
-    def worst_ids(self, table, k: int, metric: str = "") -> list[int]:
+    @staticmethod
+    def worst_ids(table, k: int, metric: str = "") -> list[int]:
         """The ``k`` run ids with the largest ``metric`` (default: the largest peak tension
-        of any line); ties broken by the lower id."""
+        of any line); ties broken by the lower id.  Completed runs (status ok/landed, the
+        runs the report's statistics use) come first, failed ones only after every
+        completed run: a numerically unstable run's 1e7 N blow-up is no load, and it
+        took the full trajectory of the worst real case."""
         import numpy as np
 
         if table is None or k <= 0:
@@ -634,7 +638,13 @@ class Campaign:
         )
         score = np.where(np.isfinite(vals), vals, -np.inf).max(axis=1)
         ids = table["run_id"].to_numpy()
-        order = np.lexsort((ids, -score))
+        if "status" in table.column_names:
+            from posttraj.montecarlo.analysis import GOOD_STATUSES
+
+            failed = np.array([s not in GOOD_STATUSES for s in table["status"].to_pylist()])
+        else:
+            failed = np.zeros(len(ids), dtype=bool)
+        order = np.lexsort((ids, -score, failed))
         return [int(ids[j]) for j in order[:k] if np.isfinite(score[j])]
 
     def ids_beyond(self) -> list[int]:
@@ -680,7 +690,7 @@ class Campaign:
                 if pol.worst_metric
                 else [c for c in names if c.endswith(".peak_tension")]
             )
-            table = index.table(["run_id", *metrics])  # a few columns, not the rows
+            table = index.table(["run_id", "status", *metrics])  # a few columns, not the rows
             ids = self.worst_ids(table, pol.worst_k, pol.worst_metric)
         else:
             ids = self._missing_full_ids(index)

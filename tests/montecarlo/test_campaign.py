@@ -313,3 +313,21 @@ def test_replay_outdir_is_guarded_like_a_run_folder(one_worker, tmp_path):
     assert replay("2", "-o", str(other)).exit_code == 0  # its own earlier replay: replaced
     r = replay("3", "-o", str(other))
     assert r.exit_code == 1 and "holds the replay of run 2" in r.output
+
+
+def test_worst_k_are_the_worst_completed_runs():
+    # --trajectories worst:2 on a campaign with 3 numerically unstable runs (a choice of
+    # riser K = 2e7 N/m at dt 0.01 s) kept runs 4 and 6, the blow-ups (1.09e7, 3.9e6 N),
+    # not the worst real loads; failed runs now come after every completed run
+    import pyarrow as pa
+
+    from posttraj.montecarlo.campaign import Campaign
+
+    t = pa.table({
+        "run_id": [0, 1, 2, 3, 4, 5],
+        "status": ["numerical_instability", "ok", "landed", "ok", "numerical_instability", "ok"],
+        "riser.peak_tension": [0.41, 2450.3, 2924.5, 2429.2, 1.09e7, 2741.2],
+    })  # fmt: skip
+    assert Campaign.worst_ids(t, 2) == [2, 5]
+    assert Campaign.worst_ids(t, 5, "riser.peak_tension") == [2, 5, 1, 3, 4]
+    assert Campaign.worst_ids(t.drop_columns(["status"]), 1) == [4]  # no status: as before
