@@ -1231,7 +1231,7 @@ def _read_sets(ctx, r: GroupReader, run: RunSpec) -> list:
                     ctx.error(p.loc, f"'set' path: {got}")
                     continue
                 if got is None or not paths.is_phase_path(run, got[0]):
-                    ctx.error(p.loc, _set_path_message(run, p.value))
+                    ctx.error(p.loc, _set_path_message(run, got[0] if got else p.value))
                     continue
                 path, factor = got
             kind = paths.path_kind(run, path)
@@ -1330,6 +1330,8 @@ def _set_path_message(run: RunSpec, path: str) -> str:
     head = path.split(".")[0]
     if paths.is_run_canopy_path(run, path):
         return "'set' path " + paths.RUN_CANOPY_MESSAGE.format(path=path)
+    if paths.is_run_added_mass_path(run, path):
+        return "'set' path " + paths.ADDED_MASS_MESSAGE.format(path=path)
     if head in paths.RESERVED and head not in paths.PHASE_ROOTS and paths.is_path(run, path):
         return (
             f"'set' path '{path}' is not a model value a phase can change "

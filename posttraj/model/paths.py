@@ -727,6 +727,44 @@ RUN_CANOPY_MESSAGE = (
 )
 
 
+#: a body's added-mass fields: run values, not phase-settable (a jump of the added mass
+#: is an impulse the equations do not carry, as an 'instant' stage of a canopy with added
+#: mass, which check refuses; and the added-mass columns would come and go with it)
+ADDED_MASS_FIELDS = frozenset(
+    {
+        "added_mass",
+        "added_mass_lateral",
+        "inflated_diameter",
+        "added_mass_coefficient",
+        "added_mass_coefficient_lateral",
+        "added_inertia",
+        "added_inertia_coefficient",
+    }
+)
+ADDED_MASS_MESSAGE = (
+    "'{path}' is not a model value a phase can change (a body's added mass that changes "
+    "at once would be an impulse the equations do not carry; it holds for the whole run: "
+    "use --set {path}=..., or let it follow a canopy's stages)"
+)
+
+
+def _is_added_mass_path(bodies, names) -> bool:
+    return (
+        len(names) == 2
+        and names[1] in ADDED_MASS_FIELDS
+        and any(b.name == names[0] for b in bodies)
+    )
+
+
+def is_run_added_mass_path(run: RunSpec, path: str) -> bool:
+    """True if ``path`` is a body's added-mass value (run-wide, not phase-settable)."""
+    try:
+        names, _ = _split(path)
+    except PathError:
+        return False
+    return _is_added_mass_path(run.system.bodies, names)
+
+
 def is_run_canopy_path(run: RunSpec, path: str) -> bool:
     """True if ``path`` is a canopy or deployment value (run-wide, not phase-settable)."""
     try:
@@ -743,7 +781,7 @@ def is_phase_path(run: RunSpec, path: str) -> bool:
         resolve(run, path)
     except PathError:
         return False
-    if is_run_canopy_path(run, path):
+    if is_run_canopy_path(run, path) or _is_added_mass_path(run.system.bodies, names):
         return False
     return names[0] in PHASE_ROOTS or names[0] not in RESERVED
 
@@ -759,6 +797,8 @@ def set_system_value(system: System, path: str, value) -> System:
         raise PathError(f"'{path}' is not a model value a phase can change")
     if len(names) > 1 and names[1] in ("canopy", "deploy"):
         raise PathError(RUN_CANOPY_MESSAGE.format(path=path))
+    if _is_added_mass_path(system.bodies, names):
+        raise PathError(ADDED_MASS_MESSAGE.format(path=path))
     try:
         if len(names) < 2:
             raise _unknown(path)
@@ -817,8 +857,13 @@ def list_paths(run: RunSpec, numeric_only: bool = False, phase: bool = False) ->
     out: list[str] = []
     if not phase:
         _list_obj("run.", run, out)
-    out.extend(_system_paths(run.system))
-    if not phase:
+    if phase:
+        bodies = run.system.bodies
+        out.extend(
+            p for p in _system_paths(run.system) if not _is_added_mass_path(bodies, p.split("."))
+        )
+    else:
+        out.extend(_system_paths(run.system))
         _list_obj("solver.", run.system.solver, out)
         out.append("initial.time")
         for bi in run.initial.bodies:

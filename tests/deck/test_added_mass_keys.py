@@ -66,3 +66,37 @@ def test_the_values_each_model_uses_still_load():
     text = edit(MARS.read_text(), "inflated_diameter = 10.55", "added_mass = 5.0")
     loads_deck(text, source="ok.deck", base_dir=DECKS)  # given: no error
     loads_deck(MARS.read_text(), source="ok.deck", base_dir=DECKS)  # geometry
+
+
+GUSTY = """$run  title = 'a', t_max = 10, dt = 0.01  $end
+$planet  name = 'flat', mu = 1e-20, r_equator = 1.0e6  $end
+$atmosphere  model = 'constant', density = 1.2  $end
+$body  name = 'ball', dof = 3, mass = 10.0, added_mass = 30.0  $end
+$initial  body = 'ball', altitude = 1000.0, velocity_enu = 10, 0, 0  $end
+$phase  name = 'p1', end = 'time', value = 1.0  $end
+$phase  name = 'p2', end = 'time', value = 2.0, set = 'ball.added_mass', 0.0  $end
+"""
+
+
+@pytest.mark.parametrize("key", ["added_mass", "added_mass_kg", "inflated_diameter"])
+def test_a_phase_set_of_an_added_mass_is_a_located_error(key):
+    """A phase set of the added mass: 30 -> 0 kg raised a KeyError traceback (the added-mass
+    columns of the two phases differ); any change at once is an impulse the equations do
+    not carry (the rule of an 'instant' canopy stage)."""
+    text = GUSTY.replace("'ball.added_mass', 0.0", f"'ball.{key}', 0.0")
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck")
+    got = str(exc.value)
+    assert "is not a model value a phase can change (a body's added mass" in got, got
+    assert f"bad.deck:{line_of(text, 'p2')}:" in got, got
+
+
+def test_a_phase_set_of_an_added_mass_is_refused_in_the_api():
+    import dataclasses as dc
+
+    from posttraj.executive.run import simulate
+
+    run = loads_deck(GUSTY.replace(", set = 'ball.added_mass', 0.0", "")).run
+    ph = dc.replace(run.phases[1], set=(("ball.added_mass", 0.0),))
+    with pytest.raises(ValueError, match="a body's added mass that changes at once"):
+        simulate(dc.replace(run, phases=(run.phases[0], ph)))
