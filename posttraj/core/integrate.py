@@ -56,8 +56,12 @@ from posttraj.core.params import (
     BI_DOF,
     BI_OFFSET,
     LF_L0,
+    LOAD_A,
+    LOAD_B,
+    LOAD_TOTAL,
     LT_A,
     LT_B,
+    LT_LOAD,
     MP_KINK,
     PI_INDEX,
     PI_KIND,
@@ -749,16 +753,20 @@ def _canopy_drag(b, t, y, P):
 
 
 @jit
-def _line_load(b, f, P):
-    """Sum [N] of the tensions of the lines with an end on body b (its line load)."""
+def _line_load(b, f, P, total=False):
+    """Sum [N] of the tensions of the lines with an end on body b that count in its line
+    load (``LT_LOAD``: not a line from a canopy upstream of a canopy b); with ``total``
+    only those that also count in the canopies' total load."""
     f, P = borrowed((f, P))
     load = 0.0
     for li in range(f.tensions.shape[0]):
         pa, pb = P.line_topo[li, LT_A], P.line_topo[li, LT_B]
+        role = P.line_topo[li, LT_LOAD]
         on_a = P.pt_i[pa, PI_KIND] == POINT_BODY and P.pt_i[pa, PI_INDEX] == b
         on_b = P.pt_i[pb, PI_KIND] == POINT_BODY and P.pt_i[pb, PI_INDEX] == b
-        if on_a or on_b:
-            load += f.tensions[li]
+        if (on_a and role & LOAD_A) or (on_b and role & LOAD_B):
+            if not total or role & LOAD_TOTAL:
+                load += f.tensions[li]
     return load
 
 
@@ -863,7 +871,7 @@ def _track_peaks(peaks, t, y, f, P):
             peaks[pk.line_load + b, 0] = load
             peaks[pk.line_load + b, 1] = t
         if P.body_i[b, BI_CANOPY]:
-            total += load
+            total += _line_load(b, f, P, True)
             canopies = True
         if P.body_i[b, BI_CAN_LEN] > 0:
             drag = _canopy_drag(b, t, y, P)

@@ -79,8 +79,12 @@ CF_WIDTH = 8
 LAW_EXPONENT, LAW_TABLE, LAW_INSTANT = 0, 1, 2
 # pt_i columns
 PI_KIND, PI_INDEX = 0, 1
-# line_topo columns: point a, point b, EP slot of a, EP slot of b (-1 if known), active
-LT_A, LT_B, LT_EPA, LT_EPB, LT_ACTIVE = 0, 1, 2, 3, 4
+# line_topo columns: point a, point b, EP slot of a, EP slot of b (-1 if known), active,
+# load roles (LOAD_* bits, ``model.system.canopy_line_roles``)
+LT_A, LT_B, LT_EPA, LT_EPB, LT_ACTIVE, LT_LOAD = 0, 1, 2, 3, 4, 5
+# a line's tension counts in the line load of the body at its end a / end b, and in the
+# canopies' total load
+LOAD_A, LOAD_B, LOAD_TOTAL = 1, 2, 4
 # A line counts as taut once stretched by more than this [m].  Without it a line
 # resting exactly at its free length (the three risers of the paper's case at the
 # apex) would flip state on 1e-16 m rounding noise; the kink of the tension law
@@ -150,7 +154,7 @@ class RHSParams(NamedTuple):
     pt_i: np.ndarray  # (np, 2) int: kind, index
     pt_r_B: np.ndarray  # (np, 3) m
     # lines
-    line_topo: np.ndarray  # (nl, 5) int, see LT_*
+    line_topo: np.ndarray  # (nl, 6) int, see LT_*
     line_f: np.ndarray  # (nl, LF_NODES + nodes): l0 [m], k [N/m], c [N s/m], material, see LF_*
     # confluences
     conf_i: np.ndarray  # (nc, 3) int, see CI_*

@@ -15,6 +15,7 @@ import numpy as np
 from posttraj import __version__
 from posttraj.io.atomic import write_text
 from posttraj.io.parquet import write_table
+from posttraj.model.system import line_load_roles
 
 atomic_write_text = write_text  # the one atomic writer, posttraj.io.atomic
 
@@ -103,7 +104,8 @@ TOUCHDOWN_KEYS = (
 
 def canopy_summary(traj) -> dict:
     """Per canopy body (shape 'canopy' or a canopy model): its load, the sum of the
-    tensions of the lines attached to it [N] (peak and its time from every step and
+    tensions of the lines attached to it [N] (not a line from a canopy upstream of it, a
+    drogue on a main: ``model.system.line_load_roles``) (peak and its time from every step and
     event, as the line peaks; final), its share of the total load of all canopies at the
     total's peak (every step) and at the last row (steady descent), the peak drag force
     [N] (every step) and its canopy events (line stretch, disreefs) [s]; and the total's
@@ -115,15 +117,21 @@ def canopy_summary(traj) -> dict:
     names = [b["name"] for b in bodies if b.get("shape") == "canopy" or f"{b['name']}.cds" in cols]
     if not names or not len(t):
         return {}
+    meta_lines = traj.meta.get("lines", [])
+    roles = line_load_roles(
+        set(names), [b["name"] for b in bodies], [(ln["end_a"], ln["end_b"]) for ln in meta_lines]
+    )
     loads = {}
+    total: np.ndarray = np.zeros(len(t))
     for name in names:
-        lines = [
-            ln["name"]
-            for ln in traj.meta.get("lines", [])
-            if name in (ln["end_a"].partition(".")[0], ln["end_b"].partition(".")[0])
-        ]
-        loads[name] = sum((cols[f"{ln}.tension"] for ln in lines), np.zeros(len(t)))
-    total: np.ndarray = sum(loads.values(), np.zeros(len(t)))
+        lines = []  # (line, counts in the total): as core.integrate._line_load
+        for ln, (ra, rb, rt) in zip(meta_lines, roles, strict=True):
+            on_a = ln["end_a"].partition(".")[0] == name
+            on_b = ln["end_b"].partition(".")[0] == name
+            if (on_a and ra) or (on_b and rb):
+                lines.append((ln["name"], rt))
+        loads[name] = sum((cols[f"{ln}.tension"] for ln, _ in lines), np.zeros(len(t)))
+        total = total + sum((cols[f"{ln}.tension"] for ln, rt in lines if rt), np.zeros(len(t)))
     i_peak = int(np.argmax(total))
     peaks = getattr(traj, "peaks", None)
     true_total = getattr(peaks, "canopy_load", None)

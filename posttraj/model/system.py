@@ -163,6 +163,57 @@ def canopy_bodies(system: System) -> set[str]:
     return {b.name for b in system.bodies if b.shape == "canopy" or b.name in models}
 
 
+def canopy_line_roles(system: System) -> list[tuple[bool, bool, bool]]:
+    """Per line of ``system.lines``: does its tension count in the line load of the body
+    at end a, of the body at end b, and in the canopies' total load?
+    (:func:`line_load_roles` of the system's canopies, bodies and line ends.)"""
+    return line_load_roles(
+        canopy_bodies(system),
+        [b.name for b in system.bodies],
+        [(ln.end_a, ln.end_b) for ln in system.lines],
+    )
+
+
+def line_load_roles(canopies, bodies, ends) -> list[tuple[bool, bool, bool]]:
+    """Load roles of lines with ends ``ends`` ((ref a, ref b): 'body.point' or a
+    confluence) among ``bodies`` (names), ``canopies`` of them: per line, (counts in the
+    load of the body at end a, at end b, in the canopies' total load).
+
+    A canopy's load is what its riser carries toward the payload: a line from another
+    canopy farther from the payload (a drogue or pilot chute on a main; distance in lines
+    to the nearest body that is no canopy) pulls on it from upstream, so that line counts
+    in the upstream canopy's load only, and not in the total (it is inside the canopy
+    system: the total is the load the canopies deliver to the rest).  Every other line
+    counts for the bodies at its ends, and in the total when it joins a canopy to anything
+    but another canopy.  Lines through a confluence between two canopies are not told
+    apart (they count as a cluster's risers do)."""
+    nodes = [(a.partition(".")[0], b.partition(".")[0]) for a, b in ends]
+    dist = {b: 0 for b in bodies if b not in canopies}
+    frontier = list(dist)
+    while frontier:  # breadth first, in lines, from the bodies that are no canopy
+        nxt = []
+        for x in frontier:
+            for a, b in nodes:
+                for u, v in ((a, b), (b, a)):
+                    if u == x and v not in dist:
+                        dist[v] = dist[x] + 1
+                        nxt.append(v)
+        frontier = nxt
+    far = float("inf")
+
+    def counts(x, y):
+        return x not in canopies or y == x or not dist.get(y, far) > dist.get(x, far)
+
+    out = []
+    for a, b in nodes:
+        ca, cb = counts(a, b), counts(b, a)
+        total = (a in canopies and ca and (b not in canopies or b == a)) or (
+            b in canopies and cb and (a not in canopies or a == b)
+        )
+        out.append((ca, cb, total))
+    return out
+
+
 def n_body_states(system: System) -> int:
     return sum(cp.BODY6_SIZE if b.dof == 6 else cp.BODY3_SIZE for b in system.bodies)
 
@@ -397,13 +448,17 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
             return -1
         return conf_ep_index[pt_index[point_id]]
 
+    roles = [
+        cp.LOAD_A * ra + cp.LOAD_B * rb + cp.LOAD_TOTAL * rt
+        for ra, rb, rt in canopy_line_roles(system)
+    ]
     line_topo = np.array(
         [
-            [a, b, ep_slot(a), ep_slot(b), 0 if ln.name in pm.released else 1]
-            for a, b, ln in zip(line_a, line_b, lines, strict=False)
+            [a, b, ep_slot(a), ep_slot(b), 0 if ln.name in pm.released else 1, role]
+            for a, b, ln, role in zip(line_a, line_b, lines, roles, strict=False)
         ],
         dtype=np.int64,
-    ).reshape(-1, 5)
+    ).reshape(-1, 6)
     line_f = line_rows(lines)
     wind = system.wind
     i64 = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
