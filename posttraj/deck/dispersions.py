@@ -439,7 +439,87 @@ TAIL_P = 1e-6
 def dispersion_warnings(run, dispersions, n_runs: int) -> list[str]:
     """What ``check`` and ``mc`` say of a campaign's dispersions before it runs:
     :func:`tail_warnings` and :func:`overwritten_warnings`."""
-    return tail_warnings(run, dispersions, n_runs) + overwritten_warnings(run, dispersions)
+    return (
+        tail_warnings(run, dispersions, n_runs)
+        + estimate_warnings(run, dispersions)
+        + overwritten_warnings(run, dispersions)
+    )
+
+
+# An unbounded draw is looked at by estimate_warnings at this many sigma (0.135 % of the
+# runs draw beyond it on each side).
+ESTIMATE_Z = 3.0
+
+
+def estimate_warnings(run, dispersions) -> list[str]:
+    """Warnings for dispersions whose choices, bounds or 3-sigma values reach a model the
+    deck check's estimates refuse (a step outside the integrator's stability region for
+    a stiffer line or a lighter body, an initial stretch load).  A dispersion's bounds
+    are checked with the values alone (the estimates are for the deck): a choice of
+    K = 2e7 N/m for a line between 5 and 100 kg at dt = 0.01 s passed check with OK,
+    and every run drawing it (3 of 8) ended NUMERICAL_INSTABILITY.  Nothing is said if
+    the nominal run itself has such a problem (check reports it) or if the value is
+    impossible (``tail_warnings`` and the bounds' errors say so)."""
+    from posttraj.deck.checks import check_run
+
+    try:
+        if check_run(run):
+            return []
+    except (ArithmeticError, ValueError):
+        return []
+
+    def problem(target, value) -> str | None:
+        try:
+            trial = paths.set_values(run, [(target, value)])
+            if check_run(trial, estimates=False):
+                return None  # an impossible value: said by the bounds' errors or tails
+            found = check_run(trial)
+        except (paths.PathError, ArithmeticError, ValueError):
+            return None
+        return "; ".join(msg for _, msg in found) or None
+
+    out = []
+    for d in dispersions:
+        cands: list[tuple[float, str]] = []  # (value, which runs draw it, in words)
+        if d.distribution == "choice":
+            w = list(d.weights) if d.weights else [1.0] * len(d.choices)
+            total = float(sum(w))
+            for c, wi in zip(d.choices, w, strict=True):
+                if not isinstance(c, str) and wi > 0:
+                    cands.append(
+                        (float(c), f"the {100.0 * wi / total:.3g} % of the runs drawing {c!r}")
+                    )
+        elif d.distribution in ("uniform", "truncated_normal"):
+            cands += [
+                (float(d.low), f"the runs drawing near low = {d.low!r}"),
+                (float(d.high), f"the runs drawing near high = {d.high!r}"),
+            ]
+        elif d.distribution == "normal" and d.sigma:
+            for side in (-1.0, 1.0):
+                v = float(d.mean) + side * ESTIMATE_Z * float(d.sigma)
+                cands.append(
+                    (
+                        v,
+                        f"the runs drawing beyond {v:.6g} ({side * ESTIMATE_Z:+g} sigma, 0.135 % of the runs)",
+                    )
+                )
+        elif d.distribution == "lognormal" and d.sigma_log:
+            for side in (-1.0, 1.0):
+                v = float(d.median) * math.exp(side * ESTIMATE_Z * float(d.sigma_log))
+                cands.append(
+                    (
+                        v,
+                        f"the runs drawing beyond {v:.6g} ({side * ESTIMATE_Z:+g} sigma, 0.135 % of the runs)",
+                    )
+                )
+        for value, who in cands:
+            why = problem(d.target, value)
+            if why:
+                out.append(
+                    f"dispersion of '{d.target}' ({d.distribution}): {who} will likely fail: "
+                    f"{why} (check refuses this value in a deck)"
+                )
+    return out
 
 
 def overwritten_warnings(run, dispersions) -> list[str]:

@@ -221,3 +221,46 @@ def test_polar_velocity_is_read_back_as_drawn(short_deck):
     got = applied_values(run, ["initial.lander.heading"], {"initial.lander.heading": 5.0})
     assert got["initial.lander.heading"] == pytest.approx(5.0, abs=1e-13)
     assert get_value(run, "initial.lander.heading") == pytest.approx(5.0 - 2 * math.pi)
+
+
+PROBE_DECK = """
+$run  title = 'two 3dof bodies', t_max = 20.0, dt = 0.01, output_dt = 0.05, integrator = 'rk4'  $end
+$planet name = 'earth', mu = 3.986004418e14, r_equator = 6378137.0, r_polar = 6378137.0, omega = 0.0 $end
+$atmosphere  model = 'constant', density = 1.2  $end
+$body name = 'chute', dof = 3, mass = 5.0, cd = 1.0, sref = 20.0, attach = 'p', 0.0, 0.0, 0.0 $end
+$body name = 'load', dof = 3, mass = 100.0, attach = 'p', 0.0, 0.0, 0.0 $end
+$line name = 'riser', from = 'chute.p', to = 'load.p', l0 = 5.0, k = 20000.0, c = 200.0 $end
+$initial body = 'load', altitude = 2000.0, velocity_enu = 5.0, 0.0, -15.0 $end
+$initial body = 'chute', relative_to = 'load', offset_enu = 0.0, 0.0, 4.99, velocity_enu = 5.0, 0.0, -15.0 $end
+$phase name = 'fall', end = 'time', value = 20.0 $end
+$montecarlo n = 8, seed = 7 $end
+$dispersion target = 'riser.k', distribution = 'choice', choices = 20000.0, 2.0e7, weights = 3, 1 $end
+$dispersion target = 'load.mass', distribution = 'uniform', low = 0.01, high = 100.0 $end
+$dispersion target = 'chute.cd', distribution = 'normal', sigma_percent = 10.0 $end
+"""
+
+
+def test_check_warns_of_a_dispersion_reaching_an_unstable_step(tmp_path):
+    """check refuses K = 2e7 N/m at dt = 0.01 s in a deck (RK4's stability region), but a
+    'choice' dispersion reaching it passed check with OK, and 3 of 8 runs of the campaign
+    ended NUMERICAL_INSTABILITY: bounds, choices and 3-sigma values are now tried with the
+    check's estimates too (a warning: the runs that do not draw them are fine)."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+    from posttraj.deck.dispersions import estimate_warnings
+    from posttraj.deck.load import load_deck
+
+    deck = tmp_path / "probe.deck"
+    deck.write_text(PROBE_DECK)
+    spec = load_deck(deck)
+    warnings = estimate_warnings(spec.run, spec.dispersions)
+    assert len(warnings) == 2, warnings
+    k, mass = warnings
+    assert k.startswith("dispersion of 'riser.k' (choice): the 25 % of the runs drawing 20000000.0")
+    assert "outside RK4's stability region for line 'riser'" in k
+    assert "'load.mass' (uniform): the runs drawing near low = 0.01 will likely fail" in mass
+    nominal = load_deck(Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck")
+    assert estimate_warnings(nominal.run, nominal.dispersions) == []
+    r = CliRunner().invoke(main, ["check", str(deck)])
+    assert r.exit_code == 0 and "25 % of the runs drawing 20000000.0 will likely fail" in r.output
