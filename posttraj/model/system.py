@@ -184,9 +184,9 @@ def line_load_roles(canopies, bodies, ends) -> list[tuple[bool, bool, bool]]:
     to the nearest body that is no canopy) pulls on it from upstream, so that line counts
     in the upstream canopy's load only, and not in the total (it is inside the canopy
     system: the total is the load the canopies deliver to the rest).  Every other line
-    counts for the bodies at its ends, and in the total when it joins a canopy to anything
-    but another canopy.  Lines through a confluence between two canopies are not told
-    apart (they count as a cluster's risers do)."""
+    counts for the bodies at its ends, and in the total when it joins a canopy to the
+    rest: anything but another canopy or a confluence the rest reaches only through a
+    canopy (a swivel between a drogue and its main)."""
     nodes = [(a.partition(".")[0], b.partition(".")[0]) for a, b in ends]
     dist = {b: 0 for b in bodies if b not in canopies}
     frontier = list(dist)
@@ -199,17 +199,32 @@ def line_load_roles(canopies, bodies, ends) -> list[tuple[bool, bool, bool]]:
                         dist[v] = dist[x] + 1
                         nxt.append(v)
         frontier = nxt
+    # the nodes the rest reaches without passing through a canopy (a confluence between a
+    # drogue and its main is not one: its load is inside the canopy system)
+    free = {b for b in bodies if b not in canopies}
+    frontier = list(free)
+    while frontier:
+        nxt = []
+        for x in frontier:
+            for a, b in nodes:
+                for u, v in ((a, b), (b, a)):
+                    if u == x and v not in free:
+                        if v not in canopies:
+                            nxt.append(v)
+                        free.add(v)
+        frontier = nxt
     far = float("inf")
 
     def counts(x, y):
         return x not in canopies or y == x or not dist.get(y, far) > dist.get(x, far)
 
+    def to_rest(x, y):  # a line from canopy x to y is part of what the canopies deliver
+        return y == x or (y not in canopies and y in free)
+
     out = []
     for a, b in nodes:
         ca, cb = counts(a, b), counts(b, a)
-        total = (a in canopies and ca and (b not in canopies or b == a)) or (
-            b in canopies and cb and (a not in canopies or a == b)
-        )
+        total = (a in canopies and ca and to_rest(a, b)) or (b in canopies and cb and to_rest(b, a))
         out.append((ca, cb, total))
     return out
 

@@ -19,6 +19,7 @@ from posttraj.io.results import canopy_summary
 from posttraj.model.spec import (
     Body,
     BodyInitial,
+    Confluence,
     ConstantAtmosphere,
     Event,
     InitialState,
@@ -33,8 +34,7 @@ MD, MM, MP = 2.0, 10.0, 100.0
 P0 = (("p", (0.0, 0.0, 0.0)),)
 
 
-@pytest.fixture(scope="module")
-def train():
+def _train(swivel):
     bodies = (
         Body("drogue", mass=MD, dof=3, cd=1.0, sref=8.0, shape="canopy", attach=P0),
         Body("main", mass=MM, dof=3, cd=1.0, sref=40.0, shape="canopy", attach=P0),
@@ -44,7 +44,15 @@ def train():
         Line("bridle", "drogue.p", "main.p", 5.0, 2000.0, 100.0),
         Line("riser", "main.p", "payload.p", 10.0, 20000.0, 600.0),
     )
-    system = System(MARS_PAPER, ConstantAtmosphere(0.0135), bodies, lines)
+    confs = ()
+    if swivel:  # the bridle in two halves through a swivel (an equilibrium point)
+        lines = (
+            Line("bridle", "drogue.p", "swivel", 2.5, 4000.0, 200.0),
+            Line("bridle_2", "swivel", "main.p", 2.5, 4000.0, 200.0),
+            lines[1],
+        )
+        confs = (Confluence("swivel"),)
+    system = System(MARS_PAPER, ConstantAtmosphere(0.0135), bodies, lines, confs)
     init = InitialState(
         bodies=(
             BodyInitial("payload", altitude=8000.0, velocity_enu=(0.0, 0.0, -60.0)),
@@ -62,7 +70,17 @@ def train():
     return traj
 
 
-def test_a_drogue_on_a_main_is_the_drogues_load_not_the_mains(train):
+@pytest.fixture(scope="module")
+def train():
+    return _train(swivel=False)
+
+
+@pytest.mark.parametrize("swivel", [False, True])
+def test_a_drogue_on_a_main_is_the_drogues_load_not_the_mains(train, swivel):
+    """Directly, or through a swivel (a confluence the payload reaches only through the
+    main: the drogue's line into it is inside the canopy system too)."""
+    if swivel:
+        train = _train(swivel=True)
     s = canopy_summary(train)
     bridle, riser = train["bridle.tension"], train["riser.tension"]
     assert s["drogue"]["final_load"] == bridle[-1]
