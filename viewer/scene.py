@@ -324,8 +324,12 @@ def build_scene(df, meta: dict, frame: LocalFrame | None = None) -> Scene:
 
 
 def alpha_text(scene: Scene, i: int) -> str:
-    """Readout of every body's total angle of attack at row ``i`` ('' if none has one)."""
-    parts = [f"{name} {np.degrees(a[i]):.1f}°" for name, a in scene.alpha_total.items()]
+    """Readout of every body's total angle of attack at row ``i`` ('' if none has one;
+    'no flow' where it is NaN: no air-relative speed, no direction)."""
+    parts = [
+        f"{name} {np.degrees(a[i]):.1f}°" if np.isfinite(a[i]) else f"{name} no flow"
+        for name, a in scene.alpha_total.items()
+    ]
     return ("α_t " + ", ".join(parts)) if parts else ""
 
 

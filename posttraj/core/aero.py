@@ -233,11 +233,12 @@ def table_aero(P, i, va_B, w_air_B, rho, sound, area):
     speed = np.sqrt(u * u + vc * vc)
     qbar = 0.5 * rho * speed * speed
     mach = speed / sound
+    if speed == 0.0:  # no flow, no direction: the angles are undefined (nan), no load
+        out[6], out[7], out[8], out[9] = np.nan, np.nan, mach, qbar
+        return out
     alpha_t = np.arctan2(vc, u)
     phi = np.arctan2(v, w)
     out[6], out[7], out[8], out[9] = alpha_t, phi, mach, qbar
-    if speed == 0.0:
-        return out
     ca, cn, cm = aero_coefficients(P, i, alpha_t, mach)
     qs = qbar * area
     lref = P.aero_f[i, AF_LREF]

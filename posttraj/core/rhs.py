@@ -1276,8 +1276,12 @@ def cg_air_B(t, y, P, i, D):
 @jit_inline
 def total_angle(ua, va, wa):
     """Total angle of attack [rad] of the air-relative velocity (ua, va, wa) in the
-    aerodynamic axes: the angle of the velocity from +x."""
-    return np.arctan2(np.sqrt(va * va + wa * wa), ua)
+    aerodynamic axes: the angle of the velocity from +x; nan in still air (no
+    velocity, no direction: arctan2 of zeros said 0 or 180 deg by the sign of a zero)."""
+    vc = np.sqrt(va * va + wa * wa)
+    if vc == 0.0 and ua == 0.0:
+        return np.nan
+    return np.arctan2(vc, ua)
 
 
 @jit_inline
@@ -1287,7 +1291,8 @@ def cg_flow_angles(t, y, P, i, D):
     ``alpha_total`` column and the run's largest total angle of attack
     (``core.integrate._track_angles``) read."""
     ua, va, wa = cg_air_B(t, y, P, i, D)
-    return total_angle(ua, va, wa), np.arctan2(va, wa), ua, va, wa
+    at = total_angle(ua, va, wa)
+    return at, np.arctan2(va, wa) if at == at else np.nan, ua, va, wa
 
 
 @jit_inline
@@ -1375,8 +1380,11 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
             if six:
                 row[AR_ALPHA_T] = at
                 row[AR_ROLL] = ph
-                row[AR_ALPHA] = np.arctan2(wa, ua)
-                row[AR_BETA] = np.arcsin(min(1.0, max(-1.0, va / sp))) if sp > 0.0 else 0.0
+                if sp > 0.0:
+                    row[AR_ALPHA] = np.arctan2(wa, ua)
+                    row[AR_BETA] = np.arcsin(min(1.0, max(-1.0, va / sp)))
+                else:  # still air or undefined angles (nan): no flow direction
+                    row[AR_ALPHA] = row[AR_BETA] = np.nan
                 up0, up1, up2 = up_N(lat[i, k], lon[i, k], tk, P.omega_planet)
                 row[AR_SWING] = angle_from(D, up0, up1, up2)
             for a in range(3):

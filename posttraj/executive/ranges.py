@@ -150,7 +150,9 @@ def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
         else:
             x = np.asarray(columns[key], dtype=float)
         tol = end_tolerance(system, rng.quantity, rng.low, rng.high)
-        inside = (x >= rng.low - tol) & (x <= rng.high + tol)
+        # nan is not an exit: an angle of attack without flow (speed 0), where the
+        # coefficients are not read (no load)
+        inside = ~((x < rng.low - tol) | (x > rng.high + tol))
         if not inside[0]:
             bound = rng.low if x[0] < rng.low else rng.high
             exits.append(
@@ -160,6 +162,8 @@ def range_exits(system: System, columns: dict, peaks=None) -> list[RangeExit]:
             bound = rng.low if x[i] < rng.low else rng.high
             # linear between the rows on each side of the bound
             w = (bound - x[i - 1]) / (x[i] - x[i - 1]) if x[i] != x[i - 1] else 1.0
+            if not np.isfinite(w):
+                w = 1.0  # from a row without a value (nan): the first row outside
             t_exit = float(t[i - 1] + w * (t[i] - t[i - 1]))
             exits.append(RangeExit(t_exit, str(phase[i]), rng.table, rng.body, rng.quantity, bound))
         if peaks is not None:  # each end the rows never passed

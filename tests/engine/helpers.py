@@ -78,3 +78,22 @@ def grid_rows(traj, dt, t0=0.0):
     idx = np.nonzero(on)[0]
     _, first = np.unique(n[idx], return_index=True)
     return idx[first]
+
+
+FLOW_ANGLES = ("alpha_total", "aero_roll", "alpha", "sideslip")
+
+
+def nonfinite_columns(traj) -> list[str]:
+    """The float columns of ``traj`` holding a NaN or inf, except a body's flow angles at
+    rows where it has no air-relative speed (no flow direction: NaN by design)."""
+    bad = []
+    for name, col in traj.columns.items():
+        if col.dtype.kind != "f":
+            continue
+        ok = np.isfinite(col)
+        body, _, quantity = name.rpartition(".")
+        if quantity in FLOW_ANGLES and f"{body}.speed" in traj.columns:
+            ok |= np.asarray(traj.columns[f"{body}.speed"]) == 0.0
+        if not np.all(ok):
+            bad.append(name)
+    return bad

@@ -255,3 +255,31 @@ def test_an_orbit_below_the_tables_bottom_between_rows_is_an_exit():
     assert periapsis - 1e-7 <= low.value <= periapsis + 0.5 * h_dd * 0.005**2
     assert low.time == exit_.time
     assert "b" not in traj.peaks.altitude_high  # never above the table's top
+
+
+def test_no_flow_has_no_angle_of_attack():
+    """A body at rest in still air has no flow direction: its angles of attack are nan
+    at that instant, not arctan2 of zeros (0 or 180 deg by the sign of a zero).  The
+    canopy of paper case 2, dropped from rest, read 180 deg at t = 0 and the summary's
+    largest total angle of attack was that 180 deg (afterwards it falls at ~1e-15 rad);
+    a coefficient-table canopy dropped from rest also 'left the table's range at t = 0'."""
+    from pathlib import Path
+
+    from posttraj.cases import paper_run
+    from posttraj.deck.load import load_deck
+
+    tr = simulate(paper_run(2, "equilibrium", t_end=0.3))
+    for col in ("alpha_total", "aero_roll", "alpha", "sideslip"):
+        x = np.asarray(tr.columns[f"parachute.{col}"])
+        assert np.isnan(x[0]) and np.all(np.isfinite(x[1:])), col
+    rec = summarize(tr)["bodies"]["parachute"]
+    assert rec["max_alpha_total_deg"] < 1e-9 and rec["max_alpha_total_time"] > 0.0
+    deck = Path(__file__).resolve().parents[2] / "decks" / "mars_dgb_aero.deck"
+    rest = ("initial.lander.velocity_enu=0,0,0", "initial.parachute.velocity_enu=0,0,0")
+    tr = simulate(load_deck(deck, overrides=(*rest, "run.t_max=0.1")).run)
+    s = summarize(tr)
+    alpha = np.asarray(tr.columns["parachute.alpha_total"])
+    assert np.isnan(alpha[0]) and s["warnings"] == []
+    rec = s["bodies"]["parachute"]  # the canopy tilted 10 deg from up: ~10 deg once falling
+    assert rec["max_alpha_total_time"] > 0.0
+    assert np.nanmax(alpha) <= math.radians(rec["max_alpha_total_deg"]) < math.radians(11.0)

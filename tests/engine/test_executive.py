@@ -34,7 +34,7 @@ from posttraj.model.spec import (
 )
 from posttraj.model.system import PhaseModel, build_params, initial_state_vector
 
-from .helpers import MARS_PAPER, grid_rows, time_run
+from .helpers import MARS_PAPER, grid_rows, nonfinite_columns, time_run
 
 G = 3.7
 # a planet so large that gravity is uniform to 1e-7 over a few km: g = mu / R^2 = 3.7 m/s^2
@@ -230,7 +230,7 @@ def _columns_equal(a, b, rows_a=slice(None), rows_b=slice(None)):
     for name in a.columns:
         if name == "phase":
             continue
-        if not np.array_equal(a[name][rows_a], b[name][rows_b]):
+        if not np.array_equal(a[name][rows_a], b[name][rows_b], equal_nan=True):
             return name
     return None
 
@@ -319,9 +319,7 @@ def test_impossible_equilibrium_point_ends_with_ep_failed(max_iter):
     traj = simulate(dataclasses.replace(run, system=system))
     assert traj.status is RunStatus.EP_FAILED
     assert "t = " in traj.reason and "confluence" in traj.reason
-    for name, col in traj.columns.items():
-        if col.dtype.kind == "f":
-            assert np.all(np.isfinite(col)), name
+    assert nonfinite_columns(traj) == []
 
 
 def test_ep_failure_reason_reports_the_real_residual():

@@ -129,7 +129,7 @@ def test_linear_material_is_the_k_line_bit_for_bit():
     a, b = simulate(runs[0]), simulate(runs[1])
     assert a.status == b.status and len(a.columns["time"]) > 100
     for name, col in a.columns.items():
-        assert np.array_equal(col, b.columns[name]), name
+        assert np.array_equal(col, b.columns[name], equal_nan=col.dtype.kind == "f"), name
 
 
 def test_ea_stiffness_follows_a_changed_l0(case2_ea_text):

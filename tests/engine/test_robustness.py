@@ -25,6 +25,8 @@ from posttraj.executive.result import RunStatus
 from posttraj.executive.run import simulate
 from posttraj.verify import halve_steps
 
+from .helpers import nonfinite_columns
+
 
 def _dispersed(slack, v_east, v_north, pitch, yaw, c_scale, k_scale, cd_scale):
     run = paper_run(3, t_end=3.0)
@@ -74,9 +76,7 @@ def test_dispersed_paper_vehicle_runs_through_slack_and_taut(
             fine = simulate(halve_steps(halve_steps(run)))
         assert fine.status is RunStatus.COMPLETED, fine.reason
         return
-    for name, col in traj.columns.items():
-        if col.dtype.kind == "f":
-            assert np.all(np.isfinite(col)), name
+    assert nonfinite_columns(traj) == []
     # Newton converged at every evaluation (the status); its work stays small on average
     # (300 random draws: <= 3.7 iterations a step, the stall this test was written for
     # took ~MAX_ITER); one evaluation may take more (a retry and the second solve: up

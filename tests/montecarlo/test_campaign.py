@@ -10,7 +10,7 @@ import subprocess
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from mc_common import MC_DECK, POSTTRAJ, SHORT, sha
+from mc_common import MC_DECK, POSTTRAJ, SHORT, same_table, sha
 
 from posttraj.io.campaign import campaign_row, read_trajectory_table
 from posttraj.montecarlo.campaign import CampaignError, OutputPolicy, run_campaign
@@ -88,7 +88,7 @@ def test_two_workers_same_bytes(one_worker, tmp_path):
     run_campaign(MC_DECK, N, SEED, out2, workers=2, batch_size=2, overrides=SHORT, outputs=POLICY)
     assert sha(out2 / "samples.parquet") == sha(out1 / "samples.parquet")
     for i in range(N):
-        assert read_trajectory_table(out1, i).equals(read_trajectory_table(out2, i))
+        assert same_table(read_trajectory_table(out1, i), read_trajectory_table(out2, i))
 
 
 def test_dask_local_cluster_same_bytes(one_worker, tmp_path):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from mc_common import MC_DECK, POSTTRAJ, SHORT, sha
+from mc_common import MC_DECK, POSTTRAJ, SHORT, same_table, sha
 
 from posttraj.io.campaign import read_trajectory_table
 from posttraj.montecarlo.campaign import run_campaign
@@ -67,7 +67,7 @@ def test_resume_reruns_truncated_and_missing_trajectories(ref, tmp_path):
     assert res.ran == len(rerun) and res.skipped == N - len(rerun)
     assert sha(out / "samples.parquet") == sha(ref / "samples.parquet")
     for i in range(N):
-        assert read_trajectory_table(out, i).equals(read_trajectory_table(ref, i))
+        assert same_table(read_trajectory_table(out, i), read_trajectory_table(ref, i))
     assert _resume(out).ran == 0  # now intact
 
 
@@ -89,7 +89,7 @@ def test_resume_reruns_a_run_whose_trajectory_was_altered(ref, tmp_path):
     )
     res = _resume(out)
     assert 4 in res.repaired and "does not match" in res.repaired[4]
-    assert read_trajectory_table(out, 4).equals(read_trajectory_table(ref, 4))
+    assert same_table(read_trajectory_table(out, 4), read_trajectory_table(ref, 4))
     assert sha(out / "samples.parquet") == sha(ref / "samples.parquet")
 
 

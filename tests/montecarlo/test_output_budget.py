@@ -91,10 +91,10 @@ def test_coarse_rows_lose_nothing_a_reader_sees(default_runs):
             elif name.endswith((".latitude", ".longitude")):
                 assert got.dtype == np.float64
                 assert np.max(np.abs(got - want)) <= 2.0**-37, name
-            elif got.dtype == np.float32:
-                assert np.array_equal(got, want.astype(np.float32)), name
+            elif got.dtype == np.float32:  # (a flow angle at zero air speed is NaN)
+                assert np.array_equal(got, want.astype(np.float32), equal_nan=True), name
             else:
-                assert np.array_equal(got, want), name
+                assert np.array_equal(got, want, equal_nan=True), name
 
 
 def test_quantize_edges():

@@ -69,6 +69,8 @@ def test_readout_shows_the_angle_of_attack(engine_run_dir):
     assert text.startswith("α_t ") and "parachute" in text and "lander" in text
     want = np.degrees(df["parachute.alpha_total"].to_numpy()[i])
     assert f"parachute {want:.1f}°" in text
+    # at t = 0 the bodies are at rest: no flow, no angle (NaN), said as such
+    assert sc.alpha_text(s, 0) == "α_t parachute no flow, lander no flow"
 
 
 def test_lines_are_drawn_from_the_recorded_line_ends(engine_run_dir):
