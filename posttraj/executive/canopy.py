@@ -121,6 +121,22 @@ def start_stage(pm: PhaseModel, P, t: float, y: np.ndarray, trig: Armed, phase: 
     return dataclasses.replace(pm, canopy_state=state), records
 
 
+def never_filling(pm: PhaseModel) -> tuple[str, ...]:
+    """Warnings for the canopy stages of ``pm`` (a run's last model) that started at zero
+    air-relative speed with a fill_distance law: their fill time n_fill D0 / V is
+    infinite, so they never filled (the drag area stayed where the stage started)."""
+    out = []
+    for body, k, t0, t_fill, _cds in pm.canopy_state:
+        if math.isinf(t_fill):
+            can = next(c for c in pm.system.canopies if c.body == body)
+            out.append(
+                f"stage '{can.stages[k - 1].name}' of canopy '{body}' started at t = {t0:.6f} s "
+                "at zero air-relative speed: its fill time fill_distance / V is infinite and "
+                "it never filled (give fill_time for a start from rest)"
+            )
+    return tuple(out)
+
+
 def apply_deployments(system: System, P, y: np.ndarray) -> np.ndarray:
     """Initial state with every deployed bag's velocity set to its vehicle's plus the
     ejection velocity (``speed`` along ``direction_B`` of the vehicle's B frame)."""

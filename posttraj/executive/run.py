@@ -594,7 +594,7 @@ def simulate(
     deployment_columns(system, columns, units, series, keep)
     run_peaks = _peaks_of(system, peaks)
     exits = range_exits(system, series, run_peaks)
-    warnings = tuple(e.message() for e in exits)
+    warnings = tuple(e.message() for e in exits) + canopy.never_filling(pm)
     if exits:
         last = events.pop()  # run_end / run_failed stays last
         for e in exits:

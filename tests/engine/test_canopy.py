@@ -16,6 +16,8 @@ tabulated curve with overshoot.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -395,3 +397,19 @@ def test_instant_stage_with_added_mass_is_refused():
     system = dc.replace(run.system, canopies=(dc.replace(can, stages=(can.stages[0], st)),))
     with pytest.raises(ValueError, match="instant stage would change the added mass"):
         simulate(dc.replace(run, system=system))
+
+
+def test_a_fill_distance_stage_started_at_rest_is_said_never_to_fill():
+    """A constant-fill-distance stage takes t_fill = n_fill D0 / V at its start: started
+    at zero air speed that is infinite, and the canopy never filled, in silence (a run
+    OK with the drag area of the bag)."""
+    stage = CanopyStage("full", inflation=Inflation(n=2, fill_distance=12.0))
+    run = _decel_run([stage], 50.0, t_end=0.5, cds_initial=0.5, dt=1e-2)
+    rest = InitialState(bodies=(BodyInitial("chute", altitude=1000.0, velocity_enu=(0, 0, 0)),))
+    traj = simulate(dataclasses.replace(run, initial=rest))
+    (warning,) = traj.warnings
+    assert "stage 'full' of canopy 'chute' started at t = 0.000000 s at zero" in warning
+    assert "never filled" in warning
+    assert np.all(np.asarray(traj.columns["chute.cds"]) == 0.5)  # the bag's drag area
+    moving = simulate(run)
+    assert moving.warnings == () and moving.columns["chute.cds"][-1] > 0.5
