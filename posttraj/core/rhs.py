@@ -149,18 +149,29 @@ def _cross(a0, a1, a2, b0, b1, b2):
 def air_velocity(r_N, v_N, t, P):
     """Air-relative velocity [m/s, N] and geodetic altitude [m] of a point at r_N (3,)
     [m, N] moving at v_N (3,) [m/s, N]: the tuple (v0, v1, v2, alt), no array made."""
+    va0, va1, va2, alt, _lat, _lon, _w0, _w1, _w2 = air_velocity_wind(r_N, v_N, t, P)
+    return va0, va1, va2, alt
+
+
+@jit_inline
+def air_velocity_wind(r_N, v_N, t, P):
+    """:func:`air_velocity` and what it finds on the way: (v0, v1, v2, alt, lat, lon,
+    w0, w1, w2), the point's geodetic latitude and longitude [rad] and the wind [m/s, N]
+    (zeros without wind)."""
     w = P.omega_planet
     va0 = v_N[0] + w * r_N[1]  # - omega x r, omega = (0, 0, w)
     va1 = v_N[1] - w * r_N[0]
     va2 = v_N[2]
     lat, lon, alt = geodetic_N(r_N, t, P.omega_planet, P.r_eq, P.r_pol)
+    w0 = w1 = w2 = 0.0
     if P.wind_on:
         w_enu = wind_enu(alt, t, P)
         w_N = rotate_P_to_N(dcm_PL(lat, lon) @ w_enu, P.omega_planet, t)
-        va0 -= w_N[0]
-        va1 -= w_N[1]
-        va2 -= w_N[2]
-    return va0, va1, va2, alt
+        w0, w1, w2 = w_N[0], w_N[1], w_N[2]
+        va0 -= w0
+        va1 -= w1
+        va2 -= w2
+    return va0, va1, va2, alt, lat, lon, w0, w1, w2
 
 
 @jit
@@ -308,7 +319,7 @@ def added_mass_state(t, y, P, i, D):
     W = P.omega_planet
     r = y[o : o + 3]
     v = y[o + 3 : o + 6]
-    v_air, alt = air_velocity_N(r, v, t, P)
+    va0, va1, va2, alt, lat, lon, wn0, wn1, wn2 = air_velocity_wind(r, v, t, P)
     rho = density(alt, P)
     rn = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
     h_dot = (r[0] * (v[0] + W * r[1]) + r[1] * (v[1] - W * r[0]) + r[2] * v[2]) / rn
@@ -316,7 +327,7 @@ def added_mass_state(t, y, P, i, D):
     m_ax, m_lat, m_ax_dot, m_lat_dot = body_added_mass(P, i, t, rho, rho_dot)
     if not six:  # a point has no axes: the axial value in every direction
         m_lat, m_lat_dot = m_ax, m_ax_dot
-    u = _mtv(D, v_air[0], v_air[1], v_air[2])
+    u = _mtv(D, va0, va1, va2)
     w0 = w1 = w2 = 0.0
     if six:
         w0, w1, w2 = y[o + 10], y[o + 11], y[o + 12]
@@ -330,12 +341,9 @@ def added_mass_state(t, y, P, i, D):
     # planet (~ V / R of the wind) is neglected
     a0, a1, a2 = -W * v[1], W * v[0], 0.0
     if P.wind_on:
-        lat, lon, _h = geodetic_N(r, t, W, P.r_eq, P.r_pol)
-        L = dcm_PL(lat, lon)
-        w_N = rotate_P_to_N(L @ wind_enu(alt, t, P), W, t)
-        dw_N = rotate_P_to_N(L @ wind_rate_enu(alt, h_dot, t, P), W, t)
-        a0 += dw_N[0] - W * w_N[1]
-        a1 += dw_N[1] + W * w_N[0]
+        dw_N = rotate_P_to_N(dcm_PL(lat, lon) @ wind_rate_enu(alt, h_dot, t, P), W, t)
+        a0 += dw_N[0] - W * wn1
+        a1 += dw_N[1] + W * wn0
         a2 += dw_N[2]
     ab = _mtv(D, a0, a1, a2)
     out = np.empty(14)

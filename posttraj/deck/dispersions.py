@@ -438,7 +438,7 @@ TAIL_P = 1e-6
 
 def dispersion_warnings(run, dispersions, n_runs: int) -> list[str]:
     """What ``check`` and ``mc`` say of a campaign's dispersions before it runs:
-    :func:`tail_warnings` and :func:`overwritten_warnings`."""
+    :func:`tail_warnings`, :func:`estimate_warnings` and :func:`overwritten_warnings`."""
     return (
         tail_warnings(run, dispersions, n_runs)
         + estimate_warnings(run, dispersions)
@@ -494,23 +494,11 @@ def estimate_warnings(run, dispersions) -> list[str]:
                 (float(d.low), f"the runs drawing near low = {d.low!r}"),
                 (float(d.high), f"the runs drawing near high = {d.high!r}"),
             ]
-        elif d.distribution == "normal" and d.sigma:
-            for side in (-1.0, 1.0):
-                v = float(d.mean) + side * ESTIMATE_Z * float(d.sigma)
+        elif _unbounded(d):
+            for z in (-ESTIMATE_Z, ESTIMATE_Z):
+                v = d.at_z(z)
                 cands.append(
-                    (
-                        v,
-                        f"the runs drawing beyond {v:.6g} ({side * ESTIMATE_Z:+g} sigma, 0.135 % of the runs)",
-                    )
-                )
-        elif d.distribution == "lognormal" and d.sigma_log:
-            for side in (-1.0, 1.0):
-                v = float(d.median) * math.exp(side * ESTIMATE_Z * float(d.sigma_log))
-                cands.append(
-                    (
-                        v,
-                        f"the runs drawing beyond {v:.6g} ({side * ESTIMATE_Z:+g} sigma, 0.135 % of the runs)",
-                    )
+                    (v, f"the runs drawing beyond {v:.6g} ({z:+g} sigma, 0.135 % of the runs)")
                 )
         for value, who in cands:
             why = problem(d.target, value)
@@ -555,6 +543,13 @@ def overwritten_warnings(run, dispersions) -> list[str]:
     return out
 
 
+def _unbounded(d) -> bool:
+    """True for a normal or lognormal dispersion with a spread (its draws unbounded)."""
+    return bool(
+        (d.distribution == "normal" and d.sigma) or (d.distribution == "lognormal" and d.sigma_log)
+    )
+
+
 def tail_warnings(run, dispersions, n_runs: int) -> list[str]:
     """Warnings for unbounded dispersions (normal, lognormal) whose tails hold values no
     run can use (a normal mass with sigma = 40 % reaches 0 kg at 2.5 sigma): where the
@@ -567,18 +562,9 @@ def tail_warnings(run, dispersions, n_runs: int) -> list[str]:
 
     out = []
     for d in dispersions:
-        if d.distribution == "normal" and d.sigma:
-            centre, scale = float(d.mean), float(d.sigma)
-
-            def value(z, centre=centre, scale=scale):
-                return centre + scale * z
-        elif d.distribution == "lognormal" and d.sigma_log:
-            centre, scale = float(d.median), float(d.sigma_log)
-
-            def value(z, centre=centre, scale=scale):
-                return centre * math.exp(scale * z)
-        else:
+        if not _unbounded(d):
             continue
+        value, centre = d.at_z, d.at_z(0.0)
         z_far = -float(ndtri(TAIL_P))
         for side, word in ((-1.0, "below"), (1.0, "above")):
             problem = _value_problem(run, d.target, value(side * z_far))

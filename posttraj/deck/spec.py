@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from posttraj.deck.errors import Loc
@@ -45,6 +46,14 @@ class DispersionSpec:
     weights: tuple[float, ...] = ()
     lhs: bool = False
     loc: Loc | None = None
+
+    def at_z(self, z: float) -> float:
+        """The value at the standard normal deviate ``z``: ``median * exp(sigma_log * z)``
+        for a lognormal, else ``mean + sigma * z`` (a normal; a truncated normal before
+        its truncation)."""
+        if self.distribution == "lognormal":
+            return float(float(self.median) * math.exp(float(self.sigma_log) * z))  # type: ignore[arg-type]
+        return float(float(self.mean) + float(self.sigma) * z)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

@@ -63,14 +63,10 @@ def value_from_uniform(d: DispersionSpec, u: float):
     mean, sigma = cast(float, d.mean), cast(float, d.sigma)
     if dist == "uniform":
         return float(low + u * (high - low))
-    if dist == "normal":
+    if dist in ("normal", "lognormal"):
         from scipy.special import ndtri
 
-        return float(mean + sigma * float(ndtri(u)))
-    if dist == "lognormal":
-        from scipy.special import ndtri
-
-        return float(cast(float, d.median) * math.exp(cast(float, d.sigma_log) * float(ndtri(u))))
+        return d.at_z(float(ndtri(u)))
     if dist == "truncated_normal":
         if sigma == 0:
             return float(mean)

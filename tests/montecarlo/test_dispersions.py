@@ -137,6 +137,15 @@ def test_apply_reads_back_from_the_built_run(short_deck):
     ]  # base untouched
 
 
+def _edited_mc_deck(tmp_path, name, old, new):
+    """The bundled campaign deck with its text ``old`` replaced by ``new``, in tmp_path."""
+    text = (Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck").read_text()
+    assert old in text
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
 def test_check_says_how_many_runs_an_unbounded_tail_will_fail(tmp_path):
     """A normal CD of 0.46 with sigma = 40 % (0.184) is negative below z = -2.5: check
     warns that Phi(-2.5) = 0.0062 of the runs will draw an impossible value (they end
@@ -149,13 +158,9 @@ def test_check_says_how_many_runs_an_unbounded_tail_will_fail(tmp_path):
     from posttraj.deck.load import load_deck
 
     deck = Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck"
-    text = deck.read_text()
     old = "target = 'parachute.cd', distribution = 'normal', three_sigma_percent = 10.0"
-    assert old in text
-    bad = tmp_path / "wide.deck"
-    bad.write_text(
-        text.replace(old, old.replace("three_sigma_percent = 10.0", "sigma_percent = 40.0"))
-    )
+    wide = old.replace("three_sigma_percent = 10.0", "sigma_percent = 40.0")
+    bad = _edited_mc_deck(tmp_path, "wide.deck", old, wide)
     spec = load_deck(bad)
     (warning,) = tail_warnings(spec.run, spec.dispersions, 1000)
     assert "'parachute.cd' (normal): draws below 0 (2.5 sigma) are impossible" in warning
@@ -179,16 +184,12 @@ def test_check_says_when_a_phase_set_replaces_a_dispersed_value(tmp_path):
     from posttraj.deck.load import load_deck
 
     deck = Path(__file__).resolve().parents[2] / "decks" / "case3_montecarlo.deck"
-    text = deck.read_text()
-    old = "$phase  name = 'descent', end = 'time', value = 60.0  $end"
-    assert old in text
-    two = tmp_path / "two.deck"
-    two.write_text(
-        text.replace(
-            old,
-            "$phase  name = 'early', set = 'single_riser.k', 5.0d4, end = 'time', value = 1.0 $end\n"
-            "$phase  name = 'late', set = 'parachute.cd', 0.5, end = 'time', value = 60.0 $end",
-        )
+    two = _edited_mc_deck(
+        tmp_path,
+        "two.deck",
+        "$phase  name = 'descent', end = 'time', value = 60.0  $end",
+        "$phase  name = 'early', set = 'single_riser.k', 5.0d4, end = 'time', value = 1.0 $end\n"
+        "$phase  name = 'late', set = 'parachute.cd', 0.5, end = 'time', value = 60.0 $end",
     )
     spec = load_deck(two)
     cd, riser = overwritten_warnings(spec.run, spec.dispersions)
