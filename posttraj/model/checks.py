@@ -827,8 +827,8 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
     """Line modes of ``system`` (a phase's model): a list of (what, omega [rad/s], damping
     ratio, eigenvalue [1/s]).  Each line between bodies or point-mass confluences is a
     spring-damper between the effective masses of its ends (smallest over directions, with
-    the attach lever arms); each line into an equilibrium point is in series with the
-    point's other lines, against the lightest of their far ends; each point-mass
+    the attach lever arms); the lines into a group of equilibrium points are a network
+    between their far ends, whose modes :func:`_network_modes` finds; each point-mass
     confluence oscillates on the sum of its lines' stiffness."""
     conf_models = dict(conf_models or {})
     bodies = {b.name: b for b in system.bodies}
@@ -864,9 +864,6 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
                 stiff[ln.name],
             )
 
-    def other(ln, end):
-        return ln.end_b if ln.end_a == end else ln.end_a
-
     # groups of equilibrium points joined by lines (a point alone is its own group)
     component = {n: {n} for n in confs if model(n) == "equilibrium"}
     for ln in lines:
@@ -876,93 +873,110 @@ def stiffest_modes(system, released=frozenset(), conf_models=None):
             for n in merged:
                 component[n] = merged
     for name, conf in confs.items():
-        at = [ln for ln in lines if name in (ln.end_a, ln.end_b)]
         if model(name) == "point_mass":
+            at = [ln for ln in lines if name in (ln.end_a, ln.end_b)]
             add(
                 f"point-mass confluence '{name}' ({conf.mass:.4g} kg on {len(at)} lines)",
                 conf.mass,
                 sum(ln.c for ln in at),
                 sum(stiff[ln.name] for ln in at),
             )
-            continue
-        if len(component[name]) > 1:
-            continue  # points in series: below
-        far = {ln.name: mass_of(ln.end_b if ln.end_a == name else ln.end_a) for ln in at}
-        for ln in at:
-            others = [o for o in at if o is not ln]
-            m_i = far[ln.name]
-            m_o = [far[o.name] for o in others if far[o.name] is not None]
-            if m_i is None or not m_o:
-                continue
-            k_o = sum(stiff[o.name] for o in others)
-            c_o = sum(o.c for o in others)
-            k_s = stiff[ln.name] * k_o / (stiff[ln.name] + k_o)
-            c_s = ln.c * c_o / (ln.c + c_o) if ln.c > 0 and c_o > 0 else 0.0
-            m_r = 1.0 / (1.0 / m_i + 1.0 / min(m_o))
-            add(
-                f"line '{ln.name}' through equilibrium point '{name}' "
-                f"(in series with its other lines, {m_r:.4g} kg reduced mass)",
-                m_r,
-                c_s,
-                k_s,
-            )
-    # equilibrium points joined by lines (in series): each line from a known end into the
-    # group sees the group's network against the other known ends held still, its
-    # stiffness (and damping) that of the network between them (the single point's
-    # series formula generalised: node balance, a Laplacian solve)
-    groups = {frozenset(g) for g in component.values() if len(g) > 1}
+    groups = {frozenset(g) for g in component.values()}
     for group in sorted(groups, key=lambda g: sorted(g)):
-        nodes = sorted(group)
-        idx = {n: i for i, n in enumerate(nodes)}
-        inner = [ln for ln in lines if ln.end_a in group and ln.end_b in group]
-        terms = [ln for ln in lines if (ln.end_a in group) != (ln.end_b in group)]
-        ends = {ln.name: (ln.end_a if ln.end_a in group else ln.end_b) for ln in terms}
-        far = {ln.name: mass_of(other(ln, ends[ln.name])) for ln in terms}
-        for ln in terms:
-            m_i = far[ln.name]
-            m_o = [far[o.name] for o in terms if o is not ln and far[o.name] is not None]
-            if m_i is None or not m_o:
-                continue
-            k_s, c_s = (
-                _network_stiffness(nodes, idx, inner, terms, ends, ln, w)
-                for w in (lambda x: stiff[x.name], lambda x: x.c)
-            )
-            m_r = 1.0 / (1.0 / m_i + 1.0 / min(m_o))
-            points = ", ".join(f"'{n}'" for n in nodes)
-            add(
-                f"line '{ln.name}' through equilibrium points {points} "
-                f"(in series with the lines beyond, {m_r:.4g} kg reduced mass)",
-                m_r,
-                c_s,
-                k_s,
-            )
+        for what, omega, zeta in _network_modes(sorted(group), lines, stiff, mass_of, bodies):
+            out.append((what, omega, zeta, _mode_eigenvalue(1.0, 2.0 * zeta * omega, omega**2)))
     return out
 
 
-def _network_stiffness(nodes, idx, inner, terms, ends, line, weight) -> float:
-    """Stiffness (or damping, by ``weight``) [N/m] between ``line``'s known end and the
-    other known ends of a group of massless points: the end moved by 1 and the others
-    held, each point's ``weight``-weighted balance solved (a Laplacian), the force in
-    ``line``."""
-    n = len(nodes)
-    lap = np.zeros((n, n))
-    rhs = np.zeros(n)
-    for ln in inner:
-        i, j = idx[ln.end_a], idx[ln.end_b]
-        w = float(weight(ln))
-        if i != j:
-            lap[i, i] += w
-            lap[j, j] += w
-            lap[i, j] -= w
-            lap[j, i] -= w
-    for ln in terms:
-        i, w = idx[ends[ln.name]], float(weight(ln))
-        lap[i, i] += w
-        if ln is line:
-            rhs[i] += w  # its known end displaced by 1, the other ends at 0
-    phi = np.linalg.lstsq(lap, rhs, rcond=None)[0]
-    w = float(weight(line))
-    return w * (1.0 - float(phi[idx[ends[line.name]]])) if w > 0 else 0.0
+def _network_modes(points, lines, stiff, mass_of, bodies):
+    """Modes of the lines into a group of equilibrium points: a list of (what, omega
+    [rad/s], damping ratio), one per mode that moves a line.
+
+    The points are massless: the lines' network between its far ends (bodies' attach
+    points, point-mass confluences) is reduced onto them, stiffness and damping each a
+    Laplacian's Schur complement (the points' balance solved), K_r and C_r (n, n) for n far
+    ends.  The ends are masses m_j on the lines' axis: a point-mass confluence its mass, an
+    attach point its body's smallest effective mass there (:func:`_effective_mass`) divided
+    by the number p of the body's attach points among the ends.  The ends of one rigid body
+    move together: its mobility at them is a Gram matrix G, and G <= p diag(G)
+    (Cauchy-Schwarz), so the divided masses bound the body's modes from above.  The modes
+    are the generalized eigenpairs K_r phi = omega^2 M phi; each one's damping ratio is
+    phi^T C_r phi / (2 omega) (phi M-normalised), and it is named after the line that
+    stores the most of its strain energy.  For one point and two far ends this is the series
+    formula k1 k2 / (k1 + k2) against the ends' reduced mass, exactly."""
+    group = set(points)
+    touching = [ln for ln in lines if ln.end_a in group or ln.end_b in group]
+    ends = sorted({e for ln in touching for e in (ln.end_a, ln.end_b) if e not in group})
+    if len(ends) < 2:
+        return []
+    masses = [mass_of(e) for e in ends]
+    if any(m is None for m in masses):
+        return []
+    per_body: dict[str, int] = {}
+    for e in ends:
+        if e.partition(".")[0] in bodies and "." in e:
+            per_body[e.partition(".")[0]] = per_body.get(e.partition(".")[0], 0) + 1
+    m = np.array(
+        [
+            mj / per_body.get(e.partition(".")[0], 1) if "." in e else mj
+            for e, mj in zip(ends, masses, strict=True)
+        ],
+        dtype=float,
+    )
+    if not np.all(m > 0) or not np.all(np.isfinite(m)):
+        return []
+    nodes = list(points) + ends  # points first
+    idx = {n: i for i, n in enumerate(nodes)}
+    n_p = len(points)
+
+    def laplacian(weight):
+        lap = np.zeros((len(nodes), len(nodes)))
+        for ln in touching:
+            i, j, w = idx[ln.end_a], idx[ln.end_b], float(weight(ln))
+            if i != j:
+                lap[i, i] += w
+                lap[j, j] += w
+                lap[i, j] -= w
+                lap[j, i] -= w
+        return lap
+
+    def reduced(lap):
+        # lap_pp is singular only for a point whose every line is weightless; its pseudo
+        # -inverse then leaves the point where the other lines put it
+        gain = np.linalg.pinv(lap[:n_p, :n_p]) @ lap[:n_p, n_p:]  # points = -gain @ ends
+        return lap[n_p:, n_p:] - lap[n_p:, :n_p] @ gain, gain
+
+    k_r, gain = reduced(laplacian(lambda ln: stiff[ln.name]))
+    c_r, _ = reduced(laplacian(lambda ln: ln.c))
+    s = 1.0 / np.sqrt(m)
+    w2, vec = np.linalg.eigh(0.5 * (k_r + k_r.T) * s[:, None] * s[None, :])
+    scale = max(float(np.max(np.abs(w2))), 0.0)
+    out = []
+    for j in range(len(ends)):
+        if not w2[j] > 1e-9 * scale:
+            continue  # a rigid motion of the ends (the lines do not stretch)
+        omega = math.sqrt(float(w2[j]))
+        phi = vec[:, j] * s  # M-normalised
+        zeta = max(float(phi @ c_r @ phi), 0.0) / (2.0 * omega)
+        x = np.concatenate([-gain @ phi, phi])  # the points' and the ends' motion
+        energy = {
+            ln.name: stiff[ln.name] * (x[idx[ln.end_a]] - x[idx[ln.end_b]]) ** 2 for ln in touching
+        }
+        line = max(energy, key=lambda k: energy[k])
+        where = (
+            f"equilibrium point '{points[0]}'"
+            if n_p == 1
+            else "equilibrium points " + ", ".join(f"'{p}'" for p in points)
+        )
+        out.append(
+            (
+                f"line '{line}' through {where} (the stiffest mode of the lines' network "
+                f"there, its far ends as masses of {float(m.min()):.4g} kg and up)",
+                omega,
+                zeta,
+            )
+        )
+    return out
 
 
 def stability_problems(run) -> list[tuple[str, str]]:

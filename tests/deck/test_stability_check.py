@@ -200,3 +200,86 @@ def test_lines_through_equilibrium_points_in_series_are_in_the_stability_estimat
     h_one = float(_refusal("case2_equilibrium.deck", STIFF).split("dt is ")[1].split(" s")[0])
     assert h_one < h < 1.2 * h_one  # the bridle in series: a little softer than one point
     load_deck(deck, [*stiff, f"run.dt={0.9 * h}"])
+
+
+ASYMMETRIC = [
+    "single_riser.k=2.622282e5",
+    "riser_1.k=4.303363e4",
+    "riser_2.k=4.562514e6",
+    "riser_3.k=6.381521e5",
+]
+
+
+def test_one_stiff_leg_of_a_soft_network_is_not_refused_and_runs_stably():
+    """A campaign of case 3 drew one stiff leg (riser_2 4.56e6 N/m, the others soft): check
+    refused dt = 0.01 s (omega 316 rad/s, the leg in series with the single riser and the
+    other legs as if they all led to the 8.4 kg chute), yet the run at 0.01 s agrees with
+    one at 1e-3 s.  The network's modes (its far ends as masses) give 198 rad/s: accepted,
+    and the run at the accepted dt is stable and converged."""
+    from posttraj.executive.run import simulate
+
+    deck = load_deck(
+        DECKS / "case3_equilibrium.deck", [*ASYMMETRIC, "run.t_max=3", "phase.descent.value=3"]
+    )
+    fine = load_deck(
+        DECKS / "case3_equilibrium.deck",
+        [*ASYMMETRIC, "run.t_max=3", "phase.descent.value=3", "run.dt=1e-3"],
+    )
+    coarse, ref = simulate(deck.run), simulate(fine.run)
+    assert coarse.status.name == "COMPLETED", coarse.reason
+    for name in ("single_riser", "riser_2"):
+        peak, peak_ref = (float(np.max(r[f"{name}.tension"])) for r in (coarse, ref))
+        assert peak == pytest.approx(peak_ref, rel=0.01)
+
+
+def _star(k, c, m):
+    """Lines k[i], c[i] from one equilibrium point 'ep' to point masses m[i] (point-mass
+    confluences 'e0', 'e1', ...): the arguments of checks._network_modes."""
+    from types import SimpleNamespace
+
+    lines = [
+        SimpleNamespace(name=f"l{i}", end_a="ep", end_b=f"e{i}", c=float(c[i]))
+        for i in range(len(k))
+    ]
+    stiff = {f"l{i}": float(k[i]) for i in range(len(k))}
+    masses = {f"e{i}": float(m[i]) for i in range(len(m))}
+    return lines, stiff, masses.get
+
+
+def test_network_modes_are_the_massless_limit_of_a_massive_point():
+    """The modes of lines into an equilibrium point are those of the same system with a
+    point of mass eps -> 0 (its own mode going to infinity): an independent eigen-analysis
+    of the full undamped system M x'' + L x = 0 (L the lines' Laplacian) at eps = 1e-9 kg."""
+    from posttraj.model.checks import _network_modes
+
+    k = np.array([6.0e4, 4.7e4, 9.0e5, 2.0e5])
+    m = np.array([8.0, 120.0, 40.0, 300.0])
+    lines, stiff, mass_of = _star(k, np.zeros(4), m)
+    modes = _network_modes(["ep"], lines, stiff, mass_of, {})
+    omegas = sorted(w for _, w, _ in modes)
+    n = len(k) + 1
+    lap = np.zeros((n, n))
+    for i, ki in enumerate(k):
+        lap[0, 0] += ki
+        lap[i + 1, i + 1] += ki
+        lap[0, i + 1] -= ki
+        lap[i + 1, 0] -= ki
+    mass = np.concatenate([[1e-9], m])
+    w2 = np.linalg.eigvals(lap / mass[:, None])
+    full = sorted(float(np.sqrt(w)) for w in w2.real if 1e-6 < w < 1e12)
+    assert len(omegas) == len(full) == 3
+    assert omegas == pytest.approx(full, rel=1e-6)
+
+
+def test_network_mode_of_two_ends_is_the_series_formula():
+    """Two lines through a point: one mode, k1 k2 / (k1 + k2) on the ends' reduced mass,
+    with the dampers' series c1 c2 / (c1 + c2) (a massless point between two
+    spring-dampers of proportional damping, c_i = beta k_i, is exactly that)."""
+    from posttraj.model.checks import _network_modes
+
+    k, c, m = np.array([6.0e4, 1.5e5]), np.array([600.0, 1500.0]), np.array([8.0, 760.0])
+    lines, stiff, mass_of = _star(k, c, m)
+    ((_, omega, zeta),) = _network_modes(["ep"], lines, stiff, mass_of, {})
+    k_s, c_s, m_r = k.prod() / k.sum(), c.prod() / c.sum(), m.prod() / m.sum()
+    assert omega == pytest.approx(math.sqrt(k_s / m_r), rel=1e-12)
+    assert zeta == pytest.approx(c_s / (2.0 * math.sqrt(k_s * m_r)), rel=1e-12)
