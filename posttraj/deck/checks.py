@@ -8,6 +8,7 @@ from posttraj.model import paths
 from posttraj.model.checks import (  # noqa: F401
     GUST_STEPS,
     _finite,
+    check_phase_added_mass,
     check_run_choices,
     check_system,
     inertia_problem,
@@ -35,6 +36,7 @@ def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
     values alone: what a dispersion's bounds are checked with)."""
     out = check_system(run.system)
     out.extend(check_run_choices(run))
+    out.extend(check_phase_added_mass(run))
     for name in ("t_max", "dt", "output_dt"):
         v = getattr(run, name)
         if not (_finite(v) and v > 0):

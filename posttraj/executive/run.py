@@ -50,7 +50,13 @@ from posttraj.executive.result import (
     Touchdown,
     Trajectory,
 )
-from posttraj.model.checks import GUST_STEPS, check_run_choices, check_run_steps, require_valid
+from posttraj.model.checks import (
+    GUST_STEPS,
+    check_phase_added_mass,
+    check_run_choices,
+    check_run_steps,
+    require_valid,
+)
 from posttraj.model.paths import set_system_value
 from posttraj.model.spec import Phase, RunSpec
 from posttraj.model.system import (
@@ -864,7 +870,7 @@ def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -
 
 def _check_phases(run: RunSpec) -> None:
     """Raise ValueError if any phase's model is physically impossible (before running)."""
-    choices = check_run_choices(run) + check_run_steps(run)
+    choices = check_run_choices(run) + check_run_steps(run) + check_phase_added_mass(run)
     if choices:
         raise ValueError("; ".join(msg for _, msg in choices))
     pm = PhaseModel(run.system)

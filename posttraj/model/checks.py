@@ -1149,3 +1149,75 @@ def initial_load_problems(run) -> list[tuple[str, str]]:
             )
         )
     return out
+
+
+def _added_mass_jump(system: System, path: str) -> str | None:
+    """Why a phase's ``set`` of ``path`` after the run's start would change at once a
+    body's added mass or the velocity of the air it moves through (an impulse the
+    equations do not carry: a body with added mass m_a would have to jump by
+    m_a / (m + m_a) of the air's jump), or None."""
+    added = [b for b in system.bodies if b.added_mass_model != "none"]
+    if not added:
+        return None
+    names = path.split("[", 1)[0].split(".")
+    geometric = [b for b in added if b.added_mass_model == "geometry"]
+    wind = system.wind
+    has_wind = wind.gust is not None or any(
+        v != 0.0 for col in (wind.east, wind.north, wind.up) for v in col
+    )
+    tail = (
+        "it would be an impulse the equations do not carry; change it for the whole run "
+        f"(--set {path}=... or a $dispersion), or in the first phase"
+    )
+    if names[0] == "atmosphere" and names[-1] != "speed_of_sound" and geometric:
+        return (
+            f"the added mass of '{geometric[0].name}' (k rho D^3 from its inflated_diameter) "
+            f"follows the density, so a phase setting '{path}' would change it at once: {tail}"
+        )
+    if names[0] in ("wind", "gust") or path == "planet.omega":
+        return (
+            f"'{path}' would change at once the velocity of the air around "
+            f"'{added[0].name}', which has added mass (the body would have to jump by "
+            f"m_a / (m + m_a) of the air's change): {tail}"
+        )
+    if path in ("planet.r_equator", "planet.r_polar") and (geometric or has_wind):
+        return (
+            f"'{path}' moves every geodetic altitude at once, and with it the density and "
+            f"wind that the added mass of '{added[0].name}' reads: {tail}"
+        )
+    canopies = {c.body for c in system.canopies}
+    if len(names) == 2 and names[1] in ("cd", "sref") and names[0] in canopies:
+        if any(b.name == names[0] for b in added):
+            return (
+                f"the added mass of canopy '{names[0]}' follows its fill fraction "
+                f"CdS / CdS_full (its stages' drag area over cd * sref), which a phase "
+                f"setting '{path}' would change at once: {tail}"
+            )
+    return None
+
+
+def check_phase_added_mass(run) -> list[tuple[str, str]]:
+    """Phases after the first whose ``set`` or ``fill`` would make a body's added mass
+    (or the air velocity it moves through) jump: paths ``phase.<name>.set.<path>`` and
+    ``phase.<name>.fill``.  At the first phase's start the model is set before the run
+    begins, so no jump."""
+    out: list[tuple[str, str]] = []
+    system = run.system
+    added = {b.name for b in system.bodies if b.added_mass_model != "none"}
+    for ph in run.phases[1:]:
+        for path, _value in ph.set:
+            why = _added_mass_jump(system, path)
+            if why:
+                out.append((f"phase.{ph.name}.set.{path}", why))
+        for body in ph.fill:
+            if body in added:
+                out.append(
+                    (
+                        f"phase.{ph.name}.fill",
+                        f"a fill of '{body}' starting at phase '{ph.name}' (not the first) "
+                        "sets its inflated fraction to fill_initial_fraction at once, and its "
+                        "added mass with it: an impulse the equations do not carry; fill it "
+                        "in the first phase, or give it a $canopy with stages",
+                    )
+                )
+    return out

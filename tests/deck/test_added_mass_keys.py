@@ -100,3 +100,76 @@ def test_a_phase_set_of_an_added_mass_is_refused_in_the_api():
     ph = dc.replace(run.phases[1], set=(("ball.added_mass", 0.0),))
     with pytest.raises(ValueError, match="a body's added mass that changes at once"):
         simulate(dc.replace(run, phases=(run.phases[0], ph)))
+
+
+REEFED = """$run  t_max = 100.0, dt = 0.002, output_dt = 0.01  $end
+$planet  mu = 3.986004418e14, r_equator = 6378137.0  $end
+$atmosphere  model = 'constant', density = 1.0  $end
+$wind  altitude = 0.0, 1.0e4, east = 10.0, 10.0, north = 0.0, 0.0, up = 0.0, 0.0  $end
+$body  name = 'main', dof = 3, mass = 20.0, shape = 'canopy', cd = 0.8, sref = 100.0,
+       inflated_diameter = 8.0, attach = 'riser', 0, 0, 0  $end
+$body  name = 'veh', dof = 3, mass = 200.0, cd = 0.0, attach = 'a', 0, 0, 0  $end
+$line  name = 'riser', from = 'main.riser', to = 'veh.a', l0 = 10.0, k = 5.0e4, c = 500.0  $end
+$canopy  body = 'main', cds_initial = 1.0  $end
+$stage  canopy = 'main', name = 'reefed', cds = 20.0, n = 2, fill_time = 0.5  $end
+$stage  canopy = 'main', name = 'full', disreef_delay = 2.0, n = 2, fill_time = 1.0  $end
+$initial  body = 'veh', altitude = 3000.0, velocity_enu = 0, 0, -40  $end
+$initial  body = 'main', relative_to = 'veh', offset_enu = 0, 0, 9.99, velocity_enu = 0, 0, -40  $end
+$phase  name = 'p1', end = 'time', value = 1.0  $end
+$phase  name = 'p2', SET, end = 'time', value = 3.0  $end
+"""
+
+
+@pytest.mark.parametrize(
+    "setting, why",
+    [
+        # m_a = k rho (pi/6) D^3: 170.7 -> 85.3 kg at the phase start, no impulse
+        ("set = 'atmosphere.density', 0.5", "follows the density"),
+        ("set = 'atmosphere.density_kg_per_m3', 0.5", "follows the density"),
+        # the reefed stage's fill fraction 20 / (cd sref): 0.25 -> 0.5, m_a 21.3 -> 60.3 kg
+        ("set = 'main.sref', 50.0", "follows its fill fraction"),
+        ("set = 'main.cd', 0.4", "follows its fill fraction"),
+        # the air speed jumped 22.0 -> 26.2 m/s with the body's velocity unchanged
+        ("set = 'wind.scale', 2.0", "would change at once the velocity of the air"),
+        ("set = 'planet.omega', 1.0e-4", "would change at once the velocity of the air"),
+    ],
+)
+def test_a_later_phase_set_that_makes_the_added_mass_jump_is_a_located_error(setting, why):
+    """A phase set of the density (a canopy with inflated_diameter), of a reefed canopy's
+    cd or sref, or of the wind, made the added mass (or the air velocity it moves in) jump
+    at the phase start without the impulse that goes with it, and the run said OK."""
+    text = REEFED.replace("SET", setting)
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck")
+    got = str(exc.value)
+    assert why in got and "an impulse the equations do not carry" in got, got
+    row = text.splitlines()[-1]
+    col = row.index("'", row.index("set")) + 1
+    assert f"bad.deck:{line_of(text, 'p2')}:{col}:" in got, got
+    # the first phase's set acts before the run starts: no jump, no error
+    first = REEFED.replace(", SET", "").replace(
+        "name = 'p1',", "name = 'p1', " + setting.replace("_kg_per_m3", "") + ","
+    )
+    loads_deck(first, source="ok.deck")
+
+
+def test_a_later_phase_fill_of_a_body_with_added_mass_is_refused():
+    """A phase fill after the first sets the body's inflated fraction to
+    fill_initial_fraction at once (1 -> 0.1 here), and its added mass with it."""
+    text = GUSTY.replace(", set = 'ball.added_mass', 0.0", ", fill = 'ball', fill_time = 1.0")
+    text = text.replace("fill_time = 1.0", "fill_time = 1.0, fill_initial_fraction = 0.1")
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck")
+    assert "a fill of 'ball' starting at phase 'p2' (not the first)" in str(exc.value)
+    assert f"bad.deck:{line_of(text, 'p2')}:" in str(exc.value)
+
+
+def test_a_later_phase_set_of_the_density_is_refused_in_the_api():
+    import dataclasses as dc
+
+    from posttraj.executive.run import simulate
+
+    run = loads_deck(REEFED.replace(", SET", "")).run
+    ph = dc.replace(run.phases[1], set=(("atmosphere.density", 0.5),))
+    with pytest.raises(ValueError, match="follows the density"):
+        simulate(dc.replace(run, phases=(run.phases[0], ph)))
