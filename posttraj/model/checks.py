@@ -389,6 +389,7 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                             "overshoot belongs before tau = 1)",
                         )
                     )
+        out.extend(_reefing_ratio_problems(can, b))
     for dep in system.deployments:
         pre = f"deploy.{dep.bag}"
         for role in ("bag", "vehicle"):
@@ -410,6 +411,39 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
             out.append((f"recontact.{rc.name}", "recontact needs two different bodies"))
         if not (_finite(rc.distance) and rc.distance > 0):
             out.append((f"recontact.{rc.name}", f"distance must be > 0, not {rc.distance!r}"))
+    return out
+
+
+def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
+    """A stage before the last (a reefed one) whose drag area exceeds the full canopy's
+    (the last stage's: its ``cds``, or the body's cd * sref): a reefing ratio above 1 (the
+    canopy then shrank at its disreef to full open, and its fill fraction CdS / CdS_full,
+    which its added mass follows, went above 1)."""
+    if len(can.stages) < 2:
+        return []
+    last = can.stages[-1]
+    default = body.cd * body.sref
+    full = last.cds if last.cds is not None else default
+    if not (_finite(full) and full > 0):
+        return []
+    out = []
+    for st in can.stages[:-1]:
+        cds = st.cds if st.cds is not None else default
+        if _finite(cds) and cds > full:
+            given = f"{cds!r} m^2" if st.cds is not None else f"cd * sref = {cds:.6g} m^2"
+            of_full = (
+                f"the last stage '{last.name}''s cds = {full!r} m^2"
+                if last.cds is not None
+                else f"cd * sref = {full:.6g} m^2"
+            )
+            out.append(
+                (
+                    f"canopy.{can.body}.{st.name}.cds",
+                    f"reefed stage '{st.name}' of canopy '{can.body}' has a drag area of "
+                    f"{given}, more than the full canopy's ({of_full}): a reefing ratio of "
+                    f"{cds / full:.6g} > 1 (a reefed canopy is smaller than the open one)",
+                )
+            )
     return out
 
 

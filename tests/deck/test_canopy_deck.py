@@ -144,6 +144,20 @@ def test_disreef_event_and_table_curve_with_units():
             "law = 'table'",
             "'n' does not apply to law = 'table'",
         ),
+        (  # a reefing ratio above 1 (400 / 390.24): the canopy shrank at its disreef
+            "name = 'reefed', cds = 40.0,",
+            "name = 'reefed', cds = 400.0,",
+            "cds = 400.0",
+            "reefed stage 'reefed' of canopy 'main' has a drag area of 400.0 m^2, more than "
+            "the full canopy's (cd * sref = 390.242 m^2): a reefing ratio of 1.02501 > 1",
+        ),
+        (  # the full stage given a drag area below the reefed one's (40 > 30)
+            "name = 'full', disreef_delay = 6.0,",
+            "name = 'full', cds = 30.0, disreef_delay = 6.0,",
+            "name = 'reefed', cds = 40.0",
+            "more than the full canopy's (the last stage 'full''s cds = 30.0 m^2): a "
+            "reefing ratio of 1.33333 > 1",
+        ),
         (
             "$phase  name = 'deployment', end = 'phase_time', value = 15.0",
             "$phase  name = 'deployment', end = 'phase_time', value = 15.0,\n"
