@@ -1011,6 +1011,7 @@ def stability_problems(run) -> list[tuple[str, str]]:
     conf_models: dict[str, str] = {}
     dt, integrator = run.dt, run.integrator
     conf_names = {c.name for c in run.system.confluences}
+    out.extend(_initial_rate_problems(run))
     for ph in run.phases:
         sets = []
         for path, value in ph.set:
@@ -1047,6 +1048,43 @@ def stability_problems(run) -> list[tuple[str, str]]:
                     f"{worst[0]}: omega = {worst[1]:.4g} rad/s, damping ratio {worst[2]:.3g}; "
                     f"the largest stable dt is {h_max:.3g} s (RK4: |omega dt| <= 2.83 "
                     "undamped)",
+                )
+            )
+    return out
+
+
+#: a fixed RK4 step may turn a body by at most 1 rad (|omega| dt <= 1, six steps a turn):
+#: RK4's attitude lags the spin by 5e-4 of it there (q_dot = Omega q / 2: the phase of
+#: R(i |omega| dt / 2)), by 0.6 % at 2 rad, 1.4 % at 3 rad, and from |omega| dt = 4 sqrt(2)
+#: (its stability edge) the attitude is noise
+MAX_TURN_PER_STEP = 1.0
+
+
+def _initial_rate_problems(run) -> list[tuple[str, str]]:
+    """6DOF bodies whose initial rate turns them more than ``MAX_TURN_PER_STEP`` in a
+    fixed RK4 step of the first phase: a run at 1e4 rad a step said OK, its attitude noise."""
+    if not run.phases:
+        return []
+    first = run.phases[0]
+    dt = first.dt or run.dt
+    if (first.integrator or run.integrator) != "rk4" or not (
+        isinstance(dt, float | int) and dt > 0
+    ):
+        return []
+    six = {b.name for b in run.system.bodies if b.dof == 6}
+    out = []
+    for bi in run.initial.bodies:
+        w = math.sqrt(sum(float(v) ** 2 for v in bi.omega_B))
+        if bi.name in six and _finite(w) and w * dt > MAX_TURN_PER_STEP:
+            out.append(
+                (
+                    f"initial.{bi.name}.omega_B",
+                    f"initial rate of '{bi.name}' |omega| = {w:.6g} rad/s turns it "
+                    f"{w * dt:.3g} rad in a step of phase '{first.name}' (dt = {dt:g} s): a "
+                    f"fixed RK4 step resolves a turn of at most {MAX_TURN_PER_STEP:g} rad (its "
+                    "attitude lags by 1.4 % of the spin at 3 rad a step and is noise beyond "
+                    f"5.66): dt <= {MAX_TURN_PER_STEP / w:.3g} s here; is the unit rad/s "
+                    "(omega_deg_per_s, omega_rpm)?",
                 )
             )
     return out

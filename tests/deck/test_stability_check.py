@@ -200,3 +200,15 @@ def test_lines_through_equilibrium_points_in_series_are_in_the_stability_estimat
     h_one = float(_refusal("case2_equilibrium.deck", STIFF).split("dt is ")[1].split(" s")[0])
     assert h_one < h < 1.2 * h_one  # the bridle in series: a little softer than one point
     load_deck(deck, [*stiff, f"run.dt={0.9 * h}"])
+
+
+def test_an_initial_rate_the_step_cannot_resolve_is_refused():
+    """An initial body rate of 1e6 rad/s (1e4 rad a step at dt = 0.01 s) passed check and
+    the run said OK, its attitude noise; 100 rad/s is 1 rad a step, the limit."""
+    msg = _refusal("case2_equilibrium.deck", ["initial.lander.omega_B[0]=1e6"])
+    assert "initial rate of 'lander' |omega| = 1e+06 rad/s turns it 1e+04 rad in a step" in msg
+    assert "dt <= 1e-06 s here" in msg
+    load_deck(DECKS / "case2_equilibrium.deck", ["initial.lander.omega_B[0]=100"])
+    load_deck(  # an adaptive step follows the rate
+        DECKS / "case2_equilibrium.deck", ["initial.lander.omega_B[0]=1e6", "run.integrator=dp54"]
+    )
