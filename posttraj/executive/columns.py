@@ -65,19 +65,19 @@ def assemble_columns(pm, P, rows: np.ndarray, phase_name: str, keep=None) -> Pie
     units = {"time": _u("s", "", "simulation time"), "phase": _u("", "", "phase name")}
     layout = build_layout(system, {c.name: "equilibrium" for c in system.confluences})
     frames = {
-        "r_BN_N": ("m", "N"),
-        "v_BN_N": ("m/s", "N"),
-        "q_NB": ("1", "N<-B"),
-        "omega_BN_B": ("rad/s", "B"),
+        "r_BN_N": ("m", "N", "CG position from the planet centre"),
+        "v_BN_N": ("m/s", "N", "inertial CG velocity"),
+        "q_NB": ("1", "N<-B", "attitude quaternion, scalar first, maps B components to N"),
+        "omega_BN_B": ("rad/s", "B", "body rates relative to N"),
     }
     s0 = rl.slice("state").start
     for name, start, size in layout.blocks:
         block = name.split(".", 1)[1]
-        unit, frame = frames[block]
+        unit, frame, what = frames[block]
         for i in range(size):
             key = f"{name}[{i}]"
             cols[key] = rows_T[s0 + start + i]
-            units[key] = _u(unit, frame)
+            units[key] = _u(unit, frame, what)
     # what is needed at every row (geodetic position, aerodynamics, air data): from all
     # the rows, then taken at the kept ones
     if keep is None:

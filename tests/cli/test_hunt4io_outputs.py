@@ -34,8 +34,10 @@ def test_every_field_carries_unit_and_description(run_dir, name):
     schema = pq.read_schema(run_dir / name)
     missing = [f.name for f in schema if b"unit" not in (f.metadata or {})]
     assert not missing
+    # the bodies' state columns (r_BN_N, v_BN_N, q_NB, omega_BN_B) had an empty one
+    undescribed = [f.name for f in schema if not f.metadata.get(b"description")]
+    assert not undescribed, undescribed
     if name == "events.parquet":
-        assert all(b"description" in f.metadata for f in schema)
         assert schema.field("time").metadata[b"unit"] == b"s"
 
 
