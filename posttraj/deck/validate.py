@@ -17,7 +17,7 @@ from typing import Any
 
 from posttraj.deck.canopy import GROUPS as CANOPY_GROUPS
 from posttraj.deck.canopy import read_canopy_groups
-from posttraj.deck.checks import check_run
+from posttraj.deck.checks import check_run, check_system
 from posttraj.deck.dispersions import read_dispersion, read_montecarlo
 from posttraj.deck.errors import DeckError, Loc
 from posttraj.deck.parse import RawDeck, RawGroup, parse_values
@@ -162,8 +162,16 @@ def validate(
                 )
             },
         )
+        before = len(ctx.problems)
         phases = _read_phases(ctx, groups.get("phase", []), names, run)
         run = RunSpec(**{**run.__dict__, "phases": tuple(phases)})
+        if len(ctx.problems) > before and not overrides:
+            # the model's own values too, in the same pass (check_run, which also needs
+            # the phases, is not reached)
+            for path, message in check_system(run.system):
+                ctx.error(_where(ctx, path), message)
+    else:  # the problems of the phases' own keys and names too, in the same pass
+        _read_phases(ctx, groups.get("phase", []), names, None)
     dispersions: tuple[DispersionSpec, ...] = ()
     montecarlo = None
     if run is not None and not ctx.problems:
@@ -1022,7 +1030,10 @@ def _unused_confluence_initials(ctx, run: RunSpec, dispersions) -> None:
 
 
 # -- phases -------------------------------------------------------------------
-def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
+def _read_phases(ctx, groups, names: _Names, run: RunSpec | None) -> list[Phase]:
+    """The deck's phases; with ``run`` None (the model has problems of its own) only
+    the problems of the phases' keys, events and names (no ``set`` paths, which need
+    the model, and no canopy rule)."""
     phases: list[Phase] = []
     released: dict[str, int] = {}
     for g in groups:
@@ -1076,7 +1087,7 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
             elif target in released:
                 ctx.error(r.loc("target"), f"line '{target}' was released in an earlier phase")
         direction = _direction(ctx, r)
-        sets = _read_sets(ctx, r, run)
+        sets = _read_sets(ctx, r, run) if run is not None else []
         release = []
         for entry, _ in r.entries("release"):
             for v in entry.values:
@@ -1104,11 +1115,15 @@ def _read_phases(ctx, groups, names: _Names, run: RunSpec) -> list[Phase]:
         fill = []
         for entry, _ in r.entries("fill"):
             for v in entry.values:
+                if isinstance(v.value, str) and v.value in ctx.broken:
+                    continue
                 if not isinstance(v.value, str) or v.value not in names.bodies:
                     ctx.error(
                         v.loc,
                         f"fill names '{v.value}', which is not a body{suggest(str(v.value), names.bodies)}",
                     )
+                elif run is None:
+                    pass  # the canopy rule needs the model
                 elif any(c.body == v.value for c in run.system.canopies):
                     ctx.error(
                         v.loc,

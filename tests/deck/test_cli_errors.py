@@ -366,3 +366,21 @@ def test_speed_and_heading_dispersions_do_not_overlap(tmp_path, case2_text):
     )
     path, result = run_check(tmp_path, text)
     assert result.exit_code == 0, result.output
+
+
+def test_phase_and_model_problems_come_in_the_same_pass(tmp_path, case2_text):
+    """A typo in a $phase was reported only once the rest of the deck was right, and a
+    value no model can use (a negative mass) only once the phases were: each fix
+    revealed the next problem, a pass per group."""
+    text = edit(case2_text, "end = 'time', value = 60.0", "end = 'tme', value = 60.0, dirction = 1")
+    typo = edit(text, "mass = 16.0", "mas = 16.0")
+    path, result = run_check(tmp_path, typo)
+    assert result.exit_code == 1
+    for message in ("unknown key 'mas'", "not 'tme'; did you mean 'time'?", "'dirction'"):
+        assert message in result.stderr, result.stderr
+    assert f"bad.deck:{line_of(typo, 'dirction')}:" in result.stderr
+    negative = edit(text, "mass = 16.0", "mass = -16.0")
+    path, result = run_check(tmp_path, negative)
+    assert "mass of 'parachute' must be > 0, not -16.0 kg" in result.stderr, result.stderr
+    assert "unknown key 'dirction' in $phase; did you mean 'direction'?" in result.stderr
+    assert "3 problems found" in result.stderr
