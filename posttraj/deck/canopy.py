@@ -88,7 +88,8 @@ def read_canopy_groups(ctx, groups, names, read_table, table_source):
     for body in stages_of:
         ctx.error(
             ctx.prov.get(f"canopy.{body}.stage"),
-            f"$stage names canopy '{body}', which has no $canopy group",
+            f"$stage names canopy '{body}', which has no $canopy group"
+            f"{suggest(body, [c.body for c in canopies])}",
         )
     deployments = []
     for g in groups.get("deploy", []):
@@ -125,7 +126,9 @@ def _read_stage(ctx, g, names, read_table, table_source):
         "direction": None,
     }
     r = GroupReader(ctx, g, allowed, prefix=f"canopy.{body}.{sname}.")
-    ctx.prov.setdefault(f"canopy.{body}.stage", g.loc)
+    named = r.found.get("canopy")
+    at = named[0][0].values[0].loc if named and named[0][0].values else g.loc
+    ctx.prov.setdefault(f"canopy.{body}.stage", at)  # the canopy it names
     ctx.prov[f"canopy.{body}.{sname}"] = g.loc
     body, sname = r.text("canopy", required=True), r.text("name", required=True)
     law = r.text("law", LAWS, default="exponent")

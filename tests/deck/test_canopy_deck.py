@@ -63,7 +63,8 @@ def test_disreef_event_and_table_curve_with_units():
             "$stage   canopy = 'main', name = 'reefed'",
             "$stage   canopy = 'mian', name = 'reefed'",
             "canopy = 'mian'",
-            "$stage names canopy 'mian', which has no $canopy group",
+            "bad.deck:52:19: $stage names canopy 'mian', which has no $canopy group; did "
+            "you mean 'main'?",  # at the name (it was at the group, with no suggestion)
         ),
         (
             "disreef_delay = 6.0,",
