@@ -467,6 +467,11 @@ def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
     return None
 
 
+def _curve_key(why: str, strain_key: str, load_key: str) -> str:
+    """The key a curve problem is located at: the strains' when it is about them."""
+    return strain_key if "strains must" in why or "start at strain" in why else load_key
+
+
 def material_problems(ln) -> list[tuple[str, str]]:
     """(key, message) problems of the material of line ``ln``."""
     mat = ln.material
@@ -481,7 +486,7 @@ def material_problems(ln) -> list[tuple[str, str]]:
     elif mat.ea is None:
         why = _curve_problem(f"load-strain table of {who}", mat.strain, mat.load, True)
         if why:
-            out.append(("load", why))
+            out.append((_curve_key(why, "strain", "load"), why))
     if not (_finite(mat.loss_factor) and 0.0 <= mat.loss_factor < 1.0):
         out.append(
             ("loss_factor", f"loss_factor of {who} must be in [0, 1), not {mat.loss_factor!r}")
@@ -491,7 +496,7 @@ def material_problems(ln) -> list[tuple[str, str]]:
             out.append(("loss_factor", f"{who}: give loss_factor or an unloading curve, not both"))
         why = _curve_problem(f"unloading curve of {who}", mat.unload_strain, mat.unload_load, False)
         if why:
-            out.append(("unload_load", why))
+            out.append((_curve_key(why, "unload_strain", "unload_load"), why))
         elif not any(key == "load" for key, _ in out):
             why = _unloading_creates_energy(who, mat)
             if why:

@@ -202,3 +202,24 @@ def test_deck_material_errors_are_located(case2_text):
     lossy_k = case2_text[: first.end()] + ", loss_factor = 0.3" + case2_text[first.end() :]
     with pytest.raises(DeckError, match="needs a line material"):
         loads_deck(lossy_k)
+
+
+@pytest.mark.parametrize(
+    "table, key",
+    [
+        ("strain = 0.0, 0.05, 0.02, load = 0.0, 400.0, 1500.0", "strain"),  # not increasing
+        ("strain = 0.01, 0.02, 0.05, load = 0.0, 400.0, 1500.0", "strain"),  # not from 0
+        ("strain = 0.0, 0.02, 0.05, load = 0.0, 400.0, 300.0", "load"),  # a load falls
+    ],
+)
+def test_a_table_problem_is_located_at_the_column_it_is_about(case2_text, table, key):
+    """'strains must be strictly increasing' pointed at the load column."""
+    import re
+
+    first = re.search(r"k = [0-9.eE+]+", case2_text)
+    text = case2_text[: first.start()] + table + case2_text[first.end() :]
+    with pytest.raises(DeckError) as err:
+        loads_deck(text, source="bad.deck")
+    row = text[: first.start()].count("\n") + 1
+    col = text.splitlines()[row - 1].index(f"{key} = ") + 1
+    assert f"bad.deck:{row}:{col}:" in str(err.value), str(err.value)
