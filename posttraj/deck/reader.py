@@ -9,7 +9,12 @@ from posttraj.deck.errors import Loc, Problem
 from posttraj.deck.parse import RawEntry, RawGroup
 from posttraj.units import UNIT_TO_SI, split_unit, units_for
 
-_DIM_NAMES = {None: "dimensionless"}
+_DIM_NAMES = {
+    None: "dimensionless",
+    "area": "an area",
+    "inertia": "an inertia",
+    "gm": "a gravitational parameter",
+}
 
 
 class Context:

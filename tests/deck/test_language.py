@@ -217,7 +217,9 @@ def test_simulate_refuses_text_values_outside_their_choices():
 def test_phase_set_with_a_unit_suffix():
     text = edit(CASE2, "value = 60.0  $end", "value = 60.0, set = 'parachute.sref_deg', 1.0 $end")
     (p,) = problems(text)
-    assert "'set' path: unit 'deg' does not fit 'parachute.sref', which is a area" in p.message
+    assert (
+        "'set' path: unit 'deg' does not fit 'parachute.sref', which is an area" in p.message
+    )  # not 'a area'
 
 
 # -- issue 9 item 19: control characters in echoed lines ---------------------------
