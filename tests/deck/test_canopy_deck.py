@@ -145,6 +145,13 @@ def test_disreef_event_and_table_curve_with_units():
             "law = 'table'",
             "'n' does not apply to law = 'table'",
         ),
+        (  # a disreef at line stretch: the reefed stage lasted no time, said OK
+            "name = 'full', disreef_delay = 6.0,",
+            "name = 'full', disreef_delay = 0.0,",
+            "disreef_delay = 0.0",
+            "stage 'full' of canopy 'main' disreefs 0.0 s after line stretch, but the stage "
+            "ahead of it, 'reefed', starts at line stretch: 'reefed' would last no time",
+        ),
         (  # a reefing ratio above 1 (400 / 390.24): the canopy shrank at its disreef
             "name = 'reefed', cds = 40.0,",
             "name = 'reefed', cds = 400.0,",
@@ -201,3 +208,18 @@ def test_a_stretch_time_before_the_start_is_a_located_error():
     assert f"bad.deck:{line_of(text, 'stretch_time = 2.0')}:" in got, got
     ok = edit(text, "stretch_time = 2.0", "stretch_time = 102.0")
     assert loads_deck(ok, source="ok.deck").run.system.canopies[0].line_stretch.value == 102.0
+
+
+def test_disreef_timers_out_of_order_are_refused():
+    """The cluster's full stage at 5 s after line stretch, behind reef_2 at 10 s: reef_2
+    was skipped (both disreefs at 10.05 s), the snatch 162 kN, and check said OK."""
+    text = (DECKS / "cluster_3mains.deck").read_text()
+    bad = text.replace(
+        "$stage  canopy = 'main_1', name = 'full', disreef_delay = 16.0",
+        "$stage  canopy = 'main_1', name = 'full', disreef_delay = 5.0",
+    )
+    with pytest.raises(DeckError) as exc:
+        loads_deck(bad, source="bad.deck")
+    got = str(exc.value)
+    assert "'reef_2', starts 10.0 s after line stretch: 'reef_2' would last no time" in got
+    assert f"bad.deck:{line_of(bad, 'disreef_delay = 5.0')}:" in got
