@@ -34,8 +34,12 @@ LAWS = ("exponent", "table", "instant")
 def read_canopy_groups(ctx, groups, names, read_table, table_source):
     """(canopies, deployments, recontacts) from the deck's groups; problems go to ctx."""
     stages_of: dict[str, list] = {}
+    failed: set[str] = set()  # canopies with a $stage that has problems of its own
     for g in groups.get("stage", []):
+        before = len(ctx.problems)
         st = _read_stage(ctx, g, names, read_table, table_source)
+        if st is None or len(ctx.problems) > before:
+            failed.add(st[0] if st is not None else peek_text(g, "canopy") or "?")
         if st is not None:
             stages_of.setdefault(st[0], []).append(st[1])
     canopies = []
@@ -82,7 +86,8 @@ def read_canopy_groups(ctx, groups, names, read_table, table_source):
         elif t_ls is not None:
             stretch = Event("time", t_ls)
         if not stages:
-            ctx.error(g.loc, f"canopy '{body}' has no $stage groups (canopy = '{body}')")
+            if body not in failed:  # a $stage of it with problems: those are said
+                ctx.error(g.loc, f"canopy '{body}' has no $stage groups (canopy = '{body}')")
             continue
         canopies.append(Canopy(body, tuple(stages), stretch, r.number("cds_initial", default=0.0)))
     for body in stages_of:

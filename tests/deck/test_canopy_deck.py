@@ -223,3 +223,22 @@ def test_disreef_timers_out_of_order_are_refused():
     got = str(exc.value)
     assert "'reef_2', starts 10.0 s after line stretch: 'reef_2' would last no time" in got
     assert f"bad.deck:{line_of(bad, 'disreef_delay = 5.0')}:" in got
+
+
+def test_a_broken_stage_does_not_also_say_the_canopy_has_none(tmp_path):
+    """A canopy's only $stage with a problem (its CSV curve's column misspelt) was also
+    reported as "canopy 'main' has no $stage groups"."""
+    (tmp_path / "curve.csv").write_text("tau,cds_fractio\n0,0\n0.5,0.3\n1,1\n")
+    text = DROP.read_text()
+    start = text.index("$stage   canopy = 'main', name = 'full'")
+    end = text.index("$end", start) + len("$end")
+    text = text[:start] + text[end:]
+    text = edit(
+        text,
+        "law = 'exponent', n = 2, fill_time",
+        "law = 'table', curve_file = 'curve.csv', fill_time",
+    )
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck", base_dir=tmp_path)
+    got = str(exc.value)
+    assert "unknown column 'cds_fractio'" in got and "has no $stage groups" not in got, got
