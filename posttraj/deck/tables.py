@@ -18,7 +18,7 @@ import re
 
 from posttraj.deck.errors import Problem
 from posttraj.deck.parse import split_lines
-from posttraj.deck.reader import Context
+from posttraj.deck.reader import Context, suggest, unit_mismatch
 from posttraj.units import UNIT_TO_SI, split_unit
 
 MAX_TABLE_PROBLEMS = 20  # then one line says how many more there are
@@ -81,10 +81,17 @@ def _header(report, head_no, head, columns):
             base, factor = name, 1.0
         elif unit is not None and base in columns and UNIT_TO_SI[unit][1] == columns[base]:
             factor = UNIT_TO_SI[unit][0]
+        elif unit is not None and base in columns:
+            report(head_no, col, unit_mismatch(base, unit, columns[base]), head)
+            base, factor = None, 1.0
         else:
             shown = _shown(raw)
             report(
-                head_no, col, f"unknown column '{shown}'; columns are {', '.join(columns)}", head
+                head_no,
+                col,
+                f"unknown column '{shown}'; columns are {', '.join(columns)}"
+                f"{suggest(name, list(columns))}",
+                head,
             )
             base, factor = None, 1.0
         if base is not None and base in order:

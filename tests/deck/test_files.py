@@ -125,3 +125,17 @@ def test_relative_base_dir(monkeypatch):
     monkeypatch.chdir(DECKS.parent)
     deck = loads_deck((DECKS / "showcase.deck").read_text(), base_dir="decks")
     assert len(deck.run.system.atmosphere.altitude) > 2
+
+
+@pytest.mark.parametrize(
+    ("head", "message"),
+    [  # "unknown column" with no suggestion, and a unit of the wrong dimension as unknown
+        ("altitude,densty", "unknown column 'densty'; columns are "),
+        ("altitude,densty", "; did you mean 'density'?"),
+        ("altitude_deg,density", "unit 'deg' does not fit 'altitude', which is a length"),
+    ],
+)
+def test_a_bad_column_name_gets_a_suggestion(tmp_path, head, message):
+    path = table_deck(tmp_path, head + "\n0.0,0.015\n10000.0,0.01\n")
+    got = problems(path)
+    assert any(message in p.message and p.line == 1 for p in got), [p.message for p in got]
