@@ -440,7 +440,7 @@ def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
     (the last stage's: its ``cds``, or the body's cd * sref): a reefing ratio above 1 (the
     canopy then shrank at its disreef to full open, and its fill fraction CdS / CdS_full,
     which its added mass follows, went above 1)."""
-    if len(can.stages) < 2:
+    if not can.stages:
         return []
     last = can.stages[-1]
     default = body.cd * body.sref
@@ -448,6 +448,15 @@ def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
     if not (_finite(full) and full > 0):
         return []
     out = []
+    if _finite(can.cds_initial) and can.cds_initial > full:
+        out.append(
+            (
+                f"canopy.{can.body}.cds_initial",
+                f"cds_initial of canopy '{can.body}' ({can.cds_initial!r} m^2, the bag's drag "
+                f"area before line stretch) is more than the full canopy's ({full:.6g} m^2): "
+                f"a fill fraction of {can.cds_initial / full:.6g} > 1 before it opens",
+            )
+        )
     for st in can.stages[:-1]:
         cds = st.cds if st.cds is not None else default
         if _finite(cds) and cds > full:

@@ -152,6 +152,13 @@ def test_disreef_event_and_table_curve_with_units():
             "stage 'full' of canopy 'main' disreefs 0.0 s after line stretch, but the stage "
             "ahead of it, 'reefed', starts at line stretch: 'reefed' would last no time",
         ),
+        (  # a bag with more drag area than the open canopy (fill fraction 1.28 at t = 0)
+            "cds_initial = 0.2",
+            "cds_initial = 500.0",
+            "cds_initial = 500.0",
+            "cds_initial of canopy 'main' (500.0 m^2, the bag's drag area before line "
+            "stretch) is more than the full canopy's (390.242 m^2)",
+        ),
         (  # a reefing ratio above 1 (400 / 390.24): the canopy shrank at its disreef
             "name = 'reefed', cds = 40.0,",
             "name = 'reefed', cds = 400.0,",
