@@ -1292,7 +1292,8 @@ def _added_mass_jump(system: System, path: str) -> str | None:
             f"'{path}' moves every geodetic altitude at once, and with it the density and "
             f"wind that the added mass of '{added[0].name}' reads: {tail}"
         )
-    canopies = {c.body for c in system.canopies}
+    # a canopy whose stages use cd * sref (one leaves its cds out): its fill fraction
+    canopies = {c.body for c in system.canopies if any(st.cds is None for st in c.stages)}
     if len(names) == 2 and names[1] in ("cd", "sref") and names[0] in canopies:
         if any(b.name == names[0] for b in added):
             return (

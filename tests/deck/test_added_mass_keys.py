@@ -173,3 +173,12 @@ def test_a_later_phase_set_of_the_density_is_refused_in_the_api():
     ph = dc.replace(run.phases[1], set=(("atmosphere.density", 0.5),))
     with pytest.raises(ValueError, match="follows the density"):
         simulate(dc.replace(run, phases=(run.phases[0], ph)))
+
+
+def test_a_later_phase_set_of_sref_is_fine_when_every_stage_gives_its_drag_area():
+    """The fill fraction CdS / CdS_full reads cd * sref only through a stage without a
+    cds: with every stage's drag area given, the set changes no added mass."""
+    text = REEFED.replace("SET", "set = 'main.sref', 50.0").replace(
+        "name = 'full', disreef_delay", "name = 'full', cds = 80.0, disreef_delay"
+    )
+    loads_deck(text, source="ok.deck")
