@@ -129,8 +129,18 @@ def _read_stage(ctx, g, names, read_table, table_source):
         "target": None,
         "value": EVENT_DIMENSION.get(kind),
         "direction": None,
+        "cds_ratio": None,  # a value path, not a key: said below, with the key to use
     }
     r = GroupReader(ctx, g, allowed, prefix=f"canopy.{body}.{sname}.")
+    if r.has("cds_ratio"):
+        b = names.bodies.get(body)
+        full = f"; here cd * sref = {b.cd * b.sref:.6g} m^2" if b is not None else ""
+        ctx.error(
+            r.loc("cds_ratio"),
+            f"$stage takes the stage's drag area, not its reefing ratio: give "
+            f"cds = ratio * cd * sref (the full canopy's drag area{full}); cds_ratio is the value "
+            f"path '{body}.canopy.{sname}.cds_ratio' of --set and $dispersion",
+        )
     named = r.found.get("canopy")
     at = named[0][0].values[0].loc if named and named[0][0].values else g.loc
     ctx.prov.setdefault(f"canopy.{body}.stage", at)  # the canopy it names

@@ -145,6 +145,13 @@ def test_disreef_event_and_table_curve_with_units():
             "law = 'table'",
             "'n' does not apply to law = 'table'",
         ),
+        (  # the reefing ratio as a key: "did you mean 'cds_fraction'" (the curve's)
+            "name = 'reefed', cds = 40.0,",
+            "name = 'reefed', cds_ratio = 0.1,",
+            "cds_ratio = 0.1",
+            "$stage takes the stage's drag area, not its reefing ratio: give cds = ratio * "
+            "cd * sref (the full canopy's drag area; here cd * sref = 390.242 m^2)",
+        ),
         (  # a disreef at line stretch: the reefed stage lasted no time, said OK
             "name = 'full', disreef_delay = 6.0,",
             "name = 'full', disreef_delay = 0.0,",
