@@ -137,6 +137,53 @@ def never_filling(pm: PhaseModel) -> tuple[str, ...]:
     return tuple(out)
 
 
+def _trigger_text(can, stage) -> str:
+    if stage is None:  # line stretch
+        ev = can.line_stretch
+        if ev is None:
+            return "at the run's start"
+        if ev.kind == "taut":
+            return f"when line '{ev.target}' comes taut"
+        return f"at t = {ev.value!r} s"
+    if stage.delay is not None:
+        return f"{stage.delay!r} s after line stretch"
+    ev = stage.event
+    if ev.kind in ("taut", "slack"):
+        return f"when line '{ev.target}' goes {ev.kind}"
+    way = {1: " rising", -1: " falling"}.get(ev.direction, "")
+    on = f" of '{ev.target}'" if ev.target else ""
+    unit = {"altitude": "m", "speed": "m/s", "dynamic_pressure": "Pa", "tension": "N"}
+    if ev.kind in ("time", "phase_time"):
+        return f"at {ev.kind.replace('_', ' ')} {ev.value!r} s"
+    return (
+        f"at its {ev.kind.replace('_', ' ')}{on}{way} through {ev.value!r} {unit.get(ev.kind, '')}"
+    ).rstrip()
+
+
+def stages_never_started(pm: PhaseModel) -> tuple[str, ...]:
+    """Warnings for the canopies of ``pm`` (a run's last model) that ended the run before
+    their last stage: a run that ends well with its canopy still bagged or reefed (a
+    disreef event that never came) is told so, not only by an empty ``disreef_times``."""
+    out = []
+    for can in pm.system.canopies:
+        started = [k for b, k, *_ in pm.canopy_state if b == can.body]
+        n = max(started, default=0)
+        if n >= len(can.stages):
+            continue
+        if n == 0:
+            out.append(
+                f"canopy '{can.body}' never reached line stretch ({_trigger_text(can, None)}): "
+                "it flew the whole run at its cds_initial"
+            )
+            continue
+        nxt = can.stages[n]
+        out.append(
+            f"canopy '{can.body}' ended the run in stage '{can.stages[n - 1].name}' ({n} of "
+            f"{len(can.stages)}): stage '{nxt.name}' never started ({_trigger_text(can, nxt)})"
+        )
+    return tuple(out)
+
+
 def apply_deployments(system: System, P, y: np.ndarray) -> np.ndarray:
     """Initial state with every deployed bag's velocity set to its vehicle's plus the
     ejection velocity (``speed`` along ``direction_B`` of the vehicle's B frame)."""

@@ -601,6 +601,8 @@ def simulate(
     run_peaks = _peaks_of(system, peaks)
     exits = range_exits(system, series, run_peaks)
     warnings = tuple(e.message() for e in exits) + canopy.never_filling(pm)
+    if status.ok:  # a failed run stopped early: its later stages are not news
+        warnings += canopy.stages_never_started(pm)
     if exits:
         last = events.pop()  # run_end / run_failed stays last
         for e in exits:

@@ -413,3 +413,42 @@ def test_a_fill_distance_stage_started_at_rest_is_said_never_to_fill():
     assert np.all(np.asarray(traj.columns["chute.cds"]) == 0.5)  # the bag's drag area
     moving = simulate(run)
     assert moving.warnings == () and moving.columns["chute.cds"][-1] > 0.5
+
+
+NEVER = """$run  t_max = 10.0, dt = 0.002, output_dt = 0.05  $end
+$planet  mu = 3.986004418e14, r_equator = 6378137.0  $end
+$atmosphere  model = 'constant', density = 1.0  $end
+$body  name = 'main', dof = 3, mass = 20.0, shape = 'canopy', cd = 0.8, sref = 100.0,
+       attach = 'riser', 0, 0, 0  $end
+$body  name = 'veh', dof = 3, mass = 200.0, cd = 0.0, attach = 'a', 0, 0, 0  $end
+$line  name = 'riser', from = 'main.riser', to = 'veh.a', l0 = 10.0, k = 5.0e4, c = 500.0  $end
+$canopy  body = 'main', STRETCH, cds_initial = 1.0  $end
+$stage  canopy = 'main', name = 'reefed', cds = 20.0, n = 2, fill_time = 0.5  $end
+$stage  canopy = 'main', name = 'full', disreef = 'altitude', target = 'veh', value = 3500.0,
+        direction = 'rising', n = 2, fill_time = 1.0  $end
+$initial  body = 'veh', altitude = 3000.0, velocity_enu = 0, 0, -40  $end
+$initial  body = 'main', relative_to = 'veh', offset_enu = 0, 0, 9.99, velocity_enu = 0, 0, -40  $end
+$phase  name = 'p', end = 'time', value = 1.0  $end
+"""
+
+
+@pytest.mark.parametrize(
+    "stretch, warning",
+    [
+        (  # a disreef event that never comes: the canopy landed reefed, the run said OK
+            "stretch_line = 'riser'",
+            "canopy 'main' ended the run in stage 'reefed' (1 of 2): stage 'full' never "
+            "started (at its altitude of 'veh' rising through 3500.0 m)",
+        ),
+        (
+            "stretch_time = 5.0",
+            "canopy 'main' never reached line stretch (at t = 5.0 s): it flew the whole run "
+            "at its cds_initial",
+        ),
+    ],
+)
+def test_a_run_that_ends_before_its_canopy_opens_says_so(stretch, warning):
+    from posttraj.deck.load import loads_deck
+
+    traj = simulate(loads_deck(NEVER.replace("STRETCH", stretch)).run)
+    assert traj.status.ok and warning in traj.warnings, traj.warnings
