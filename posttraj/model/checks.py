@@ -326,12 +326,12 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                 out.append((sp, f"stage '{st.name}' needs exactly one of a disreef delay or event"))
             if st.delay is not None and not (_finite(st.delay) and st.delay >= 0):
                 out.append((sp + ".delay", f"disreef delay must be >= 0 s, not {st.delay!r}"))
-            elif k > 0 and _finite(st.delay) and (k == 1 or can.stages[k - 1].delay is not None):
+            elif st.delay is not None and k > 0:
                 # two timers from line stretch out of order: the earlier stage would last
                 # no time (a timer already past fires at once), its values never used
                 ahead = can.stages[k - 1]
-                t_ahead = 0.0 if k == 1 else float(ahead.delay)
-                if not st.delay > t_ahead:
+                t_ahead = 0.0 if k == 1 else ahead.delay
+                if t_ahead is not None and _finite(t_ahead) and not st.delay > t_ahead:
                     when = (
                         "starts at line stretch"
                         if k == 1
