@@ -11,6 +11,14 @@ import numpy as np
 from posttraj.io.atomic import save_figure
 from posttraj.io.decimate import minmax_decimate
 
+
+def plain_text(text: str) -> str:
+    """``text`` (a deck's title: data) as matplotlib shows it literally: a '$' opens
+    mathtext there, so 'cost $\\frac{$' raised a ParseSyntaxException traceback from the
+    plots and no run products were written."""
+    return text.replace("$", r"\$")
+
+
 MAX_DRAWN_POINTS = 4000  # a longer curve is drawn min/max-decimated (io.decimate)
 
 
@@ -119,7 +127,7 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
     t = traj.time
     names = [ln["name"] for ln in traj.meta.get("lines", [])]
     written = []
-    title = traj.meta.get("title") or ""
+    title = plain_text(traj.meta.get("title") or "")
     spans = phase_spans(t, traj.columns["phase"]) if "phase" in traj.columns else []
     events = first_events([(e.time, e.event) for e in traj.events])
     t0 = t[0]

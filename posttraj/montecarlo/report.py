@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posttraj.io.plots import plain_text
 from posttraj.montecarlo import analysis as an
 from posttraj.montecarlo import stats as st
 
@@ -193,7 +194,7 @@ def write_report(outdir, until_metric: str | None = None, html: bool = True) -> 
         )
     heads = headline_metrics(data, foot)
     figures: dict[str, bytes] = {}
-    title = data.title
+    title = plain_text(data.title)
 
     def keep(name, fig):
         png = _png(fig)

@@ -273,3 +273,18 @@ def test_a_run_outside_a_table_says_warn_not_ok(tmp_path):
     )
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["status"] == "COMPLETED" and len(summary["warnings"]) == 1
+
+
+def test_a_title_with_dollar_signs_is_plotted_as_text(tmp_path):
+    """A deck's title is data: matplotlib read 'bad $\\frac{$' as mathtext and the plots
+    raised a ParseSyntaxException traceback, exit 0, no products written."""
+    from posttraj.batch import run_deck
+
+    text = _short(CASE2, 1.0)
+    start = text.index("title = '") + len("title = '")
+    text = text[:start] + "bad $\\frac{$ and $x^{2}$ " + text[start:]
+    deck = tmp_path / "dollar.deck"
+    deck.write_text(text)
+    run_deck(deck, tmp_path / "out", plots=True)
+    for name in ("tensions.png", "altitude.png", "speed.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
