@@ -16,6 +16,8 @@ Stages of a canopy take the order of their ``$stage`` groups.  A stage's disreef
 
 from __future__ import annotations
 
+import re
+
 from posttraj.deck.reader import DIRECTIONS, EVENT_DIMENSION, GroupReader, peek_text, suggest
 from posttraj.model.spec import (
     EVENT_KINDS,
@@ -28,6 +30,22 @@ from posttraj.model.spec import (
 )
 
 GROUPS = ("canopy", "stage", "deploy", "recontact")
+#: a stage's or recontact's name is part of value paths and event names (as a phase's)
+_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def _bad_name(ctx, r, what: str, name) -> bool:
+    """Report a ``name`` that is not letters, digits and _ (True if it was reported)."""
+    if name is None or _NAME_RE.match(name):
+        return False
+    ctx.error(
+        r.loc("name"),
+        f"{what} name '{name}' must be letters, digits and _ (it is part of value paths "
+        "and event names)",
+    )
+    return True
+
+
 LAWS = ("exponent", "table", "instant")
 
 
@@ -146,6 +164,8 @@ def _read_stage(ctx, g, names, read_table, table_source):
     ctx.prov.setdefault(f"canopy.{body}.stage", at)  # the canopy it names
     ctx.prov[f"canopy.{body}.{sname}"] = g.loc
     body, sname = r.text("canopy", required=True), r.text("name", required=True)
+    if _bad_name(ctx, r, "stage", sname):
+        sname = None
     law = r.text("law", LAWS, default="exponent")
     tau, frac = (), ()
     if law == "table":
@@ -244,6 +264,8 @@ def _read_recontact(ctx, g, names):
     )
     ctx.prov[f"recontact.{name}"] = g.loc
     name = r.text("name", required=True)
+    if _bad_name(ctx, r, "recontact", name):
+        return None
     pair = []
     for entry, _ in r.entries("bodies"):
         pair = [v.value for v in entry.values]

@@ -145,6 +145,18 @@ def test_disreef_event_and_table_curve_with_units():
             "law = 'table'",
             "'n' does not apply to law = 'table'",
         ),
+        (  # a name no value path can hold ('main.canopy.a.b.cds'); '$' broke the plots
+            "name = 'reefed', cds = 40.0,",
+            "name = 'ree.f$d', cds = 40.0,",
+            "name = 'ree.f$d'",
+            "stage name 'ree.f$d' must be letters, digits and _",
+        ),
+        (
+            "name = 'bag_recontact'",
+            "name = 'bag recontact'",
+            "name = 'bag recontact'",
+            "recontact name 'bag recontact' must be letters, digits and _",
+        ),
         (  # the reefing ratio as a key: "did you mean 'cds_fraction'" (the curve's)
             "name = 'reefed', cds = 40.0,",
             "name = 'reefed', cds_ratio = 0.1,",
