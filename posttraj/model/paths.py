@@ -405,6 +405,13 @@ def _system_ref(path, steps, system: System, names, index) -> Ref:
     for group in ("bodies", "lines", "confluences"):
         i = _named(getattr(system, group), head)
         if i is not None:
+            if group == "bodies" and names[1:] == ["cd"] and index is None:
+                body = system.bodies[i]
+                if body.cd_mach and any(c.body == head for c in system.canopies):
+                    # a canopy's stages read cd with a CD(Mach) table: each stage's drag
+                    # area is scaled by CD(M) / cd, and its fill fraction is over cd * sref
+                    f = body.__dataclass_fields__["cd"]
+                    return _leaf(path, (*steps, group, i, "cd"), body.cd, f, "cd", None)
             return _walk(path, (*steps, group, i), getattr(system, group)[i], names[1:], index)
     raise _unknown(path, system)
 

@@ -457,3 +457,23 @@ def test_canopy_values_are_not_phase_settable_and_disperse(canopy_nominal):
         assert 0.08 <= r.system.canopies[0].stages[1].delay <= 0.12
         ratio = r.system.canopies[0].stages[0].cds / (0.8 * 60.0)
         assert ratio == pytest.approx(d["main.canopy.reef.cds_ratio"], rel=1e-15)
+
+
+def test_a_canopy_with_a_cd_table_takes_a_set_of_its_cd():
+    """A canopy's stages read cd with a CD(Mach) table (each stage's drag area times
+    CD(M) / cd, its fill fraction over cd * sref), yet --set / $dispersion of its cd were
+    refused as 'replaced by the table'; a body without stages still refuses it."""
+    text = (
+        (DECKS / "earth_droptest.deck")
+        .read_text()
+        .replace(
+            "cd = 0.795, sref = 490.87 ",
+            "cd = 0.795, aero_file = 'tables/dgb_cd_mach.csv', sref = 490.87 ",
+        )
+    )
+    run = loads_deck(text, base_dir=DECKS, overrides=["main.cd=0.9"]).run
+    assert next(b for b in run.system.bodies if b.name == "main").cd == 0.9
+    with pytest.raises(DeckError, match="has a CD vs Mach table, which replaces cd"):
+        loads_deck(
+            (DECKS / "showcase.deck").read_text(), base_dir=DECKS, overrides=["parachute.cd=0.9"]
+        )
