@@ -16,6 +16,8 @@ Stages of a canopy take the order of their ``$stage`` groups.  A stage's disreef
 
 from __future__ import annotations
 
+import re
+
 from posttraj.deck.reader import DIRECTIONS, EVENT_DIMENSION, GroupReader, peek_text, suggest
 from posttraj.model.spec import (
     EVENT_KINDS,
@@ -28,14 +30,34 @@ from posttraj.model.spec import (
 )
 
 GROUPS = ("canopy", "stage", "deploy", "recontact")
+#: a stage's or recontact's name is part of value paths and event names (as a phase's)
+_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def _bad_name(ctx, r, what: str, name) -> bool:
+    """Report a ``name`` that is not letters, digits and _ (True if it was reported)."""
+    if name is None or _NAME_RE.match(name):
+        return False
+    ctx.error(
+        r.loc("name"),
+        f"{what} name '{name}' must be letters, digits and _ (it is part of value paths "
+        "and event names)",
+    )
+    return True
+
+
 LAWS = ("exponent", "table", "instant")
 
 
 def read_canopy_groups(ctx, groups, names, read_table, table_source):
     """(canopies, deployments, recontacts) from the deck's groups; problems go to ctx."""
     stages_of: dict[str, list] = {}
+    failed: set[str] = set()  # canopies with a $stage that has problems of its own
     for g in groups.get("stage", []):
+        before = len(ctx.problems)
         st = _read_stage(ctx, g, names, read_table, table_source)
+        if st is None or len(ctx.problems) > before:
+            failed.add(st[0] if st is not None else peek_text(g, "canopy") or "?")
         if st is not None:
             stages_of.setdefault(st[0], []).append(st[1])
     canopies = []
@@ -82,13 +104,15 @@ def read_canopy_groups(ctx, groups, names, read_table, table_source):
         elif t_ls is not None:
             stretch = Event("time", t_ls)
         if not stages:
-            ctx.error(g.loc, f"canopy '{body}' has no $stage groups (canopy = '{body}')")
+            if body not in failed:  # a $stage of it with problems: those are said
+                ctx.error(g.loc, f"canopy '{body}' has no $stage groups (canopy = '{body}')")
             continue
         canopies.append(Canopy(body, tuple(stages), stretch, r.number("cds_initial", default=0.0)))
     for body in stages_of:
         ctx.error(
             ctx.prov.get(f"canopy.{body}.stage"),
-            f"$stage names canopy '{body}', which has no $canopy group",
+            f"$stage names canopy '{body}', which has no $canopy group"
+            f"{suggest(body, [c.body for c in canopies])}",
         )
     deployments = []
     for g in groups.get("deploy", []):
@@ -123,11 +147,25 @@ def _read_stage(ctx, g, names, read_table, table_source):
         "target": None,
         "value": EVENT_DIMENSION.get(kind),
         "direction": None,
+        "cds_ratio": None,  # a value path, not a key: said below, with the key to use
     }
     r = GroupReader(ctx, g, allowed, prefix=f"canopy.{body}.{sname}.")
-    ctx.prov.setdefault(f"canopy.{body}.stage", g.loc)
+    if r.has("cds_ratio"):
+        b = names.bodies.get(body)
+        full = f"; here cd * sref = {b.cd * b.sref:.6g} m^2" if b is not None else ""
+        ctx.error(
+            r.loc("cds_ratio"),
+            f"$stage takes the stage's drag area, not its reefing ratio: give "
+            f"cds = ratio * cd * sref (the full canopy's drag area{full}); cds_ratio is the value "
+            f"path '{body}.canopy.{sname}.cds_ratio' of --set and $dispersion",
+        )
+    named = r.found.get("canopy")
+    at = named[0][0].values[0].loc if named and named[0][0].values else g.loc
+    ctx.prov.setdefault(f"canopy.{body}.stage", at)  # the canopy it names
     ctx.prov[f"canopy.{body}.{sname}"] = g.loc
     body, sname = r.text("canopy", required=True), r.text("name", required=True)
+    if _bad_name(ctx, r, "stage", sname):
+        sname = None
     law = r.text("law", LAWS, default="exponent")
     tau, frac = (), ()
     if law == "table":
@@ -226,6 +264,8 @@ def _read_recontact(ctx, g, names):
     )
     ctx.prov[f"recontact.{name}"] = g.loc
     name = r.text("name", required=True)
+    if _bad_name(ctx, r, "recontact", name):
+        return None
     pair = []
     for entry, _ in r.entries("bodies"):
         pair = [v.value for v in entry.values]

@@ -50,7 +50,13 @@ from posttraj.executive.result import (
     Touchdown,
     Trajectory,
 )
-from posttraj.model.checks import GUST_STEPS, check_run_choices, check_run_steps, require_valid
+from posttraj.model.checks import (
+    GUST_STEPS,
+    check_phase_added_mass,
+    check_run_choices,
+    check_run_steps,
+    require_valid,
+)
 from posttraj.model.paths import set_system_value
 from posttraj.model.spec import Phase, RunSpec
 from posttraj.model.system import (
@@ -595,6 +601,8 @@ def simulate(
     run_peaks = _peaks_of(system, peaks)
     exits = range_exits(system, series, run_peaks)
     warnings = tuple(e.message() for e in exits) + canopy.never_filling(pm)
+    if status.ok:  # a failed run stopped early: its later stages are not news
+        warnings += canopy.stages_never_started(pm)
     if exits:
         last = events.pop()  # run_end / run_failed stays last
         for e in exits:
@@ -864,7 +872,7 @@ def _check_above_ground(run: RunSpec, pm: PhaseModel, y: np.ndarray, t: float) -
 
 def _check_phases(run: RunSpec) -> None:
     """Raise ValueError if any phase's model is physically impossible (before running)."""
-    choices = check_run_choices(run) + check_run_steps(run)
+    choices = check_run_choices(run) + check_run_steps(run) + check_phase_added_mass(run)
     if choices:
         raise ValueError("; ".join(msg for _, msg in choices))
     pm = PhaseModel(run.system)

@@ -326,6 +326,27 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                 out.append((sp, f"stage '{st.name}' needs exactly one of a disreef delay or event"))
             if st.delay is not None and not (_finite(st.delay) and st.delay >= 0):
                 out.append((sp + ".delay", f"disreef delay must be >= 0 s, not {st.delay!r}"))
+            elif st.delay is not None and k > 0:
+                # two timers from line stretch out of order: the earlier stage would last
+                # no time (a timer already past fires at once), its values never used
+                ahead = can.stages[k - 1]
+                t_ahead = 0.0 if k == 1 else ahead.delay
+                if t_ahead is not None and _finite(t_ahead) and not st.delay > t_ahead:
+                    when = (
+                        "starts at line stretch"
+                        if k == 1
+                        else f"starts {t_ahead!r} s after line stretch"
+                    )
+                    out.append(
+                        (
+                            sp + ".disreef_delay",
+                            f"stage '{st.name}' of canopy '{can.body}' disreefs "
+                            f"{st.delay!r} s after line stretch, but the stage ahead of it, "
+                            f"'{ahead.name}', {when}: '{ahead.name}' would last no time "
+                            "(its drag area and inflation never used); give a later "
+                            "disreef_delay",
+                        )
+                    )
             if st.event is not None and (msg := event_problem(st.event)):
                 out.append((sp + ".event", msg))
             ev = st.event
@@ -389,6 +410,7 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                             "overshoot belongs before tau = 1)",
                         )
                     )
+        out.extend(_reefing_ratio_problems(can, b))
     for dep in system.deployments:
         pre = f"deploy.{dep.bag}"
         for role in ("bag", "vehicle"):
@@ -413,6 +435,48 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
     return out
 
 
+def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
+    """A stage before the last (a reefed one) whose drag area exceeds the full canopy's
+    (the last stage's: its ``cds``, or the body's cd * sref): a reefing ratio above 1 (the
+    canopy then shrank at its disreef to full open, and its fill fraction CdS / CdS_full,
+    which its added mass follows, went above 1)."""
+    if not can.stages:
+        return []
+    last = can.stages[-1]
+    default = body.cd * body.sref
+    full = last.cds if last.cds is not None else default
+    if not (_finite(full) and full > 0):
+        return []
+    out = []
+    if _finite(can.cds_initial) and can.cds_initial > full:
+        out.append(
+            (
+                f"canopy.{can.body}.cds_initial",
+                f"cds_initial of canopy '{can.body}' ({can.cds_initial!r} m^2, the bag's drag "
+                f"area before line stretch) is more than the full canopy's ({full:.6g} m^2): "
+                f"a fill fraction of {can.cds_initial / full:.6g} > 1 before it opens",
+            )
+        )
+    for st in can.stages[:-1]:
+        cds = st.cds if st.cds is not None else default
+        if _finite(cds) and cds > full:
+            given = f"{cds!r} m^2" if st.cds is not None else f"cd * sref = {cds:.6g} m^2"
+            of_full = (
+                f"the last stage '{last.name}''s cds = {full!r} m^2"
+                if last.cds is not None
+                else f"cd * sref = {full:.6g} m^2"
+            )
+            out.append(
+                (
+                    f"canopy.{can.body}.{st.name}.cds",
+                    f"reefed stage '{st.name}' of canopy '{can.body}' has a drag area of "
+                    f"{given}, more than the full canopy's ({of_full}): a reefing ratio of "
+                    f"{cds / full:.6g} > 1 (a reefed canopy is smaller than the open one)",
+                )
+            )
+    return out
+
+
 def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
     if len(strain) != len(load):
         return f"{what}: {len(strain)} strains but {len(load)} loads"
@@ -433,6 +497,11 @@ def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
     return None
 
 
+def _curve_key(why: str, strain_key: str, load_key: str) -> str:
+    """The key a curve problem is located at: the strains' when it is about them."""
+    return strain_key if "strains must" in why or "start at strain" in why else load_key
+
+
 def material_problems(ln) -> list[tuple[str, str]]:
     """(key, message) problems of the material of line ``ln``."""
     mat = ln.material
@@ -447,7 +516,7 @@ def material_problems(ln) -> list[tuple[str, str]]:
     elif mat.ea is None:
         why = _curve_problem(f"load-strain table of {who}", mat.strain, mat.load, True)
         if why:
-            out.append(("load", why))
+            out.append((_curve_key(why, "strain", "load"), why))
     if not (_finite(mat.loss_factor) and 0.0 <= mat.loss_factor < 1.0):
         out.append(
             ("loss_factor", f"loss_factor of {who} must be in [0, 1), not {mat.loss_factor!r}")
@@ -457,7 +526,7 @@ def material_problems(ln) -> list[tuple[str, str]]:
             out.append(("loss_factor", f"{who}: give loss_factor or an unloading curve, not both"))
         why = _curve_problem(f"unloading curve of {who}", mat.unload_strain, mat.unload_load, False)
         if why:
-            out.append(("unload_load", why))
+            out.append((_curve_key(why, "unload_strain", "unload_load"), why))
         elif not any(key == "load" for key, _ in out):
             why = _unloading_creates_energy(who, mat)
             if why:
@@ -991,6 +1060,7 @@ def stability_problems(run) -> list[tuple[str, str]]:
     conf_models: dict[str, str] = {}
     dt, integrator = run.dt, run.integrator
     conf_names = {c.name for c in run.system.confluences}
+    out.extend(_initial_rate_problems(run))
     for ph in run.phases:
         sets = []
         for path, value in ph.set:
@@ -1027,6 +1097,43 @@ def stability_problems(run) -> list[tuple[str, str]]:
                     f"{worst[0]}: omega = {worst[1]:.4g} rad/s, damping ratio {worst[2]:.3g}; "
                     f"the largest stable dt is {h_max:.3g} s (RK4: |omega dt| <= 2.83 "
                     "undamped)",
+                )
+            )
+    return out
+
+
+#: a fixed RK4 step may turn a body by at most 1 rad (|omega| dt <= 1, six steps a turn):
+#: RK4's attitude lags the spin by 5e-4 of it there (q_dot = Omega q / 2: the phase of
+#: R(i |omega| dt / 2)), by 0.6 % at 2 rad, 1.4 % at 3 rad, and from |omega| dt = 4 sqrt(2)
+#: (its stability edge) the attitude is noise
+MAX_TURN_PER_STEP = 1.0
+
+
+def _initial_rate_problems(run) -> list[tuple[str, str]]:
+    """6DOF bodies whose initial rate turns them more than ``MAX_TURN_PER_STEP`` in a
+    fixed RK4 step of the first phase: a run at 1e4 rad a step said OK, its attitude noise."""
+    if not run.phases:
+        return []
+    first = run.phases[0]
+    dt = first.dt or run.dt
+    if (first.integrator or run.integrator) != "rk4" or not (
+        isinstance(dt, float | int) and dt > 0
+    ):
+        return []
+    six = {b.name for b in run.system.bodies if b.dof == 6}
+    out = []
+    for bi in run.initial.bodies:
+        w = math.sqrt(sum(float(v) ** 2 for v in bi.omega_B))
+        if bi.name in six and _finite(w) and w * dt > MAX_TURN_PER_STEP:
+            out.append(
+                (
+                    f"initial.{bi.name}.omega_B",
+                    f"initial rate of '{bi.name}' |omega| = {w:.6g} rad/s turns it "
+                    f"{w * dt:.3g} rad in a step of phase '{first.name}' (dt = {dt:g} s): a "
+                    f"fixed RK4 step resolves a turn of at most {MAX_TURN_PER_STEP:g} rad (its "
+                    "attitude lags by 1.4 % of the spin at 3 rad a step and is noise beyond "
+                    f"5.66): dt <= {MAX_TURN_PER_STEP / w:.3g} s here; is the unit rad/s "
+                    "(omega_deg_per_s, omega_rpm)?",
                 )
             )
     return out
@@ -1162,4 +1269,77 @@ def initial_load_problems(run) -> list[tuple[str, str]]:
                 "initial positions",
             )
         )
+    return out
+
+
+def _added_mass_jump(system: System, path: str) -> str | None:
+    """Why a phase's ``set`` of ``path`` after the run's start would change at once a
+    body's added mass or the velocity of the air it moves through (an impulse the
+    equations do not carry: a body with added mass m_a would have to jump by
+    m_a / (m + m_a) of the air's jump), or None."""
+    added = [b for b in system.bodies if b.added_mass_model != "none"]
+    if not added:
+        return None
+    names = path.split("[", 1)[0].split(".")
+    geometric = [b for b in added if b.added_mass_model == "geometry"]
+    wind = system.wind
+    has_wind = wind.gust is not None or any(
+        v != 0.0 for col in (wind.east, wind.north, wind.up) for v in col
+    )
+    tail = (
+        "it would be an impulse the equations do not carry; change it for the whole run "
+        f"(--set {path}=... or a $dispersion), or in the first phase"
+    )
+    if names[0] == "atmosphere" and names[-1] != "speed_of_sound" and geometric:
+        return (
+            f"the added mass of '{geometric[0].name}' (k rho D^3 from its inflated_diameter) "
+            f"follows the density, so a phase setting '{path}' would change it at once: {tail}"
+        )
+    if names[0] in ("wind", "gust") or path == "planet.omega":
+        return (
+            f"'{path}' would change at once the velocity of the air around "
+            f"'{added[0].name}', which has added mass (the body would have to jump by "
+            f"m_a / (m + m_a) of the air's change): {tail}"
+        )
+    if path in ("planet.r_equator", "planet.r_polar") and (geometric or has_wind):
+        return (
+            f"'{path}' moves every geodetic altitude at once, and with it the density and "
+            f"wind that the added mass of '{added[0].name}' reads: {tail}"
+        )
+    # a canopy whose stages use cd * sref (one leaves its cds out): its fill fraction
+    canopies = {c.body for c in system.canopies if any(st.cds is None for st in c.stages)}
+    if len(names) == 2 and names[1] in ("cd", "sref") and names[0] in canopies:
+        if any(b.name == names[0] for b in added):
+            return (
+                f"the added mass of canopy '{names[0]}' follows its fill fraction "
+                f"CdS / CdS_full (its stages' drag area over cd * sref), which a phase "
+                f"setting '{path}' would change at once: {tail}"
+            )
+    return None
+
+
+def check_phase_added_mass(run) -> list[tuple[str, str]]:
+    """Phases after the first whose ``set`` or ``fill`` would make a body's added mass
+    (or the air velocity it moves through) jump: paths ``phase.<name>.set.<path>`` and
+    ``phase.<name>.fill``.  At the first phase's start the model is set before the run
+    begins, so no jump."""
+    out: list[tuple[str, str]] = []
+    system = run.system
+    added = {b.name for b in system.bodies if b.added_mass_model != "none"}
+    for ph in run.phases[1:]:
+        for path, _value in ph.set:
+            why = _added_mass_jump(system, path)
+            if why:
+                out.append((f"phase.{ph.name}.set.{path}", why))
+        for body in ph.fill:
+            if body in added:
+                out.append(
+                    (
+                        f"phase.{ph.name}.fill",
+                        f"a fill of '{body}' starting at phase '{ph.name}' (not the first) "
+                        "sets its inflated fraction to fill_initial_fraction at once, and its "
+                        "added mass with it: an impulse the equations do not carry; fill it "
+                        "in the first phase, or give it a $canopy with stages",
+                    )
+                )
     return out

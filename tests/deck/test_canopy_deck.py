@@ -63,7 +63,8 @@ def test_disreef_event_and_table_curve_with_units():
             "$stage   canopy = 'main', name = 'reefed'",
             "$stage   canopy = 'mian', name = 'reefed'",
             "canopy = 'mian'",
-            "$stage names canopy 'mian', which has no $canopy group",
+            "bad.deck:52:19: $stage names canopy 'mian', which has no $canopy group; did "
+            "you mean 'main'?",  # at the name (it was at the group, with no suggestion)
         ),
         (
             "disreef_delay = 6.0,",
@@ -144,6 +145,53 @@ def test_disreef_event_and_table_curve_with_units():
             "law = 'table'",
             "'n' does not apply to law = 'table'",
         ),
+        (  # a name no value path can hold ('main.canopy.a.b.cds'); '$' broke the plots
+            "name = 'reefed', cds = 40.0,",
+            "name = 'ree.f$d', cds = 40.0,",
+            "name = 'ree.f$d'",
+            "stage name 'ree.f$d' must be letters, digits and _",
+        ),
+        (
+            "name = 'bag_recontact'",
+            "name = 'bag recontact'",
+            "name = 'bag recontact'",
+            "recontact name 'bag recontact' must be letters, digits and _",
+        ),
+        (  # the reefing ratio as a key: "did you mean 'cds_fraction'" (the curve's)
+            "name = 'reefed', cds = 40.0,",
+            "name = 'reefed', cds_ratio = 0.1,",
+            "cds_ratio = 0.1",
+            "$stage takes the stage's drag area, not its reefing ratio: give cds = ratio * "
+            "cd * sref (the full canopy's drag area; here cd * sref = 390.242 m^2)",
+        ),
+        (  # a disreef at line stretch: the reefed stage lasted no time, said OK
+            "name = 'full', disreef_delay = 6.0,",
+            "name = 'full', disreef_delay = 0.0,",
+            "disreef_delay = 0.0",
+            "stage 'full' of canopy 'main' disreefs 0.0 s after line stretch, but the stage "
+            "ahead of it, 'reefed', starts at line stretch: 'reefed' would last no time",
+        ),
+        (  # a bag with more drag area than the open canopy (fill fraction 1.28 at t = 0)
+            "cds_initial = 0.2",
+            "cds_initial = 500.0",
+            "cds_initial = 500.0",
+            "cds_initial of canopy 'main' (500.0 m^2, the bag's drag area before line "
+            "stretch) is more than the full canopy's (390.242 m^2)",
+        ),
+        (  # a reefing ratio above 1 (400 / 390.24): the canopy shrank at its disreef
+            "name = 'reefed', cds = 40.0,",
+            "name = 'reefed', cds = 400.0,",
+            "cds = 400.0",
+            "reefed stage 'reefed' of canopy 'main' has a drag area of 400.0 m^2, more than "
+            "the full canopy's (cd * sref = 390.242 m^2): a reefing ratio of 1.02501 > 1",
+        ),
+        (  # the full stage given a drag area below the reefed one's (40 > 30)
+            "name = 'full', disreef_delay = 6.0,",
+            "name = 'full', cds = 30.0, disreef_delay = 6.0,",
+            "name = 'reefed', cds = 40.0",
+            "more than the full canopy's (the last stage 'full''s cds = 30.0 m^2): a "
+            "reefing ratio of 1.33333 > 1",
+        ),
         (
             "$phase  name = 'deployment', end = 'phase_time', value = 15.0",
             "$phase  name = 'deployment', end = 'phase_time', value = 15.0,\n"
@@ -186,3 +234,37 @@ def test_a_stretch_time_before_the_start_is_a_located_error():
     assert f"bad.deck:{line_of(text, 'stretch_time = 2.0')}:" in got, got
     ok = edit(text, "stretch_time = 2.0", "stretch_time = 102.0")
     assert loads_deck(ok, source="ok.deck").run.system.canopies[0].line_stretch.value == 102.0
+
+
+def test_disreef_timers_out_of_order_are_refused():
+    """The cluster's full stage at 5 s after line stretch, behind reef_2 at 10 s: reef_2
+    was skipped (both disreefs at 10.05 s), the snatch 162 kN, and check said OK."""
+    text = (DECKS / "cluster_3mains.deck").read_text()
+    bad = text.replace(
+        "$stage  canopy = 'main_1', name = 'full', disreef_delay = 16.0",
+        "$stage  canopy = 'main_1', name = 'full', disreef_delay = 5.0",
+    )
+    with pytest.raises(DeckError) as exc:
+        loads_deck(bad, source="bad.deck")
+    got = str(exc.value)
+    assert "'reef_2', starts 10.0 s after line stretch: 'reef_2' would last no time" in got
+    assert f"bad.deck:{line_of(bad, 'disreef_delay = 5.0')}:" in got
+
+
+def test_a_broken_stage_does_not_also_say_the_canopy_has_none(tmp_path):
+    """A canopy's only $stage with a problem (its CSV curve's column misspelt) was also
+    reported as "canopy 'main' has no $stage groups"."""
+    (tmp_path / "curve.csv").write_text("tau,cds_fractio\n0,0\n0.5,0.3\n1,1\n")
+    text = DROP.read_text()
+    start = text.index("$stage   canopy = 'main', name = 'full'")
+    end = text.index("$end", start) + len("$end")
+    text = text[:start] + text[end:]
+    text = edit(
+        text,
+        "law = 'exponent', n = 2, fill_time",
+        "law = 'table', curve_file = 'curve.csv', fill_time",
+    )
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck", base_dir=tmp_path)
+    got = str(exc.value)
+    assert "unknown column 'cds_fractio'" in got and "has no $stage groups" not in got, got

@@ -283,3 +283,15 @@ def test_network_mode_of_two_ends_is_the_series_formula():
     k_s, c_s, m_r = k.prod() / k.sum(), c.prod() / c.sum(), m.prod() / m.sum()
     assert omega == pytest.approx(math.sqrt(k_s / m_r), rel=1e-12)
     assert zeta == pytest.approx(c_s / (2.0 * math.sqrt(k_s * m_r)), rel=1e-12)
+
+
+def test_an_initial_rate_the_step_cannot_resolve_is_refused():
+    """An initial body rate of 1e6 rad/s (1e4 rad a step at dt = 0.01 s) passed check and
+    the run said OK, its attitude noise; 100 rad/s is 1 rad a step, the limit."""
+    msg = _refusal("case2_equilibrium.deck", ["initial.lander.omega_B[0]=1e6"])
+    assert "initial rate of 'lander' |omega| = 1e+06 rad/s turns it 1e+04 rad in a step" in msg
+    assert "dt <= 1e-06 s here" in msg
+    load_deck(DECKS / "case2_equilibrium.deck", ["initial.lander.omega_B[0]=100"])
+    load_deck(  # an adaptive step follows the rate
+        DECKS / "case2_equilibrium.deck", ["initial.lander.omega_B[0]=1e6", "run.integrator=dp54"]
+    )
