@@ -353,7 +353,18 @@ def write_run(
     if plots and len(traj.time):
         from posttraj.io.plots import plot_run
 
-        summary["plots"] = plot_run(traj, outdir)
+        try:
+            summary["plots"] = plot_run(traj, outdir)
+        except Exception as exc:  # noqa: BLE001  a figure must never cost the run's results
+            import matplotlib.pyplot as plt
+
+            plt.close("all")
+            summary["plots"] = sorted(p.name for p in outdir.glob("*.png"))
+            summary["warnings"] = [
+                *summary.get("warnings", []),
+                f"the plots failed ({type(exc).__name__}: {exc}); every other product is "
+                "complete (plot again with a fixed posttraj, or read the parquet files)",
+            ]
     summary.update(extra or {})
     write_summary(outdir / "summary.json", summary)
     return summary

@@ -288,3 +288,29 @@ def test_a_title_with_dollar_signs_is_plotted_as_text(tmp_path):
     run_deck(deck, tmp_path / "out", plots=True)
     for name in ("tensions.png", "altitude.png", "speed.png"):
         assert (tmp_path / "out" / name).stat().st_size > 0
+
+
+def test_a_failing_plot_leaves_every_other_product_and_says_so(tmp_path, monkeypatch):
+    """Any exception in the plots (the '$' title was one) made posttraj run lose the run:
+    the staged folder was dropped, no parquet, no summary.  Now the products are written,
+    the summary's warnings name the plot failure and the run line says WARN."""
+    import json
+
+    import pandas as pd
+
+    import posttraj.io.plots as plots
+    from posttraj.batch import run_deck
+
+    def broken(traj, outdir, zoom_s=2.0):
+        raise RuntimeError("a figure bug")
+
+    monkeypatch.setattr(plots, "plot_run", broken)
+    deck = tmp_path / "short.deck"
+    deck.write_text(_short(CASE2, 1.0))
+    result = run_deck(deck, tmp_path / "out", plots=True)
+    out = tmp_path / "out"
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("the plots failed (RuntimeError: a figure bug)" in w for w in summary["warnings"])
+    assert result.summary["status"] == summary["status"]
+    assert len(pd.read_parquet(out / "trajectory.parquet")) > 10
+    assert (out / "events.parquet").stat().st_size > 0
