@@ -62,14 +62,15 @@ def check_system(system: System) -> list[tuple[str, str]]:
         if not atm.scale_height > 0:
             add("atmosphere.scale_height", f"scale_height must be > 0, not {atm.scale_height!r} m")
     if isinstance(atm, TabulatedAtmosphere):
-        bad = [d for d in atm.density if not d > 0]
+        bad = [(i, d) for i, d in enumerate(atm.density) if not d > 0]
         if bad:
             add(
                 "atmosphere.density",
-                f"table density must be > 0 (it is interpolated in log), found {bad[0]!r}",
+                f"table density must be > 0 (it is interpolated in log), found {bad[0][1]!r} "
+                f"(value {bad[0][0] + 1} of {len(atm.density)})",
             )
-        if any(b <= a for a, b in zip(atm.altitude, atm.altitude[1:], strict=False)):
-            add("atmosphere.altitude", "table altitudes must be strictly increasing")
+        if where := _out_of_order(atm.altitude, unit="m"):
+            add("atmosphere.altitude", f"table altitudes must be strictly increasing{where}")
         for col in ("density", "temperature", "pressure", "speed_of_sound"):
             v = getattr(atm, col)
             if v is not None and len(v) != len(atm.altitude):
@@ -85,8 +86,8 @@ def check_system(system: System) -> list[tuple[str, str]]:
     if not atm.density_scale >= 0:
         add("atmosphere.density_scale", f"density_scale must be >= 0, not {atm.density_scale!r}")
     wind = system.wind
-    if any(b <= a for a, b in zip(wind.altitude, wind.altitude[1:], strict=False)):
-        add("wind.altitude", "wind altitudes must be strictly increasing")
+    if where := _out_of_order(wind.altitude, unit="m"):
+        add("wind.altitude", f"wind altitudes must be strictly increasing{where}")
     for col in ("east", "north", "up"):
         if len(getattr(wind, col)) != len(wind.altitude):
             add(f"wind.{col}", f"wind column '{col}' has a different length from altitude")
@@ -123,10 +124,10 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 f"{b.name}.cd_mach",
                 f"CD table of '{b.name}' needs as many Mach points as CD values",
             )
-        elif any(q <= p for p, q in zip(b.cd_mach, b.cd_mach[1:], strict=False)):
+        elif where := _out_of_order(b.cd_mach):
             add(
                 f"{b.name}.cd_mach",
-                f"Mach points of the CD table of '{b.name}' must be strictly increasing",
+                f"Mach points of the CD table of '{b.name}' must be strictly increasing{where}",
             )
         elif any(not c >= 0 for c in b.cd_values):
             add(f"{b.name}.cd_values", f"CD values of '{b.name}' must be >= 0")
@@ -477,6 +478,18 @@ def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
     return out
 
 
+def _out_of_order(values, strict: bool = True, unit: str = "") -> str:
+    """Where ``values`` first fail to increase (strictly, or to not decrease), in words a
+    user finds in a table: " (value 4 of 6, 3000 m after 5000 m)" (1-based: the data row of
+    a CSV file); "" when in order."""
+    for i in range(1, len(values)):
+        a, b = values[i - 1], values[i]
+        if (b <= a) if strict else (b < a):
+            u = f" {unit}" if unit else ""
+            return f" (value {i + 1} of {len(values)}, {b!r}{u} after {a!r}{u})"
+    return ""
+
+
 def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
     if len(strain) != len(load):
         return f"{what}: {len(strain)} strains but {len(load)} loads"
@@ -488,10 +501,12 @@ def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
         return f"{what} must start at strain 0, load 0 (found {strain[0]!r}, {load[0]!r})"
     if not start_at_zero and (strain[0] < 0.0 or load[0] != 0.0):
         return f"{what} must start at load 0 and strain >= 0 (found {strain[0]!r}, {load[0]!r})"
-    if any(b <= a for a, b in zip(strain, strain[1:], strict=False)):
-        return f"{what}: strains must be strictly increasing"
-    if any(b < a for a, b in zip(load, load[1:], strict=False)):
-        return f"{what}: loads must not decrease (the equilibrium solve needs T rising with L)"
+    if where := _out_of_order(strain):
+        return f"{what}: strains must be strictly increasing{where}"
+    if where := _out_of_order(load, strict=False, unit="N"):
+        return (
+            f"{what}: loads must not decrease (the equilibrium solve needs T rising with L){where}"
+        )
     if not load[-1] > load[-2]:
         return f"{what}: the last segment must rise (it is extended beyond the table)"
     return None

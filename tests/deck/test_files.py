@@ -139,3 +139,15 @@ def test_a_bad_column_name_gets_a_suggestion(tmp_path, head, message):
     path = table_deck(tmp_path, head + "\n0.0,0.015\n10000.0,0.01\n")
     got = problems(path)
     assert any(message in p.message and p.line == 1 for p in got), [p.message for p in got]
+
+
+def test_a_table_out_of_order_names_the_value(tmp_path):
+    """Non-increasing altitudes (or a density <= 0) in a table file were reported at the
+    deck's file key with no word of where in the file: the message now gives the value's
+    place and the two values (value 3 of 4: its data row)."""
+    bad = "altitude,density\n0.0,0.015\n5000.0,0.012\n3000.0,0.013\n9000.0,0.01\n"
+    (p,) = problems(table_deck(tmp_path, bad))
+    assert "table altitudes must be strictly increasing" in p.message
+    assert "(value 3 of 4, 3000.0 m after 5000.0 m)" in p.message
+    (p,) = problems(table_deck(tmp_path, "altitude,density\n0.0,0.015\n5000.0,0.0\n"))
+    assert "found 0.0 (value 2 of 2)" in p.message
