@@ -710,6 +710,121 @@ def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, 
 
 
 @jit
+def _quantities(f, nl, nb, out):
+    """The sampled quantities whose in-step maxima :func:`_refine_peaks` looks for: every
+    line's tension [N], then every body's specific-force magnitude [m/s^2], into ``out``."""
+    for i in range(nl):
+        out[i] = f.tensions[i]
+    for b in range(nb):
+        sf = f.specific_force_N[b]
+        out[nl + b] = np.sqrt(sf[0] * sf[0] + sf[1] * sf[1] + sf[2] * sf[2])
+
+
+@jit
+def _vertex(ta, qa, tb, qb, tc, qc):
+    """(time, value) of the vertex of the parabola through three samples, ta < tb < tc;
+    (nan, nan) unless it opens downward."""
+    d1 = (qb - qa) / (tb - ta)
+    d2 = (qc - qb) / (tc - tb)
+    curv = (d2 - d1) / (tc - ta)
+    if not curv < 0.0:
+        return np.nan, np.nan
+    ts = 0.5 * (ta + tb) - d1 / (2.0 * curv)
+    return ts, qa + d1 * (ts - ta) + curv * (ts - ta) * (ts - tb)
+
+
+@jit
+def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
+    """Raise the peaks with the in-step maxima the accepted points straddle.
+
+    A smooth maximum between two accepted points is missed by about (omega h)^2 / 8 of
+    its swing by the points alone (-2.5 % on a snatch of the paper's vehicle at dt 0.01 s
+    whose peak fell mid-step).  Where a line tension or a body's specific force has a
+    local maximum at the middle of three accepted points (the previous step's start
+    ``pp``, the current step's start (t, y, cur), its end ``new``), the maximum lies in
+    those two steps: the vertex of the parabola through the three samples is evaluated on
+    that step's cubic Hermite state (with the memory of that step, as the dense output
+    rows are: ``mem_prev`` for the previous step, ``new.mem`` for this one), and once
+    more at the vertex of the parabola through the best sample and its neighbours; every
+    evaluated point raises the peaks (:func:`_track_peaks`).  A candidate is evaluated
+    only where the parabola's vertex could beat the running peak.  The points depend on
+    the steps only, never on the output grid.
+
+    ``pp`` = (time, state, y_dot, quantities (:func:`_quantities`)) of the previous
+    step's start (time nan: none); ``q`` scratch (2, nl + nb)."""
+    pp_t, pp_y, pp_f, pp_q = pp
+    if np.isnan(pp_t):
+        return
+    nl = cur.tensions.shape[0]
+    nb = P.body_i.shape[0]
+    pk = peak_rows(nl, nb)
+    ta, tb, tc = pp_t, t, new.t
+    tiny = 1e-9 * h
+    if not (tb - ta > tiny and tc - tb > tiny):
+        return
+    qb, qc = q[0], q[1]
+    _quantities(cur, nl, nb, qb)
+    _quantities(new.f, nl, nb, qc)
+    for j in range(nl + nb):
+        a, b, c = pp_q[j], qb[j], qc[j]
+        if not (b > 0.0 and b >= a and b >= c and (b > a or b > c)):
+            continue
+        row = pk.tension + j if j < nl else pk.acceleration + (j - nl)
+        ts, vs = _vertex(ta, a, tb, b, tc, c)
+        if np.isnan(ts) or vs + (vs - b) <= peaks[row, 0]:
+            continue
+        # samples (time, value) sorted in time, the best in the middle after each pass
+        s_t = np.array([ta, tb, tc, 0.0])
+        s_q = np.array([a, b, c, 0.0])
+        n = 3
+        for _ in range(2):
+            lo, hi = s_t[0], s_t[n - 1]
+            if not (lo + tiny < ts < hi - tiny):
+                break
+            if ts > tb:
+                y_s = _hermite(tb, y, cur.y_dot, tc, new.y, new.f.y_dot, ts)
+                m = new.mem
+            else:
+                y_s = _hermite(ta, pp_y, pp_f, tb, y, cur.y_dot, ts)
+                m = mem_prev
+            normalize_quaternions(y_s, P)
+            o = rhs(ts, y_s, P, m)
+            stats[_ST_RHS] += 1
+            if o.status != EP_CONVERGED:
+                break
+            _track_peaks(peaks, ts, y_s, o, P)
+            if j < nl:
+                v = o.tensions[j]
+            else:
+                sf = o.specific_force_N[j - nl]
+                v = np.sqrt(sf[0] * sf[0] + sf[1] * sf[1] + sf[2] * sf[2])
+            k = 0
+            while k < n and s_t[k] < ts:
+                k += 1
+            for i in range(n, k, -1):
+                s_t[i] = s_t[i - 1]
+                s_q[i] = s_q[i - 1]
+            s_t[k] = ts
+            s_q[k] = v
+            n += 1
+            best = 0
+            for i in range(n):
+                if s_q[i] > s_q[best]:
+                    best = i
+            if best == 0 or best == n - 1:
+                break
+            ts, vs = _vertex(
+                s_t[best - 1], s_q[best - 1], s_t[best], s_q[best], s_t[best + 1], s_q[best + 1]
+            )
+            if np.isnan(ts) or abs(ts - s_t[best]) <= tiny:
+                break
+            # the best sample and its neighbours for the second pass
+            s_t[:3] = s_t[best - 1 : best + 2].copy()
+            s_q[:3] = s_q[best - 1 : best + 2].copy()
+            n = 3
+
+
+@jit
 def _dynamic_pressure(b, t, y, P):
     """1/2 rho V^2 [Pa] of body b's CG (:func:`air_speed_qbar`, as its column)."""
     y, P = borrowed((y, P))
@@ -1088,6 +1203,13 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
     _track_peaks(peaks, t, y, cur, P)
+    # the previous step's start for _refine_peaks (none yet), and its scratch
+    n_q = n_lines + P.body_i.shape[0]
+    pp_y = np.empty(n_state)
+    pp_f = np.empty(n_state)
+    pp_q = np.empty(n_q)
+    pk_q = np.empty((2, n_q))
+    pp = (np.nan, pp_y, pp_f, pp_q)
     g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, cur.points_rel_N, sg[i_cur])
     side = side0.copy()
     locate = np.zeros(n_events, dtype=np.bool_)
@@ -1211,6 +1333,12 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         # ---- accept -------------------------------------------------------
         crossings = _log_crossings(side, last_fire, new, ev, buf, n_ev)
         n_ev = crossings.n_ev
+        # maxima between the accepted points (mem: the memory of the previous step)
+        _refine_peaks(peaks, pp, pk_q, t, y, cur, mem, new, P, h_nominal, stats)
+        pp_y[:] = y
+        pp_f[:] = cur.y_dot
+        _quantities(cur, n_lines, P.body_i.shape[0], pp_q)
+        pp = (t, pp_y, pp_f, pp_q)
         prev_t, prev_y, prev_f = t, y, cur.y_dot  # in slot i_cur, intact until the next step
         t, y, cur, g, mem = new.t, new.y, new.f, new.g, new.mem
         i_cur, i_new = i_new, i_cur

@@ -229,8 +229,10 @@ def test_canopy_total_load_and_drag_peaks_come_from_every_step(deck, phase):
     """The canopies' total load, each canopy's share of it at its peak and each canopy's
     peak drag come from every step and event (they were the output rows' maxima: the
     cluster's total 2.2 % and the drop test's 6.2 % low with rows every 0.25 s).  With a
-    row at every step they are the rows' own sums and columns' maxima; with rows every
-    0.25 s they are the same numbers, above what the rows show."""
+    row at every step they are the rows' largest sums and columns' maxima, or the maxima
+    between those rows (core.integrate._refine_peaks: within a step of the row and a
+    fraction of (omega dt)^2 above it); with rows every 0.25 s they are the same numbers,
+    above what the rows show."""
     from posttraj.io.results import canopy_summary
 
     fine = simulate(_canopy_run(deck, phase, None))
@@ -242,15 +244,16 @@ def test_canopy_total_load_and_drag_peaks_come_from_every_step(deck, phase):
     loads = _row_loads(fine, canopies)
     total = sum(loads.values(), np.zeros(len(fine.time)))
     i = int(np.argmax(total))
-    assert cs_fine["total"]["peak_load"] == total[i]
-    assert cs_fine["total"]["peak_load_time"] == fine.time[i]
+    step = float(np.max(np.diff(fine.time)))
+    assert total[i] <= cs_fine["total"]["peak_load"] <= total[i] * (1 + 1e-3)
+    assert abs(cs_fine["total"]["peak_load_time"] - fine.time[i]) <= step
     for name in canopies:
         share = loads[name][i] / total[i]
-        assert cs_fine[name]["load_share_at_total_peak"] == pytest.approx(share, rel=1e-14)
+        assert cs_fine[name]["load_share_at_total_peak"] == pytest.approx(share, rel=1e-3)
         drag = fine[f"{name}.drag"]
         j = int(np.argmax(drag))
-        assert cs_fine[name]["peak_drag"] == pytest.approx(drag[j], rel=1e-12)
-        assert cs_fine[name]["peak_drag_time"] == fine.time[j]
+        assert drag[j] * (1 - 1e-12) <= cs_fine[name]["peak_drag"] <= drag[j] * (1 + 1e-3)
+        assert abs(cs_fine[name]["peak_drag_time"] - fine.time[j]) <= step
     # the output grid changes the rows, never the peaks
     for name in [*canopies, "total"]:
         assert cs_coarse[name] == cs_fine[name] | {"final_load": cs_coarse[name]["final_load"]}

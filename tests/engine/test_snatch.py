@@ -53,3 +53,30 @@ def test_paper_backward_difference_is_first_order(reference):
     assert peaks[0] > 1.08 * reference
     ratio = (peaks[0] - reference) / (peaks[1] - reference)
     assert 1.5 < ratio < 2.7  # halving dt halves the error (2 for first order)
+
+
+def _late_snatch(dt):
+    """The snatch with 10 cm more slack: it comes taut later, and at dt = 0.01 s its peak
+    (14.9 ms) falls mid-step, between the accepted points at 10 and 20 ms."""
+    import dataclasses
+
+    run = snatch_run(dt, output_per_step=1, t_end=0.03)
+    lander, chute = run.initial.bodies
+    east, north, up = chute.offset_enu
+    chute = dataclasses.replace(chute, offset_enu=(east, north, up + 0.1))
+    traj = simulate(
+        dataclasses.replace(run, initial=dataclasses.replace(run.initial, bodies=(lander, chute)))
+    )
+    assert traj.status.ok, traj.reason
+    return traj.peaks.tension["single_riser"]
+
+
+def test_the_summary_peak_is_the_maximum_between_the_steps():
+    """The reported peak (summary.json, the table) is the integration's maximum, not its
+    largest accepted point: at dt 0.01 s the points alone gave 13279 N against the
+    step-converged 13616 N (-2.5 %, about (omega dt)^2 / 8 of the swing); the maxima
+    between the points are located on the steps' Hermite states."""
+    ref = _late_snatch(1e-4)
+    coarse = _late_snatch(0.01)
+    assert coarse.value == pytest.approx(ref.value, rel=5e-3)
+    assert coarse.time == pytest.approx(ref.time, abs=1e-3)  # not the 10 or 20 ms points
