@@ -23,7 +23,8 @@ r jumps once, or a step shortened onto an event, counts at most once):
   next real step's rate is then 1e19 times its rate without any instability.  A
   resolved physical transient does not: a line coming taut or a power-law canopy fill
   (t/t_f)^p raises r by ((n+1)/n)^(p-1), >= 4 for at most 3 steps up to p = 6.  An
-  RK4 mode at |omega h| = 7 grows x 100 a step.
+  RK4 mode at |omega h| = 7 grows x 100 a step.  A steeper elastic law (a hysteretic
+  line reloading as T_m u^9) grows longer: the test waits :func:`fast_steps` steps.
 * **a growing oscillation the step does not resolve**: in consecutive windows of
   ``WINDOW`` (16) steps, the mean of |r_n - r_(n-1)| / (|r_n| + |r_(n-1)|) is >=
   ``SLOW_HF`` (0.65): a signal turning by theta a step gives 0.5 at 45 degrees (8 steps
@@ -73,7 +74,7 @@ from __future__ import annotations
 import numpy as np
 
 from posttraj.core._jit import borrowed, jit
-from posttraj.core.confluence import line_energy, line_peak
+from posttraj.core.confluence import elastic_tension, line_energy, line_peak
 from posttraj.core.params import (
     BF_MASS,
     BI_DOF,
@@ -83,8 +84,10 @@ from posttraj.core.params import (
     CONF_POINT_MASS,
     LF_K,
     LF_L0,
+    LF_MODEL,
     LT_A,
     LT_B,
+    MAT_LINEAR,
     PI_INDEX,
     PI_KIND,
     POINT_BODY,
@@ -189,9 +192,48 @@ def restart_energy(G: np.ndarray) -> None:
 
 
 @jit
-def _guard_one(G, j, t, hh, q):
+def fast_steps(p):
+    """Consecutive x ``FAST_RATIO`` growth steps the fast test needs where the quantity
+    can rise as a power (t - t0)^p of the time since a line came taut (a hysteretic line
+    reloading on its unloading branch T_m u^p: p = 9 at a loss factor of 0.8; a
+    stiffening table).  Sampled at t0 + a h, t0 + (1 + a) h, ... after the taut event's
+    step (a -> 0: a sliver), the rate's ratios are one arbitrary, then those of the
+    differences d_n = n^p - (n-1)^p; the test waits 2 steps past the count of those >= 4
+    (p = 9: 511, 37.5, 12.6, 6.97, 4.80, 3.73: 7 steps), never fewer than ``FAST_STEPS``
+    (a linear line: 4)."""
+    p = min(p, 200.0)
+    count = 0
+    n = 2.0
+    while True:
+        # d_n / d_(n-1), each d_k = k^p (1 - ((k-1)/k)^p)
+        hi = 1.0 - ((n - 1.0) / n) ** p
+        lo = 1.0 - ((n - 2.0) / (n - 1.0)) ** p
+        ratio = (n / (n - 1.0)) ** p * hi / lo
+        if not ratio >= FAST_RATIO:
+            break
+        count += 1
+        n += 1.0
+    return max(FAST_STEPS, count + 2)
+
+
+@jit
+def _power(i, x, f, P):
+    """Local exponent p = (dT/dx) x / T of line i's elastic law at stretch x [m] (1 for
+    a linear line or a slack one): the power of the stretch its tension rises as."""
+    lf = P.line_f[i]
+    if lf[LF_MODEL] == MAT_LINEAR or not x > 0.0 or not f.tensions[i] > 0.0:
+        return 1.0
+    strain = x / lf[LF_L0]
+    tension, slope = elastic_tension(strain, lf, line_peak(f.peaks, i, P.line_f))
+    if not tension > 0.0:
+        return 1.0
+    return max(1.0, slope * strain / tension)
+
+
+@jit
+def _guard_one(G, j, t, hh, q, need=FAST_STEPS):
     """Update row j with the value q at the accepted step ending at t (length hh);
-    returns True if it flags."""
+    returns True if it flags (the fast test after ``need`` growth steps)."""
     last = G[j, GC_LAST]
     G[j, GC_LAST] = q
     if np.isnan(last) or hh <= 0.0:
@@ -213,7 +255,7 @@ def _guard_one(G, j, t, hh, q):
     else:
         G[j, GC_STREAK] = 0.0
         G[j, GC_GROWTH] = 1.0
-    if G[j, GC_STREAK] >= FAST_STEPS and abs(q) > floor:
+    if G[j, GC_STREAK] >= need and abs(q) > floor:
         G[j, GC_FLAG] = 1.0
         G[j, GC_FLAG_T] = t
         G[j, GC_FLAG_Q] = q
@@ -390,21 +432,29 @@ def guard_step(G, t, hh, y, f, P, fixed, h_nom):
     hit = -1
     if not fixed:
         return G.shape[0] - 1 if _guard_energy(G, t, hh, y, f, P) else -1
+    # a steep elastic law (a hysteretic line reloading, a stiffening table) raises its
+    # tension, and the forces and moments of the bodies, as a high power of the time
+    # since it came taut: the fast test then waits longer (fast_steps)
+    p_all = 1.0
     for i in range(nl):
-        if _guard_one(G, i, t, hh, f.tensions[i]) and hit < 0:
+        p_all = max(p_all, _power(i, f.lengths[i] - P.line_f[i, LF_L0], f, P))
+    need_all = fast_steps(p_all)
+    for i in range(nl):
+        need = fast_steps(_power(i, f.lengths[i] - P.line_f[i, LF_L0], f, P))
+        if _guard_one(G, i, t, hh, f.tensions[i], need) and hit < 0:
             hit = i
         if _guard_bounce(G, i, t, hh, f.tensions[i], h_nom) and hit < 0:
             hit = i
     for b in range(nb):
         sf = f.specific_force_N[b]
         acc = np.sqrt(sf[0] * sf[0] + sf[1] * sf[1] + sf[2] * sf[2])
-        if _guard_one(G, nl + b, t, hh, acc) and hit < 0:
+        if _guard_one(G, nl + b, t, hh, acc, need_all) and hit < 0:
             hit = nl + b
         w = 0.0
         if P.body_i[b, BI_DOF] == 6:
             o = P.body_i[b, BI_OFFSET] + S_OMEGA
             w = np.sqrt(y[o] ** 2 + y[o + 1] ** 2 + y[o + 2] ** 2)
-        if _guard_one(G, nl + nb + b, t, hh, w) and hit < 0:
+        if _guard_one(G, nl + nb + b, t, hh, w, need_all) and hit < 0:
             hit = nl + nb + b
     if _guard_energy(G, t, hh, y, f, P) and hit < 0:
         hit = G.shape[0] - 1
