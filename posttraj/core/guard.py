@@ -82,6 +82,7 @@ from posttraj.core.params import (
     CI_MODEL,
     CI_OFFSET,
     CONF_POINT_MASS,
+    LF_C,
     LF_K,
     LF_L0,
     LF_MODEL,
@@ -94,6 +95,7 @@ from posttraj.core.params import (
     S_OMEGA,
     S_R,
     S_V,
+    TAUT_STRETCH,
 )
 
 FAST_RATIO = 4.0
@@ -143,6 +145,65 @@ GC_WIDTH = 22
 # at least 0.716 of a step at the region's edge (damping ratio ~1; 1.11 undamped, 0.92 at
 # 0.5, 1.6 at 1.5: tests/engine/test_instability_guard.py derives it)
 BOUNCE_STEPS = 0.7
+
+
+def _edge_bounce_steps(zeta: float) -> tuple[float, float]:
+    """(steps a linear line mode's tension-only bounce lasts at RK4's stability edge,
+    that edge's omega h) at damping ratio ``zeta``: the bounce of x'' + 2 zeta x' + x = 0,
+    x(0) = 0, x'(0) = 1 until T = x + 2 zeta x' = 0 again (closed form, bisection), over the
+    edge step h = |z_edge| / |lambda| along the direction of the root of largest magnitude."""
+    if zeta < 1.0:
+        wd = np.sqrt(1.0 - zeta * zeta)
+
+        def tension(t):
+            e = np.exp(-zeta * t)
+            x = e * np.sin(wd * t) / wd
+            v = e * (np.cos(wd * t) - zeta * np.sin(wd * t) / wd)
+            return x + 2.0 * zeta * v
+
+        lam = complex(-zeta, wd)
+    else:
+        sq = np.sqrt(max(zeta * zeta - 1.0, 0.0))
+        r1, r2 = -zeta + sq, -zeta - sq
+
+        def tension(t):
+            if sq == 0.0:
+                x, v = t * np.exp(-t), (1.0 - t) * np.exp(-t)
+            else:
+                x = (np.exp(r1 * t) - np.exp(r2 * t)) / (r1 - r2)
+                v = (r1 * np.exp(r1 * t) - r2 * np.exp(r2 * t)) / (r1 - r2)
+            return x + 2.0 * zeta * v
+
+        lam = complex(r2, 0.0)
+    ts = np.linspace(1e-6, 60.0, 6001)
+    neg = np.nonzero(tension(ts) <= 0.0)[0][0]
+    lo, hi = ts[neg - 1], ts[neg]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if tension(mid) > 0.0 else (lo, mid)
+    d = lam / abs(lam)
+    zlo, zhi = 0.0, 4.0
+    for _ in range(80):
+        z = 0.5 * (zlo + zhi)
+        w = z * d
+        if abs(1 + w + w * w / 2 + w**3 / 6 + w**4 / 24) > 1.0 + 1e-12:
+            zhi = z
+        else:
+            zlo = z
+    return 0.5 * (lo + hi) * abs(lam) / zlo, zlo
+
+
+# the bounce at the stability edge [steps] by damping ratio (BOUNCE_ZETA, 0 ... 3), and the
+# largest edge omega h; a line between kinematic ends with stiffness K and damping C that
+# RK4 holds has omega h <= BOUNCE_EDGE_MAX, so zeta = C omega / (2 K) <= C
+# BOUNCE_EDGE_MAX / (2 K h): its bounce lasts at least the table's least value up to that
+# zeta (bounce_steps), 1.11 steps for an undamped line, not only the 0.716 of the worst
+# damping ratio
+BOUNCE_ZETA = np.linspace(0.0, 3.0, 151)
+_EDGE = np.array([_edge_bounce_steps(float(z)) for z in BOUNCE_ZETA])
+BOUNCE_EDGE = _EDGE[:, 0].copy()
+BOUNCE_EDGE_MAX = float(_EDGE[:, 1].max())
+BOUNCE_MARGIN = 0.97  # of the edge's bounce (BOUNCE_STEPS is 0.978 of its least value)
 # the fast test's ratios count only from a change |q_n - q_(n-1)| above this fraction of
 # max(|q|, floor): below, the change is rounding (a 1e-9 s sliver step between two
 # events, a quantity at rest) and its ratio to the next change means nothing
@@ -299,10 +360,44 @@ def _guard_one(G, j, t, hh, q, need=FAST_STEPS):
 
 
 @jit
-def _guard_bounce(G, j, t, hh, q, h_nom):
+def bounce_steps(k, c, h):
+    """Least bounce [steps of h] of a linear line mode of stiffness k [N/m] and damping c
+    [N s/m] that RK4 holds at step h [s] (any mass): ``BOUNCE_MARGIN`` of the table's
+    least value over the damping ratios the mode can have, never below ``BOUNCE_STEPS``."""
+    if not (k > 0.0 and h > 0.0):
+        return BOUNCE_STEPS
+    zeta_max = c * BOUNCE_EDGE_MAX / (2.0 * k * h)
+    least = np.inf
+    for i in range(BOUNCE_ZETA.shape[0]):
+        least = min(least, BOUNCE_EDGE[i])
+        if BOUNCE_ZETA[i] >= zeta_max:
+            break
+    return max(BOUNCE_STEPS, BOUNCE_MARGIN * least)
+
+
+@jit
+def _bounce_limit(P, i, h):
+    """Bounce threshold [steps] of line i: :func:`bounce_steps` for a linear line between
+    kinematic ends (bodies, point-mass confluences), else ``BOUNCE_STEPS`` (a line into an
+    equilibrium point is in series with the point's other lines; a material's slope
+    varies)."""
+    lf = P.line_f[i]
+    if lf[LF_MODEL] != MAT_LINEAR:
+        return BOUNCE_STEPS
+    for end in (P.line_topo[i, LT_A], P.line_topo[i, LT_B]):
+        if P.pt_i[end, PI_KIND] != POINT_BODY:
+            c = P.pt_i[end, PI_INDEX]
+            if P.conf_i[c, CI_MODEL] != CONF_POINT_MASS:
+                return BOUNCE_STEPS
+    return bounce_steps(lf[LF_K], lf[LF_C], h)
+
+
+@jit
+def _guard_bounce(G, j, t, hh, q, h_nom, limit=BOUNCE_STEPS):
     """Update line row j's taut interval with the tension q [N] at the accepted step ending
     at t (length hh); True (flag 4) if a bounce above the floor (the system's weight) ended
-    within ``BOUNCE_STEPS`` nominal steps ``h_nom`` [s]: its mode is outside the region."""
+    within ``limit`` nominal steps ``h_nom`` [s] (``BOUNCE_STEPS``, or the line's
+    :func:`_bounce_limit`): its mode is outside the region."""
     if q > 0.0:
         if np.isnan(G[j, GC_TAUT_T0]):
             # a step cut short ends on a located event, here the line's own taut crossing
@@ -317,7 +412,7 @@ def _guard_bounce(G, j, t, hh, q, h_nom):
     if np.isnan(t0):
         return False
     G[j, GC_TAUT_T0] = np.nan
-    if h_nom > 0.0 and G[j, GC_TAUT_MAX] > G[j, GC_FLOOR] and t - t0 < BOUNCE_STEPS * h_nom:
+    if h_nom > 0.0 and G[j, GC_TAUT_MAX] > G[j, GC_FLOOR] and t - t0 < limit * h_nom:
         G[j, GC_FLAG] = 4.0
         G[j, GC_FLAG_T] = t
         G[j, GC_FLAG_Q] = G[j, GC_TAUT_MAX]
@@ -443,7 +538,18 @@ def guard_step(G, t, hh, y, f, P, fixed, h_nom):
         need = fast_steps(_power(i, f.lengths[i] - P.line_f[i, LF_L0], f, P))
         if _guard_one(G, i, t, hh, f.tensions[i], need) and hit < 0:
             hit = i
-        if _guard_bounce(G, i, t, hh, f.tensions[i], h_nom) and hit < 0:
+        # taut as the events see it (L > L0 + TAUT_STRETCH): at a located slack event the
+        # line rests 1 nm short of that with K x 1 nm of tension, and counted taut there
+        # the bounce ran on to the next step (a 0.75-step bounce measured 1.0 step)
+        q_taut = f.tensions[i]
+        if not f.lengths[i] - P.line_f[i, LF_L0] > TAUT_STRETCH:
+            q_taut = 0.0
+        # the line's own threshold, looked up only where a bounce over the floor ends
+        limit = BOUNCE_STEPS
+        ending = q_taut <= 0.0 and not np.isnan(G[i, GC_TAUT_T0])
+        if ending and G[i, GC_TAUT_MAX] > G[i, GC_FLOOR]:
+            limit = _bounce_limit(P, i, h_nom)
+        if _guard_bounce(G, i, t, hh, q_taut, h_nom, limit) and hit < 0:
             hit = i
     for b in range(nb):
         sf = f.specific_force_N[b]

@@ -953,7 +953,7 @@ def _instability(guard, system, code, phase, peaks) -> str:
                 f"bounced taut -> slack within {growth:.2f} of a step (from t = "
                 f"{guard[j, cg.GC_T0]:.6f} s) at up to {q:.4g} {unit}, above the system's "
                 f"weight ({guard[j, cg.GC_FLOOR]:.4g} N): a line mode inside RK4's stability "
-                f"region bounces for at least 0.72 of a step, so this one is "
+                f"region bounces for at least 0.72 of a step (1.11 undamped), so this one is "
                 f"outside it and its load is not resolved (reduce dt; posttraj check "
                 f"estimates the largest stable dt)"
             )

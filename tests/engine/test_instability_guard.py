@@ -237,3 +237,46 @@ def test_bounce_threshold_lies_below_every_stable_linear_bounce(zeta):
     else:
         bounce, edge = _tension_only_bounce(zeta), _rk4_edge(zeta)
     assert bounce / edge > cg.BOUNCE_STEPS
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.2, 0.5, 1.0, 1.5, 3.0])
+def test_bounce_table_is_the_stable_edge_bounce(zeta):
+    """core.guard's table of the edge bounce by damping ratio (closed form, bisection)
+    equals scipy's event-located bounce over RK4's edge step."""
+    i = int(np.argmin(np.abs(cg.BOUNCE_ZETA - zeta)))
+    assert cg.BOUNCE_ZETA[i] == pytest.approx(zeta, abs=1e-12)
+    if zeta == 0.0:
+        bounce, edge = np.pi, 2.0 * np.sqrt(2.0)
+    else:
+        bounce, edge = _tension_only_bounce(zeta), _rk4_edge(zeta)
+    assert cg.BOUNCE_EDGE[i] == pytest.approx(bounce / edge, rel=1e-4)
+
+
+def test_an_undamped_bounce_of_one_step_is_flagged():
+    """Two free masses (1000 kg, 100 kg) on an undamped 8e6 N/m line in vacuum at dt 0.01
+    s: omega dt = 2.97, just outside RK4's region (check refuses it; forced here).  Its
+    bounces last 0.92-1.06 steps, above the 0.7 that damped lines allow, below the 1.11 an
+    undamped mode has at the edge; and the guard timed each to the step after the slack
+    event (at which the line rests 1 nm short, K x 1 nm of tension: 'taut').  The run
+    ended COMPLETED with the relative speed 35 m/s against 20 m/s conserved (elastic
+    bounces); it now stops at the first snatch above the weight."""
+    from posttraj.model.spec import Body, BodyInitial, Line, System
+
+    from .helpers import NO_AIR, time_run
+
+    earth = load_deck(DECKS / "earth_droptest.deck").run.system.planet
+    anchor = Body("anchor", mass=1000.0, dof=3, attach=(("p", (0.0, 0.0, 0.0)),))
+    puller = Body("puller", mass=100.0, dof=3, attach=(("p", (0.0, 0.0, 0.0)),))
+    lines = (Line("tether", "anchor.p", "puller.p", 10.0, k=8e6),)
+    system = System(earth, NO_AIR, (anchor, puller), lines, ())
+    init = (
+        BodyInitial("anchor", altitude=100000.0),
+        BodyInitial(
+            "puller", relative_to="anchor", offset_enu=(9.99, 0.0, 0.0), velocity_enu=(20, 0, 0)
+        ),
+    )
+    traj = simulate(time_run(system, init, 2.0, 0.01))
+    assert traj.status is RunStatus.NUMERICAL_INSTABILITY, (traj.status, traj.reason)
+    assert "bounced taut -> slack within" in traj.reason
+    assert cg.bounce_steps(8e6, 0.0, 0.01) > 1.07  # undamped: 0.97 of 1.11
+    assert cg.bounce_steps(6e4, 600.0, 0.01) == cg.BOUNCE_STEPS  # the paper's riser
