@@ -50,7 +50,7 @@ def test_richardson_estimate_matches_the_true_error_of_a_snatch_peak():
     assert true_err > 1.0  # dt = 0.02 s is far enough from converged to test the estimate
     assert rec["error_estimate"] == pytest.approx(true_err, rel=0.3), (rec, p_ref)
     assert rec["peak_half_dt"] == pytest.approx(
-        simulate(halve_steps(run))["single_riser.tension"].max(), rel=1e-12
+        simulate(halve_steps(run)).peaks.tension["single_riser"].value, rel=1e-12
     )
     assert v["worst"]["error_estimate_rel"] >= rec["error_estimate_rel"]
 
