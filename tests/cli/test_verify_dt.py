@@ -143,19 +143,21 @@ $phase  name = 'snatch', end = 'time', value = 0.1  $end
 
 def test_a_peak_the_step_does_not_resolve_is_a_warning(tmp_path):
     """Two bodies on one undamped line, separating at 20 m/s: the snatch lasts
-    pi sqrt(mu / K) = 19.2 ms, two steps of 0.01 s (inside RK4's stability region,
-    omega dt = 1.63), and its peak v sqrt(K mu) = 24495 N falls between them: 17778 N at
-    dt, 24362 N at dt/2 (+27 %).  The run said OK with that table; now WARN, the peak
-    named in the summary's warnings (a change within 10 % is no warning)."""
+    pi sqrt(mu / K) = 19.2 ms, 1.5 steps of 0.013 s (inside RK4's stability region,
+    omega dt = 2.12), and its peak v sqrt(K mu) = 24495 N is not resolved: 18467 N at dt,
+    24191 N at dt/2 (-23.7 % of it).  The run said OK with that table; now WARN, the peak
+    named in the summary's warnings (a change within 10 % is no warning).  (At dt 0.01 s
+    the reported peak was 17778 N, the larger accepted point, before peaks were located
+    between the steps; it is now 23211 N, within 5 % of dt/2's: no warning.)"""
     from posttraj.batch import run_deck
 
     deck = tmp_path / "snatch.deck"
-    deck.write_text(SNATCH)
+    deck.write_text(SNATCH.replace("dt = 0.01,", "dt = 0.013,"))
     res = run_deck(deck, tmp_path / "o", plots=False, verify_dt=True)
     assert res.trajectory.status.ok
     rec = res.summary["verify_dt"]["peaks"]["line.tension"]
     assert rec["change_rel"] > 0.2
-    assert any("line.tension moved +27.0 %" in w for w in res.summary["warnings"])
+    assert any("moved +23.7 %" in w and "reduce dt" in w for w in res.summary["warnings"])
     fine = deck.with_name("fine.deck")
     fine.write_text(SNATCH.replace("dt = 0.01,", "dt = 1.0d-4,"))
     res = run_deck(fine, tmp_path / "f", plots=False, verify_dt=True)
