@@ -249,8 +249,10 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
             parts.append(count(len(deck.dispersions), "dispersion"))
         click.echo(f"OK {path}: {', '.join(parts)}; sha256 {deck.sha256[:12]}")
         from posttraj.executive.ranges import initial_range_warnings
+        from posttraj.model.checks import resolution_warnings
 
-        for warning in initial_range_warnings(deck.run) + _time_limit_warnings(deck.run):
+        warnings = initial_range_warnings(deck.run) + _time_limit_warnings(deck.run)
+        for warning in warnings + resolution_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
         if deck.dispersions:
             from posttraj.deck.dispersions import dispersion_warnings

@@ -1018,6 +1018,72 @@ def stability_problems(run) -> list[tuple[str, str]]:
     return out
 
 
+# A phase whose stiffest line mode has |lambda| dt above this is stable but does not resolve
+# its loads: two masses on an undamped line snatching at 20 m/s (RK4, dt 0.01 s) read their
+# peak -0.04 % low at |lambda| dt = 0.5, -1.0 % at 1.0, -4.7 % at 1.5 and -33 % at 2.35
+# (inside the region, 2.83), and lost 0.35 %, 10 % and 35 % of their rebound speed over 6 s
+# of elastic bounces (tests/deck/test_resolution_warning.py)
+RESOLUTION_LAMBDA_DT = 1.0
+# an overdamped mode (real eigenvalue, a decay) is followed far better: RK4's R(-1.09) =
+# 0.337 against exp(-1.09) = 0.336 (the showcase's 1 kg swivel at dt 1e-3 s)
+RESOLUTION_LAMBDA_DT_OVERDAMPED = 1.5
+
+
+def resolution_warnings(run) -> list[str]:
+    """Phases with fixed RK4 steps inside the stability region (:func:`stability_problems`
+    refuses the others) whose stiffest line mode has |lambda| dt > ``RESOLUTION_LAMBDA_DT``
+    (``RESOLUTION_LAMBDA_DT_OVERDAMPED`` for a damping ratio >= 1):
+    its snatch loads are not resolved (peaks several % low), with the dt giving 0.5."""
+    from posttraj.model import paths
+
+    out = []
+    current = run
+    released: set[str] = set()
+    conf_models: dict[str, str] = {}
+    dt, integrator = run.dt, run.integrator
+    conf_names = {c.name for c in run.system.confluences}
+    for ph in run.phases:
+        sets = []
+        for path, value in ph.set:
+            name, _, key = path.partition(".")
+            if name in conf_names and key == "model":
+                conf_models[name] = str(value)
+            else:
+                sets.append((path, value))
+        if sets:
+            try:
+                current = paths.set_values(current, sets)
+            except (KeyError, ValueError, TypeError):
+                pass
+        released |= set(ph.release)
+        dt = ph.dt or dt
+        integrator = ph.integrator or integrator
+        if integrator != "rk4" or not (isinstance(dt, float | int) and dt > 0):
+            continue
+        with np.errstate(all="ignore"):
+            try:
+                modes = stiffest_modes(current.system, frozenset(released), conf_models)
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+                modes = []
+        if not modes:
+            continue
+        worst = max(modes, key=lambda m: abs(m[3]))
+        lam = abs(worst[3])
+        limit = RESOLUTION_LAMBDA_DT if worst[2] < 1.0 else RESOLUTION_LAMBDA_DT_OVERDAMPED
+        if not (math.isfinite(lam) and lam * dt > limit):
+            continue
+        if dt > rk4_stable_step(worst[3]):
+            continue  # refused by stability_problems
+        out.append(
+            f"phase '{ph.name}': dt = {dt:g} s is stable but coarse for {worst[0]}: "
+            f"|lambda| dt = {lam * dt:.3g} (omega = {worst[1]:.4g} rad/s, damping ratio "
+            f"{worst[2]:.3g}); a snatch of it reads its peak ~1 % low at |lambda| dt = 1, "
+            f"~5 % at 1.5, ~30 % at 2.3: dt <= {0.5 / lam:.3g} s resolves it (or run with "
+            "--verify-dt)"
+        )
+    return out
+
+
 def _dcm_from_quaternion(q) -> np.ndarray:
     """DCM B -> N (3, 3) of a scalar-first quaternion (plain numpy, no compiled kernel)."""
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
