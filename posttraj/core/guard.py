@@ -262,6 +262,8 @@ def fast_steps(p):
     differences d_n = n^p - (n-1)^p; the test waits 2 steps past the count of those >= 4
     (p = 9: 511, 37.5, 12.6, 6.97, 4.80, 3.73: 7 steps), never fewer than ``FAST_STEPS``
     (a linear line: 4)."""
+    if not p > 1.0:
+        return FAST_STEPS  # a linear law: every ratio n / (n - 1) < 4 (the loop's answer)
     p = min(p, 200.0)
     count = 0
     n = 2.0
@@ -530,12 +532,13 @@ def guard_step(G, t, hh, y, f, P, fixed, h_nom):
     # a steep elastic law (a hysteretic line reloading, a stiffening table) raises its
     # tension, and the forces and moments of the bodies, as a high power of the time
     # since it came taut: the fast test then waits longer (fast_steps)
-    p_all = 1.0
+    p_all = 1.0  # the taut lines' largest, for the body rows below
     for i in range(nl):
-        p_all = max(p_all, _power(i, f.lengths[i] - P.line_f[i, LF_L0], f, P))
-    need_all = fast_steps(p_all)
-    for i in range(nl):
-        need = fast_steps(_power(i, f.lengths[i] - P.line_f[i, LF_L0], f, P))
+        p_i = 1.0  # a linear line (most): no call, which would pass P and f by value
+        if P.line_f[i, LF_MODEL] != MAT_LINEAR:
+            p_i = _power(i, f.lengths[i] - P.line_f[i, LF_L0], f, P)
+        p_all = max(p_all, p_i)
+        need = fast_steps(p_i)
         if _guard_one(G, i, t, hh, f.tensions[i], need) and hit < 0:
             hit = i
         # taut as the events see it (L > L0 + TAUT_STRETCH): at a located slack event the
@@ -551,6 +554,7 @@ def guard_step(G, t, hh, y, f, P, fixed, h_nom):
             limit = _bounce_limit(P, i, h_nom)
         if _guard_bounce(G, i, t, hh, q_taut, h_nom, limit) and hit < 0:
             hit = i
+    need_all = fast_steps(p_all)
     for b in range(nb):
         sf = f.specific_force_N[b]
         acc = np.sqrt(sf[0] * sf[0] + sf[1] * sf[1] + sf[2] * sf[2])

@@ -733,7 +733,7 @@ def _vertex(ta, qa, tb, qb, tc, qc):
     return ts, qa + d1 * (ts - ta) + curv * (ts - ta) * (ts - tb)
 
 
-@jit
+@jit_inline
 def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
     """Raise the peaks with the in-step maxima the accepted points straddle.
 
@@ -752,6 +752,8 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
 
     ``pp`` = (time, state, y_dot, quantities (:func:`_quantities`)) of the previous
     step's start (time nan: none); ``q`` scratch (2, nl + nb)."""
+    # the caller holds all of them for the call (no reference counting per step)
+    peaks, pp, q, y, cur, mem_prev, new, P = borrowed((peaks, pp, q, y, cur, mem_prev, new, P))
     pp_t, pp_y, pp_f, pp_q = pp
     if np.isnan(pp_t):
         return
@@ -1185,8 +1187,16 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     mem_p = np.empty((2, mem0.points.shape[0], mem0.points.shape[1]))
     mem_k = np.empty((2, n_lines))
     phat = np.empty((max(P.n_ep, 1), 3))
+    # the previous step's start (state, y_dot, quantities) and scratch of _refine_peaks
+    n_q = n_lines + P.body_i.shape[0]
+    pp_y0 = np.empty(n_state)
+    pp_f0 = np.empty(n_state)
+    pp_q0 = np.empty(n_q)
+    pk_q0 = np.empty((2, n_q))
+    refine = (pp_y0, pp_f0, pp_q0, pk_q0)
     # alive to every return (numba frees a local array after its last use)
-    owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w, mem_l, mem_p, mem_k, phat)
+    owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w, mem_l, mem_p, mem_k, phat, refine)
+    pp_y, pp_f, pp_q, pk_q = borrowed(refine)
     sy, sw_, sg = borrowed((slot_y, slot_w, slot_g))
     sw = borrowed(StepWork(step_k, step_yi, step_w))
     ml, mp, mk, ph = borrowed((mem_l, mem_p, mem_k, phat))
@@ -1203,13 +1213,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
     _track_peaks(peaks, t, y, cur, P)
-    # the previous step's start for _refine_peaks (none yet), and its scratch
-    n_q = n_lines + P.body_i.shape[0]
-    pp_y = np.empty(n_state)
-    pp_f = np.empty(n_state)
-    pp_q = np.empty(n_q)
-    pk_q = np.empty((2, n_q))
-    pp = (np.nan, pp_y, pp_f, pp_q)
+    pp = (np.nan, pp_y, pp_f, pp_q)  # the previous step's start for _refine_peaks: none yet
     g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, cur.points_rel_N, sg[i_cur])
     side = side0.copy()
     locate = np.zeros(n_events, dtype=np.bool_)
