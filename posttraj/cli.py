@@ -437,7 +437,7 @@ def compile_notice() -> None:
 
     if not cache_is_warm():
         click.echo(
-            f"posttraj: compiling the numba kernels (first run of this version, ~1 min); "
+            f"posttraj: compiling the numba kernels (first run of this version: a few minutes on 2 cores); "
             f"cache: {cache_dir()}",
             err=True,
         )
