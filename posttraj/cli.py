@@ -432,13 +432,13 @@ def run(
 
 def compile_notice() -> None:
     """One line on stderr when the compiled kernels are not cached yet (first run of this
-    version: numba compiles them, about a minute; later runs load them in ~0.3 s)."""
+    version: numba compiles them, a few minutes on 2 cores; later runs load them in ~0.3 s)."""
     from posttraj.core._jit import cache_dir, cache_is_warm
 
     if not cache_is_warm():
         click.echo(
-            f"posttraj: compiling the numba kernels (first run of this version: a few minutes on 2 cores); "
-            f"cache: {cache_dir()}",
+            "posttraj: compiling the numba kernels (first run of this version: a few "
+            f"minutes on 2 cores); cache: {cache_dir()}",
             err=True,
         )
 
