@@ -281,10 +281,11 @@ def fast_steps(p):
 
 @jit
 def _power(i, x, f, P):
-    """Local exponent p = (dT/dx) x / T of line i's elastic law at stretch x [m] (1 for
-    a linear line or a slack one): the power of the stretch its tension rises as."""
+    """Local exponent p = (dT/dx) x / T of material line i's elastic law at stretch x [m]
+    (1 for a slack one): the power of the stretch its tension rises as (a linear line's is
+    1; guard_step does not call this for one)."""
     lf = P.line_f[i]
-    if lf[LF_MODEL] == MAT_LINEAR or not x > 0.0 or not f.tensions[i] > 0.0:
+    if not x > 0.0 or not f.tensions[i] > 0.0:
         return 1.0
     strain = x / lf[LF_L0]
     tension, slope = elastic_tension(strain, lf, line_peak(f.peaks, i, P.line_f))

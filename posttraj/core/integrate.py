@@ -750,11 +750,12 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
     only where the parabola's vertex could beat the running peak.  The points depend on
     the steps only, never on the output grid.
 
-    ``pp`` = (time, state, y_dot, quantities (:func:`_quantities`)) of the previous
-    step's start (time nan: none); ``q`` scratch (2, nl + nb)."""
+    ``pp`` = (time, state, y_dot) of the previous step's start (time nan: none); ``q``
+    (3, nl + nb): the quantities (:func:`_quantities`) at the previous step's start, this
+    step's start and its end (each found once, the caller moving them on a step)."""
     # the caller holds all of them for the call (no reference counting per step)
     peaks, pp, q, y, cur, mem_prev, new, P = borrowed((peaks, pp, q, y, cur, mem_prev, new, P))
-    pp_t, pp_y, pp_f, pp_q = pp
+    pp_t, pp_y, pp_f = pp
     if np.isnan(pp_t):
         return
     nl = cur.tensions.shape[0]
@@ -764,11 +765,8 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
     tiny = 1e-9 * h
     if not (tb - ta > tiny and tc - tb > tiny):
         return
-    qb, qc = q[0], q[1]
-    _quantities(cur, nl, nb, qb)
-    _quantities(new.f, nl, nb, qc)
     for j in range(nl + nb):
-        a, b, c = pp_q[j], qb[j], qc[j]
+        a, b, c = q[0, j], q[1, j], q[2, j]
         if not (b > 0.0 and b >= a and b >= c and (b > a or b > c)):
             continue
         row = pk.tension + j if j < nl else pk.acceleration + (j - nl)
@@ -1187,16 +1185,15 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     mem_p = np.empty((2, mem0.points.shape[0], mem0.points.shape[1]))
     mem_k = np.empty((2, n_lines))
     phat = np.empty((max(P.n_ep, 1), 3))
-    # the previous step's start (state, y_dot, quantities) and scratch of _refine_peaks
+    # the previous step's start (state, y_dot) and the quantities of _refine_peaks
     n_q = n_lines + P.body_i.shape[0]
     pp_y0 = np.empty(n_state)
     pp_f0 = np.empty(n_state)
-    pp_q0 = np.empty(n_q)
-    pk_q0 = np.empty((2, n_q))
-    refine = (pp_y0, pp_f0, pp_q0, pk_q0)
+    pk_q0 = np.empty((3, n_q))
+    refine = (pp_y0, pp_f0, pk_q0)
     # alive to every return (numba frees a local array after its last use)
     owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w, mem_l, mem_p, mem_k, phat, refine)
-    pp_y, pp_f, pp_q, pk_q = borrowed(refine)
+    pp_y, pp_f, pk_q = borrowed(refine)
     sy, sw_, sg = borrowed((slot_y, slot_w, slot_g))
     sw = borrowed(StepWork(step_k, step_yi, step_w))
     ml, mp, mk, ph = borrowed((mem_l, mem_p, mem_k, phat))
@@ -1213,7 +1210,8 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
     _track_peaks(peaks, t, y, cur, P)
-    pp = (np.nan, pp_y, pp_f, pp_q)  # the previous step's start for _refine_peaks: none yet
+    pp = (np.nan, pp_y, pp_f)  # the previous step's start for _refine_peaks: none yet
+    _quantities(cur, n_lines, P.body_i.shape[0], pk_q[1])
     g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, cur.points_rel_N, sg[i_cur])
     side = side0.copy()
     locate = np.zeros(n_events, dtype=np.bool_)
@@ -1338,11 +1336,13 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         crossings = _log_crossings(side, last_fire, new, ev, buf, n_ev)
         n_ev = crossings.n_ev
         # maxima between the accepted points (mem: the memory of the previous step)
+        _quantities(new.f, n_lines, P.body_i.shape[0], pk_q[2])
         _refine_peaks(peaks, pp, pk_q, t, y, cur, mem, new, P, h_nominal, stats)
         pp_y[:] = y
         pp_f[:] = cur.y_dot
-        _quantities(cur, n_lines, P.body_i.shape[0], pp_q)
-        pp = (t, pp_y, pp_f, pp_q)
+        pk_q[0] = pk_q[1]
+        pk_q[1] = pk_q[2]
+        pp = (t, pp_y, pp_f)
         prev_t, prev_y, prev_f = t, y, cur.y_dot  # in slot i_cur, intact until the next step
         t, y, cur, g, mem = new.t, new.y, new.f, new.g, new.mem
         i_cur, i_new = i_new, i_cur

@@ -13,21 +13,10 @@ from posttraj.model.checks import (  # noqa: F401
     check_system,
     inertia_problem,
     initial_load_problems,
+    never_reached,
     stability_problems,
 )
 from posttraj.model.spec import RunSpec
-
-
-def _never_reached(end) -> str | None:
-    """Why an event ``end`` can never happen (a magnitude that cannot go below zero asked
-    to reach a negative value), or None."""
-    unit = {"speed": "m/s", "dynamic_pressure": "Pa", "tension": "N"}.get(end.kind)
-    if unit and _finite(end.value) and end.value < 0:
-        return (
-            f"its {end.kind.replace('_', ' ')} is never below 0 {unit}, so it never reaches "
-            f"{end.value!r} {unit} (the run would go on to t_max)"
-        )
-    return None
 
 
 def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
@@ -117,9 +106,14 @@ def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
             and not ph.end.value > 0
         ):
             out.append((pre + "value", f"phase_time of phase '{ph.name}' must be > 0"))
-        never = _never_reached(ph.end)
+        never = never_reached(ph.end)
         if never:
-            out.append((pre + "value", f"phase '{ph.name}' would never end: {never}"))
+            out.append(
+                (
+                    pre + "value",
+                    f"phase '{ph.name}' would never end: {never} (the run would go on to t_max)",
+                )
+            )
         if ph.set:
             current = paths.set_values(current, ph.set)
             for path, msg in check_system(current.system):

@@ -26,7 +26,7 @@ import numpy as np
 from posttraj.core.canopy import canopy_cds
 from posttraj.core.rhs import air_velocity_N, body_dcms
 from posttraj.executive.result import EventRecord
-from posttraj.model.spec import Event, System
+from posttraj.model.spec import EVENT_UNITS, Event, System
 from posttraj.model.system import PhaseModel, stage_cds
 
 
@@ -152,11 +152,11 @@ def _trigger_text(can, stage) -> str:
         return f"when line '{ev.target}' goes {ev.kind}"
     way = {1: " rising", -1: " falling"}.get(ev.direction, "")
     on = f" of '{ev.target}'" if ev.target else ""
-    unit = {"altitude": "m", "speed": "m/s", "dynamic_pressure": "Pa", "tension": "N"}
     if ev.kind in ("time", "phase_time"):
         return f"at {ev.kind.replace('_', ' ')} {ev.value!r} s"
     return (
-        f"at its {ev.kind.replace('_', ' ')}{on}{way} through {ev.value!r} {unit.get(ev.kind, '')}"
+        f"at its {ev.kind.replace('_', ' ')}{on}{way} through {ev.value!r} "
+        f"{EVENT_UNITS.get(ev.kind, '')}"
     ).rstrip()
 
 

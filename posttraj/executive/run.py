@@ -574,9 +574,9 @@ def simulate(
             events.append(EventRecord(t, "phase_end", phase.name, "", float(phase.end.value)))
         else:
             status, reason = _failure(code, fail, phase, P, pm)
-            unstable = _instability(guard, system, code, phase, peaks)
+            unstable = _instability(guard, system, code, phase, peaks, _dt_advice(run, phase))
             if unstable:
-                status, reason = RunStatus.NUMERICAL_INSTABILITY, _dt_hint(run, phase, unstable)
+                status, reason = RunStatus.NUMERICAL_INSTABILITY, unstable
             break
         log.info("phase %s ends at t = %.6f s", phase.name, t)
     if status is RunStatus.COMPLETED:
@@ -924,37 +924,36 @@ def _guard_quantity(system, j: int) -> tuple[str, str]:
     return f"body {system.bodies[j - nl - nb].name!r} angular speed", "rad/s"
 
 
-# the end of an instability's reason, where check's estimate refuses the phase's dt
+# the advice ending an instability's reason where check's estimate refuses the phase's dt
 CHECK_HINT = "posttraj check estimates the largest stable dt"
+# ... and where it passes it (the run would say to ask check, and check says OK)
+UNMODELLED_HINT = (
+    "posttraj check's estimate of the line modes passes this dt, so the mode is one it "
+    "does not model (aerodynamic drag at high speed, a fast rotation, a material "
+    "stiffening beyond its table): halve dt until the run completes, or use "
+    "integrator = 'dp54'"
+)
 
 
-def _dt_hint(run: RunSpec, phase, reason: str) -> str:
-    """``reason`` with its last words :data:`CHECK_HINT` replaced where check's line-mode
-    estimate passes the phase's dt (the run would say to ask check, and check says OK: a
+def _dt_advice(run: RunSpec, phase) -> str:
+    """What an instability of ``phase`` advises after "reduce dt": :data:`CHECK_HINT` if
+    check's line-mode estimate refuses the phase's dt, else :data:`UNMODELLED_HINT` (a
     100 km/s snatch's drag, ~rho V CdS / m = 7e3 1/s on case 2's chute, is such a mode)."""
-    if not reason.endswith(CHECK_HINT + ")"):
-        return reason
     from posttraj.model.checks import stability_problems
 
     try:
-        refused = any(m.startswith(f"phase {phase.name!r}:") for _, m in stability_problems(run))
+        problems = stability_problems(run)
     except (ArithmeticError, ValueError, KeyError, TypeError):
-        return reason
-    if refused:
-        return reason
-    return reason[: -len(CHECK_HINT) - 1] + (
-        "posttraj check's estimate of the line modes passes this dt, so the mode is one it "
-        "does not model (aerodynamic drag at high speed, a fast rotation, a material "
-        "stiffening beyond its table): halve dt until the run completes, or use "
-        "integrator = 'dp54')"
-    )
+        return CHECK_HINT
+    refused = any(m.startswith(f"phase {phase.name!r}:") for _, m in problems)
+    return CHECK_HINT if refused else UNMODELLED_HINT
 
 
-def _instability(guard, system, code, phase, peaks) -> str:
+def _instability(guard, system, code, phase, peaks, advice: str = CHECK_HINT) -> str:
     """The reason of a run the guard stopped (``LOOP_UNSTABLE``), or of a solver
     failure or non-finite state that a geometric blow-up caused (a quantity whose rate
     grew x >= ``core.guard.FAILURE_GROWTH`` over >= 2 consecutive steps just before);
-    '' otherwise."""
+    '' otherwise.  ``advice`` ends it, after "reduce dt" (:func:`_dt_advice`)."""
     if code == ci.LOOP_UNSTABLE:
         j = int(np.argmax(guard[:, cg.GC_FLAG] > 0))
         if j == guard.shape[0] - 1:  # the energy test
@@ -977,7 +976,7 @@ def _instability(guard, system, code, phase, peaks) -> str:
                 f"the aerodynamic forces can have left ({e[cg.EC_BUDGET]:.4g} J; "
                 f"{e[cg.EC_SCALE]:.4g} J flowed){worst} (the step is outside the "
                 f"integrator's stability region for a mode of the model: reduce dt; "
-                f"{CHECK_HINT})"
+                f"{advice})"
             )
         what, unit = _guard_quantity(system, j)
         t, q, growth = guard[j, cg.GC_FLAG_T], guard[j, cg.GC_FLAG_Q], guard[j, cg.GC_FLAG_R]
@@ -988,7 +987,7 @@ def _instability(guard, system, code, phase, peaks) -> str:
                 f"{guard[j, cg.GC_T0]:.6f} s) at up to {q:.4g} {unit}, above the system's "
                 f"weight ({guard[j, cg.GC_FLOOR]:.4g} N): a line mode inside RK4's stability "
                 f"region bounces for at least 0.72 of a step (1.11 undamped), so this one is "
-                f"outside it and its load is not resolved (reduce dt; {CHECK_HINT})"
+                f"outside it and its load is not resolved (reduce dt; {advice})"
             )
         if guard[j, cg.GC_FLAG] == 1:
             how = (
@@ -1003,7 +1002,7 @@ def _instability(guard, system, code, phase, peaks) -> str:
         return (
             f"numerically unstable at t = {t:.6f} s in phase {phase.name!r}: {what} "
             f"{q:.4g} {unit}, {how} (the step is outside the integrator's stability region "
-            f"for a mode of the model: reduce dt; {CHECK_HINT})"
+            f"for a mode of the model: reduce dt; {advice})"
         )
     if code not in (ci.LOOP_EP_FAILED, ci.LOOP_NONFINITE):
         return ""
@@ -1025,7 +1024,7 @@ def _instability(guard, system, code, phase, peaks) -> str:
         f"x {guard[j, cg.GC_GROWTH]:.3g} over {int(guard[j, cg.GC_STREAK])} consecutive steps "
         f"since t = {guard[j, cg.GC_T0]:.6f} s, then the step failed "
         f"({'non-finite state' if code == ci.LOOP_NONFINITE else 'equilibrium-point solve'}) "
-        f"(reduce dt; {CHECK_HINT})"
+        f"(reduce dt; {advice})"
     )
 
 

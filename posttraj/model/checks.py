@@ -13,7 +13,9 @@ import numpy as np
 from posttraj.model.spec import (
     CONFLUENCE_MODELS,
     DAMPING_RATES,
+    EVENT_UNITS,
     INTEGRATORS,
+    MAGNITUDE_EVENTS,
     STANDARD_ATMOSPHERES,
     TOUCHDOWN,
     Body,
@@ -350,21 +352,10 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                     )
             if st.event is not None and (msg := event_problem(st.event)):
                 out.append((sp + ".event", msg))
-            ev = st.event
-            unit = {"speed": "m/s", "dynamic_pressure": "Pa", "tension": "N"}.get(
-                ev.kind if ev is not None else ""
-            )
-            if ev is not None and unit and _finite(ev.value) and ev.value < 0:
-                # a magnitude never below 0: the disreef would never come, the canopy
-                # staying reefed to the end of a run that ends OK
-                out.append(
-                    (
-                        sp + ".value",
-                        f"stage '{st.name}' would never start: its disreef "
-                        f"{ev.kind.replace('_', ' ')} is never below 0 {unit}, so it never "
-                        f"reaches {ev.value!r} {unit}",
-                    )
-                )
+            # the disreef would never come, the canopy staying reefed to the end of a run
+            # that ends OK
+            if st.event is not None and (never := never_reached(st.event, "disreef ")):
+                out.append((sp + ".value", f"stage '{st.name}' would never start: {never}"))
             inf = st.inflation
             if inf.law not in _LAWS:
                 out.append((sp + ".law", f"inflation law must be one of {', '.join(_LAWS)}"))
@@ -434,6 +425,18 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
         if not (_finite(rc.distance) and rc.distance > 0):
             out.append((f"recontact.{rc.name}", f"distance must be > 0, not {rc.distance!r}"))
     return out
+
+
+def never_reached(ev, what: str = "") -> str | None:
+    """Why event ``ev`` can never happen (a magnitude, never below zero, asked to reach
+    a negative value: "its <what>speed is never below 0 m/s, ..."), or None."""
+    if ev.kind in MAGNITUDE_EVENTS and _finite(ev.value) and ev.value < 0:
+        unit = EVENT_UNITS[ev.kind]
+        return (
+            f"its {what}{ev.kind.replace('_', ' ')} is never below 0 {unit}, so it never "
+            f"reaches {ev.value!r} {unit}"
+        )
+    return None
 
 
 def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
@@ -593,10 +596,6 @@ def _unloading_creates_energy(who: str, mat) -> str | None:
     )
 
 
-def _increasing(values) -> bool:
-    return all(q > p for p, q in zip(values, values[1:], strict=False))
-
-
 def _check_added_mass_model(b, add) -> None:
     """Added-mass values that body ``b``'s model would ignore, refused where they are set:
     with ``inflated_diameter`` the added mass and inertia come from geometry (a given
@@ -670,13 +669,14 @@ def _check_aero(b, has_sound, add) -> None:
             )
         return
     na, nm = len(b.aero_alpha), max(1, len(b.aero_mach))
-    if not _increasing(b.aero_alpha) or not (0 <= b.aero_alpha[0] and b.aero_alpha[-1] <= math.pi):
+    where = _out_of_order(b.aero_alpha, unit="rad")
+    if where or not (0 <= b.aero_alpha[0] and b.aero_alpha[-1] <= math.pi):
         add(
             f"{n}.aero_alpha",
-            f"angle-of-attack grid of '{n}' must be strictly increasing within 0..180 deg",
+            f"angle-of-attack grid of '{n}' must be strictly increasing within 0..180 deg{where}",
         )
-    if not _increasing(b.aero_mach):
-        add(f"{n}.aero_mach", f"Mach grid of '{n}' must be strictly increasing")
+    if where := _out_of_order(b.aero_mach):
+        add(f"{n}.aero_mach", f"Mach grid of '{n}' must be strictly increasing{where}")
     for key in ("ca", "cn", "cm"):
         vals = getattr(b, key)
         if len(vals) != na * nm:
@@ -1343,10 +1343,6 @@ def _added_mass_jump(system: System, path: str) -> str | None:
         return None
     names = path.split("[", 1)[0].split(".")
     geometric = [b for b in added if b.added_mass_model == "geometry"]
-    wind = system.wind
-    has_wind = wind.gust is not None or any(
-        v != 0.0 for col in (wind.east, wind.north, wind.up) for v in col
-    )
     tail = (
         "it would be an impulse the equations do not carry; change it for the whole run "
         f"(--set {path}=... or a $dispersion), or in the first phase"
@@ -1362,7 +1358,7 @@ def _added_mass_jump(system: System, path: str) -> str | None:
             f"'{added[0].name}', which has added mass (the body would have to jump by "
             f"m_a / (m + m_a) of the air's change): {tail}"
         )
-    if path in ("planet.r_equator", "planet.r_polar") and (geometric or has_wind):
+    if path in ("planet.r_equator", "planet.r_polar") and (geometric or system.wind.blows):
         return (
             f"'{path}' moves every geodetic altitude at once, and with it the density and "
             f"wind that the added mass of '{added[0].name}' reads: {tail}"

@@ -243,13 +243,16 @@ def _hidden(obj) -> frozenset[str]:
     return _HIDDEN["*"] | _HIDDEN.get(type(obj).__name__, frozenset())
 
 
-def _value_fields(obj) -> list[dataclasses.Field]:
+def _value_fields(obj, canopies=frozenset()) -> list[dataclasses.Field]:
     hidden = _hidden(obj)
-    return [f for f in fields(obj) if f.name not in hidden and _unused(obj, f.name) is None]
+    return [
+        f for f in fields(obj) if f.name not in hidden and _unused(obj, f.name, canopies) is None
+    ]
 
 
-def _unused(obj, name: str) -> str | None:
-    """Why field ``name`` of ``obj`` does not act in the physics (None if it does)."""
+def _unused(obj, name: str, canopies=frozenset()) -> str | None:
+    """Why field ``name`` of ``obj`` does not act in the physics (None if it does);
+    ``canopies``: the names of the bodies with a $canopy group (their stages read cd)."""
     if type(obj).__name__ == "Line" and name == "k" and obj.material is not None:
         return (
             f"line '{obj.name}' has a material, which replaces k: change "
@@ -259,7 +262,9 @@ def _unused(obj, name: str) -> str | None:
         return None
     if obj.dof == 3 and name in ("cp", "inertia", *_INERTIA_INDEX):
         return f"'{obj.name}' is a point mass (dof = 3): it has no {name}"
-    if name == "cd" and obj.cd_mach:
+    if name == "cd" and obj.cd_mach and obj.name not in canopies:
+        # a canopy's stages read cd beside a CD(Mach) table: each stage's drag area is
+        # scaled by CD(M) / cd, and its fill fraction is over cd * sref
         return (
             f"'{obj.name}' has a CD vs Mach table, which replaces cd: "
             f"change '{obj.name}.cd_values[i]' instead"
@@ -290,12 +295,12 @@ def _unused_aero(obj, name: str) -> str | None:
     return None
 
 
-def _field(obj, name: str) -> dataclasses.Field | None:
+def _field(obj, name: str, canopies=frozenset()) -> dataclasses.Field | None:
     known = obj.__dataclass_fields__
     f = known.get(name)
     if f is None:  # deck keys are lower case: omega_b -> omega_B
         f = next((g for key, g in known.items() if key.lower() == name.lower()), None)
-    if f is None or f.name in _hidden(obj) or _unused(obj, f.name) is not None:
+    if f is None or f.name in _hidden(obj) or _unused(obj, f.name, canopies) is not None:
         return None
     return f
 
@@ -342,15 +347,16 @@ def _leaf(path, steps, value, f, name, index) -> Ref:
     raise PathError(f"'{path}' is not set in this run (it has no value to change)")
 
 
-def _walk(path, steps, obj, names, index) -> Ref:
-    """Resolve the dotted ``names`` inside dataclass ``obj`` reached by ``steps``."""
+def _walk(path, steps, obj, names, index, canopies=frozenset()) -> Ref:
+    """Resolve the dotted ``names`` inside dataclass ``obj`` reached by ``steps``
+    (``canopies`` as :func:`_unused`)."""
     for pos, name in enumerate(names):
         last = pos == len(names) - 1
         if not is_dataclass(obj):
             raise _unknown(path, None)
         if type(obj).__name__ == "Body" and name == "attach" and not last:
             return _attach(path, steps, obj, names[pos + 1 :], index)
-        why = _unused(obj, name)
+        why = _unused(obj, name, canopies)
         if why is not None:
             raise PathError(f"'{path}': {why}")
         if type(obj).__name__ == "Body" and name in _INERTIA_INDEX and last and index is None:
@@ -358,7 +364,7 @@ def _walk(path, steps, obj, names, index) -> Ref:
         if type(obj).__name__ == "Phase" and name == "value" and last:
             end = obj.end  # type: ignore[union-attr]  # a Phase, checked above
             return _leaf(path, (*steps, "end", "value"), end.value, None, "value", index)
-        f = _field(obj, name)
+        f = _field(obj, name, canopies)
         if f is None:
             raise _unknown(path, None)
         value = getattr(obj, f.name)
@@ -405,14 +411,8 @@ def _system_ref(path, steps, system: System, names, index) -> Ref:
     for group in ("bodies", "lines", "confluences"):
         i = _named(getattr(system, group), head)
         if i is not None:
-            if group == "bodies" and names[1:] == ["cd"] and index is None:
-                body = system.bodies[i]
-                if body.cd_mach and any(c.body == head for c in system.canopies):
-                    # a canopy's stages read cd with a CD(Mach) table: each stage's drag
-                    # area is scaled by CD(M) / cd, and its fill fraction is over cd * sref
-                    f = body.__dataclass_fields__["cd"]
-                    return _leaf(path, (*steps, group, i, "cd"), body.cd, f, "cd", None)
-            return _walk(path, (*steps, group, i), getattr(system, group)[i], names[1:], index)
+            item = getattr(system, group)[i]
+            return _walk(path, (*steps, group, i), item, names[1:], index, _canopies(system))
     raise _unknown(path, system)
 
 
@@ -816,8 +816,13 @@ def set_system_value(system: System, path: str, value) -> System:
 
 
 # -- listing ------------------------------------------------------------------------
-def _list_obj(prefix: str, obj, out: list[str]) -> None:
-    for f in _value_fields(obj):
+def _canopies(system: System) -> frozenset[str]:
+    """The names of the bodies with a $canopy group (see :func:`_unused`)."""
+    return frozenset(c.body for c in system.canopies)
+
+
+def _list_obj(prefix: str, obj, out: list[str], canopies=frozenset()) -> None:
+    for f in _value_fields(obj, canopies):
         value = getattr(obj, f.name)
         name = prefix + f.name
         if isinstance(value, bool):
@@ -851,7 +856,7 @@ def _system_paths(system: System) -> list[str]:
         _list_obj("gust.", system.wind.gust, out)
     for group in ("bodies", "lines", "confluences"):
         for item in getattr(system, group):
-            _list_obj(item.name + ".", item, out)
+            _list_obj(item.name + ".", item, out, _canopies(system))
     return out
 
 

@@ -152,6 +152,13 @@ class Wind:
     gust: Gust | None = None
     scale: float = 1.0
 
+    @property
+    def blows(self) -> bool:
+        """True if any air moves: a gust of some duration, or a nonzero table value (the
+        engine then evaluates the wind, ``RHSParams.wind_on``)."""
+        gust = self.gust is not None and self.gust.duration > 0
+        return gust or any(v != 0.0 for col in (self.east, self.north, self.up) for v in col)
+
 
 @dataclass(frozen=True)
 class Body:
@@ -372,6 +379,17 @@ EVENT_KINDS = (
     "taut",  # target line goes taut (value ignored)
     "slack",  # target line goes slack (value ignored)
 )
+#: the SI unit of each event kind's value (taut and slack take none)
+EVENT_UNITS = {
+    "time": "s",
+    "phase_time": "s",
+    "altitude": "m",
+    "speed": "m/s",
+    "dynamic_pressure": "Pa",
+    "tension": "N",
+}
+#: the event kinds whose quantity is a magnitude, never below 0
+MAGNITUDE_EVENTS = ("speed", "dynamic_pressure", "tension")
 
 
 @dataclass(frozen=True)

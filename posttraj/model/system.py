@@ -518,7 +518,7 @@ def build_params(pm: PhaseModel) -> cp.RHSParams:
         **atm,
         wind_table=wind_table,
         wind_scale=float(wind.scale),
-        wind_on=int(bool(gust and gust.duration > 0) or bool(np.any(wind_table[:, 1:] != 0.0))),
+        wind_on=int(wind.blows),
         gust_t0=float(gust.start_time) if gust else 0.0,
         gust_duration=float(gust.duration) if gust else 0.0,
         gust_e=float(gust.amplitude_enu[0]) if gust else 0.0,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from posttraj.deck.load import load_deck
 from posttraj.executive.result import RunStatus
-from posttraj.executive.run import CHECK_HINT, _dt_hint, simulate
+from posttraj.executive.run import CHECK_HINT, UNMODELLED_HINT, _dt_advice, simulate
 from posttraj.model.checks import stability_problems
 from posttraj.model.paths import set_system_value
 
@@ -38,6 +38,5 @@ def test_a_phase_check_refuses_keeps_the_pointer_to_check():
         system = set_system_value(system, f"{name}.k", k)
     stiff = dataclasses.replace(run, system=system)
     assert stability_problems(stiff)  # refused: the run was forced past check
-    reason = f"numerically unstable at t = 5 s (reduce dt; {CHECK_HINT})"
-    assert _dt_hint(stiff, stiff.phases[0], reason) == reason
-    assert _dt_hint(run, run.phases[0], reason) != reason  # the nominal model passes
+    assert _dt_advice(stiff, stiff.phases[0]) == CHECK_HINT
+    assert _dt_advice(run, run.phases[0]) == UNMODELLED_HINT  # the nominal model passes
