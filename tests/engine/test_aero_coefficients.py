@@ -17,7 +17,9 @@ References
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -237,43 +239,56 @@ def _planar_state(traj, i=0):
     )
 
 
+_ALPHA_LIST, _CA_LIST, _CN_LIST = (list(map(float, a)) for a in (ALPHA_GRID, CA_TAB, CN_TAB))
+
+
+def _interp(x, xs, ys):
+    """np.interp for one scalar inside the grid, in plain Python (the reference runs
+    ~4e5 evaluations: numpy's per-call overhead would be most of the test's time)."""
+    k = min(max(bisect.bisect_right(xs, x) - 1, 0), len(xs) - 2)
+    w = (x - xs[k]) / (xs[k + 1] - xs[k])
+    return ys[k] + w * (ys[k + 1] - ys[k])
+
+
 def _planar_rhs(t, s):
-    xc, yc, th, vxc, vyc, w, xp, yp, vxp, vyp = s
-    ex = np.array([np.cos(th), np.sin(th)])
-    ey = np.array([-np.sin(th), np.cos(th)])
-    rc, vc, rp, vp = (
-        np.array([xc, yc]),
-        np.array([vxc, vyc]),
-        np.array([xp, yp]),
-        np.array([vxp, vyp]),
-    )
+    """The planar pendulum written out in scalars: canopy (x, y, theta) and payload (x, y)
+    joined by the riser, with the canopy's table aerodynamics at its reference point."""
+    xc, yc, th, vxc, vyc, w, xp, yp, vxp, vyp = np.asarray(s, dtype=float).tolist()
+    c, sn = math.cos(th), math.sin(th)  # ex = (c, sn), ey = (-sn, c)
     # aerodynamics at the reference point, which moves with v + omega x r
-    v_ref = vc + w * CP * ey
+    vrx, vry = vxc - w * CP * sn, vyc + w * CP * c
     sgn = -1.0  # aero axis: the canopy flies along -x_B
-    u, v = sgn * (v_ref @ ex), sgn * (v_ref @ ey)
-    speed = np.hypot(u, v)
-    alpha = np.arctan2(abs(v), u)
-    q_s = 0.5 * RHO * speed**2 * SREF
-    ca, cn = np.interp(alpha, ALPHA_GRID, CA_TAB), np.interp(alpha, ALPHA_GRID, CN_TAB)
-    f_ax, f_ay = -q_s * ca, -q_s * cn * np.sign(v)
-    f_bx, f_by = sgn * f_ax, sgn * f_ay
-    f_aero = f_bx * ex + f_by * ey
+    u, v = sgn * (vrx * c + vry * sn), sgn * (-vrx * sn + vry * c)
+    alpha = math.atan2(abs(v), u)
+    q_s = 0.5 * RHO * (u * u + v * v) * SREF
+    ca, cn = _interp(alpha, _ALPHA_LIST, _CA_LIST), _interp(alpha, _ALPHA_LIST, _CN_LIST)
+    f_bx, f_by = sgn * (-q_s * ca), sgn * (-q_s * cn * math.copysign(1.0, v) if v else 0.0)
+    fx, fy = f_bx * c - f_by * sn, f_bx * sn + f_by * c
     m_aero = CP * f_by  # (CP ex) x F
     # riser: canopy attach -> payload
-    ra = rc - ATT * ex
-    va = vc - w * ATT * ey
-    d = rp - ra
-    L = np.hypot(*d)
-    e = d / L
-    L_dot = e @ (vp - va)
+    rax, ray = xc - ATT * c, yc - ATT * sn
+    vax, vay = vxc + w * ATT * sn, vyc - w * ATT * c
+    dx, dy = xp - rax, yp - ray
+    L = math.hypot(dx, dy)
+    ex_, ey_ = dx / L, dy / L
+    L_dot = ex_ * (vxp - vax) + ey_ * (vyp - vay)
     x = L - L0
     T = max(0.0, K * x + C * L_dot * min(1.0, x / 1e-5)) if x > 0 else 0.0
-    m_line = -ATT * (ex[0] * (T * e)[1] - ex[1] * (T * e)[0])
-    gc = -MU * rc / np.hypot(*rc) ** 3
-    gp = -MU * rp / np.hypot(*rp) ** 3
-    ac = gc + (f_aero + T * e) / M_C
-    ap = gp - T * e / M_P
-    return [vxc, vyc, w, ac[0], ac[1], (m_aero + m_line) / I_C, vxp, vyp, ap[0], ap[1]]
+    m_line = -ATT * (c * T * ey_ - sn * T * ex_)
+    gc = -MU / math.hypot(xc, yc) ** 3
+    gp = -MU / math.hypot(xp, yp) ** 3
+    return [
+        vxc,
+        vyc,
+        w,
+        gc * xc + (fx + T * ex_) / M_C,
+        gc * yc + (fy + T * ey_) / M_C,
+        (m_aero + m_line) / I_C,
+        vxp,
+        vyp,
+        gp * xp - T * ex_ / M_P,
+        gp * yp - T * ey_ / M_P,
+    ]
 
 
 @pytest.mark.validation
