@@ -540,10 +540,13 @@ def _print_run_table(s: dict) -> None:
     """Per-line table: peak tension, its time, final tension (and, with --verify-dt, the
     peak's change at dt/2 and its Richardson error estimate); and event times."""
     ver = (s.get("verify_dt") or {}).get("peaks", {})
+    if not s["lines"]:
+        click.echo("     no lines")
     head = f"     {'line':16s} {'peak [N]':>12s} {'at [s]':>9s} {'final [N]':>11s}"
     if ver:
         head += f" {'dt/2 change':>12s} {'error est.':>11s}"
-    click.echo(head)
+    if s["lines"]:
+        click.echo(head)
     for name, rec in s["lines"].items():
         row = (
             f"     {name:16s} {_fmt(rec.get('peak_tension'), '12.1f'):>12s} "

@@ -111,8 +111,15 @@ def _mark(ax, marks, lo, hi) -> None:
             ax.axvline(t, color=colour, ls=style, lw=0.9, label=label)
 
 
-def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
-    """Write tensions.png, tensions_zoom.png, altitude.png, speed.png into outdir.
+def _heading(title: str, what: str) -> str:
+    """A plot title: ``"<deck title>: <what>"``, or ``what`` alone for an untitled deck."""
+    return f"{title}: {what}" if title else what
+
+
+def plot_run(traj, outdir, zoom_s: float = 2.0, name: str = "") -> list[str]:
+    """Write tensions.png, tensions_zoom.png (when the run has lines), altitude.png and
+    speed.png into outdir.  Their titles start with the deck's title, or with ``name`` (the
+    deck's file name) for an untitled deck.
 
     Curves are min/max-decimated (no peak is lost); phases are shaded and the first
     occurrence of each event is marked; every line stretch and disreef gets a labelled
@@ -127,14 +134,15 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
     t = traj.time
     names = [ln["name"] for ln in traj.meta.get("lines", [])]
     written = []
-    title = plain_text(traj.meta.get("title") or "")
+    title = plain_text(traj.meta.get("title") or name)
     spans = phase_spans(t, traj.columns["phase"]) if "phase" in traj.columns else []
     events = first_events([(e.time, e.event) for e in traj.events])
     t0 = t[0]
     first_taut = min((e.time for e in traj.events if e.event.endswith(".taut")), default=t0)
     marks = canopy_marks(traj)
     zoom_lo = max(t0, first_taut - 0.3 * zoom_s)
-    for suffix, lo, hi in (("", t0, t[-1]), ("_zoom", zoom_lo, zoom_lo + zoom_s)):
+    windows = (("", t0, t[-1]), ("_zoom", zoom_lo, zoom_lo + zoom_s)) if names else ()
+    for suffix, lo, hi in windows:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         mask = (t >= lo) & (t <= hi)
         for name in names:
@@ -142,15 +150,16 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
         _mark(ax, marks, lo, hi)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("line tension [N]")
-        ax.set_title(f"{title}: line tensions" + (f" ({lo:.2f}-{hi:.2f} s)" if suffix else ""))
+        ax.set_title(
+            _heading(title, "line tensions") + (f" ({lo:.2f}-{hi:.2f} s)" if suffix else "")
+        )
         ax.grid(alpha=0.3)
         mark_phases_and_events(
             ax,
             [(n, max(a, lo), min(b, hi)) for n, a, b in spans if b >= lo and a <= hi],
             [(te, n) for te, n in events if lo <= te <= hi],
         )
-        if names:
-            ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="upper right")
         fig.tight_layout()
         written.append(_save(fig, outdir / f"tensions{suffix}.png"))
         plt.close(fig)
@@ -164,7 +173,7 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
         _mark(ax, marks, t0, t[-1])
         ax.set_xlabel("time [s]")
         ax.set_ylabel(label)
-        ax.set_title(f"{title}: {key}")
+        ax.set_title(_heading(title, key))
         ax.grid(alpha=0.3)
         mark_phases_and_events(ax, spans, events)
         ax.legend(fontsize=8)
@@ -188,7 +197,7 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
         ax1.set_ylabel("drag area CD*S [m^2]")
         ax2.set_ylabel("drag force [kN]")
         ax2.set_xlabel("time [s]")
-        ax1.set_title(f"{title}: canopy inflation")
+        ax1.set_title(_heading(title, "canopy inflation"))
         ax1.legend(fontsize=8)
         fig.tight_layout()
         written.append(_save(fig, outdir / "canopy.png"))

@@ -301,7 +301,7 @@ def test_a_failing_plot_leaves_every_other_product_and_says_so(tmp_path, monkeyp
     import posttraj.io.plots as plots
     from posttraj.batch import run_deck
 
-    def broken(traj, outdir, zoom_s=2.0):
+    def broken(traj, outdir, zoom_s=2.0, name=""):
         raise RuntimeError("a figure bug")
 
     monkeypatch.setattr(plots, "plot_run", broken)
@@ -314,3 +314,44 @@ def test_a_failing_plot_leaves_every_other_product_and_says_so(tmp_path, monkeyp
     assert result.summary["status"] == summary["status"]
     assert len(pd.read_parquet(out / "trajectory.parquet")) > 10
     assert (out / "events.parquet").stat().st_size > 0
+
+
+BALLISTIC = """
+$run t_max = 20, dt = 0.01 $end
+$planet mu = 4.282837e13, r_equator = 3396200.0, r_polar = 3376200.0 $end
+$atmosphere model = 'constant', density = 0.02, speed_of_sound = 240.0 $end
+$body name = 'probe', dof = 3, mass = 50.0, cd = 1.0, sref = 0.5 $end
+$initial body = 'probe', altitude = 200.0, velocity_enu = 10.0, 0.0, -50.0 $end
+$phase name = 'fall', end = 'altitude', target = 'probe', value = 0.0, direction = 'falling' $end
+"""
+
+
+def test_a_run_without_lines_has_no_empty_tension_plots_and_untitled_plots_say_the_deck(
+    tmp_path, monkeypatch
+):
+    """A one-body deck (no lines) wrote two empty tension plots and its run table printed a
+    header over no rows; an untitled deck's plot titles began with ': '.  Now the tension
+    plots are written only for a run with lines, the table says 'no lines', and an
+    untitled deck's plots are titled with its file name."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+    from posttraj.io import plots
+
+    titles = {}
+    save = plots._save
+
+    def recording(fig, path):
+        titles[path.name] = [ax.get_title() for ax in fig.axes]
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", recording)
+    deck = tmp_path / "ballistic.deck"
+    deck.write_text(BALLISTIC)
+    result = CliRunner().invoke(main, ["run", str(deck), "-o", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert "no lines" in result.output and "peak [N]" not in result.output
+    assert sorted(titles) == ["altitude.png", "speed.png"]
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == sorted(titles)
+    assert titles["altitude.png"] == ["ballistic: altitude"]
+    assert titles["speed.png"] == ["ballistic: speed"]
