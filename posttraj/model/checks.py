@@ -100,6 +100,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
             add("gust.start_time", f"gust start_time must be >= 0, not {wind.gust.start_time!r} s")
     sound = None if isinstance(atm, StandardAtmosphere) else atm.speed_of_sound
     has_sound = standard or sound is not None  # a table column, or a constant
+    canopies = {can.body for can in system.canopies}
     for b in system.bodies:
         if not b.mass > 0:
             add(f"{b.name}.mass", f"mass of '{b.name}' must be > 0, not {b.mass!r} kg")
@@ -118,7 +119,7 @@ def check_system(system: System) -> list[tuple[str, str]]:
             msg = inertia_problem(b.inertia)
             if msg:
                 add(f"{b.name}.inertia", f"inertia of '{b.name}' {msg}")
-        _check_aero(b, has_sound, add)
+        _check_aero(b, has_sound, add, b.name in canopies)
         if not (b.cd_mach or b.cd_values):
             continue
         if len(b.cd_mach) != len(b.cd_values) or len(b.cd_mach) < 1:
@@ -636,8 +637,47 @@ def _check_added_mass_model(b, add) -> None:
                 add(f"{n}.{key}", f"'{n}' is a point mass (dof = 3): it has no {key}")
 
 
-def _check_aero(b, has_sound, add) -> None:
-    """Coefficient tables, damping derivatives and added mass of body ``b``."""
+def _check_unused_aero(b, canopy: bool, add) -> None:
+    """Aerodynamic values that body ``b``'s model would ignore, refused where they are set
+    (as :func:`_check_added_mass_model`; ``canopy``: ``b`` has a $canopy group).
+
+    A CD(Mach) table replaces ``cd`` (the drag area is CD(M) * sref), except on a canopy,
+    whose stages' drag areas are scaled by CD(M) / cd; coefficient tables replace the whole
+    CD model; ``lref`` and ``aero_axis`` act only with coefficient tables.  A given value
+    that is not used was kept silently: a trade on it changed nothing."""
+    n = b.name
+    if b.has_coefficient_table:
+        if b.cd and not canopy:
+            add(
+                f"{n}.cd",
+                f"'{n}' has coefficient tables (ca, cn, cm), which replace the CD model: "
+                f"cd = {b.cd!r} would not be used (leave cd out)",
+            )
+        return
+    if b.cd_mach and b.cd and not canopy:
+        add(
+            f"{n}.cd",
+            f"'{n}' has a CD vs Mach table, which replaces cd (its drag area is CD(Mach) * "
+            f"sref): cd = {b.cd!r} would not be used (leave cd out; only a body with a "
+            "$canopy group reads cd beside its table, to scale its stages' drag areas)",
+        )
+    if b.lref:
+        add(
+            f"{n}.lref",
+            f"'{n}' has no coefficient tables: lref would not be used (the reference "
+            "length of Cm and of the damping derivatives, with aero_table or ca, cn, cm)",
+        )
+    if b.aero_axis:
+        add(
+            f"{n}.aero_axis",
+            f"'{n}' has no coefficient tables: aero_axis would not be used (the sign of "
+            "the tables' axial force, with aero_table or ca, cn, cm)",
+        )
+
+
+def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
+    """Coefficient tables, damping derivatives and added mass of body ``b`` (``canopy``:
+    it has a $canopy group)."""
     n = b.name
     if b.aero_axis not in (1, -1, 0):
         add(
@@ -658,6 +698,7 @@ def _check_aero(b, has_sound, add) -> None:
         if not getattr(b, key) >= 0:
             add(f"{n}.{key}", f"{key} of '{n}' must be >= 0, not {getattr(b, key)!r}")
     _check_added_mass_model(b, add)
+    _check_unused_aero(b, canopy, add)
     if not b.has_coefficient_table:
         for key in ("ca", "cn", "cm", "aero_mach"):
             if getattr(b, key):
