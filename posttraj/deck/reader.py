@@ -26,6 +26,24 @@ class Context:
         self.problems: list[Problem] = []
         self.prov: dict[str, Loc] = {}
         self.broken: set[str] = set()  # names whose group failed: no follow-on errors about them
+        # value path of a table column read from a CSV file -> (file, column position,
+        # file line of each data row): value i of it is located at its own cell
+        self.cells: dict[str, tuple[str, int, tuple[int, ...]]] = {}
+
+    def cell(self, path: str, index: int) -> Loc | None:
+        """Where value ``index`` of the CSV column ``path`` is written (None: not a CSV
+        column, or no such row)."""
+        got = self.cells.get(path)
+        if got is None:
+            return None
+        label, k, rows = got
+        if not 0 <= index < len(rows):
+            return None
+        text = self.lines.get(label, ())[rows[index] - 1].rstrip("\r")
+        cells = text.split(",")
+        col = 1 + sum(len(c) + 1 for c in cells[:k])
+        col += len(cells[k]) - len(cells[k].lstrip(" \t")) if k < len(cells) else 0
+        return Loc(label, rows[index], col)
 
     def error(self, loc: Loc | None, message: str) -> None:
         if loc is None:

@@ -102,15 +102,20 @@ def _header(report, head_no, head, columns):
     return order, factors
 
 
-def parse_table(ctx: Context, label: str, text: str, columns: dict, required) -> dict | None:
+def parse_table(
+    ctx: Context, label: str, text: str, columns: dict, required, where: dict | None = None
+) -> dict | None:
     """Parse CSV ``text`` (file ``label``) into SI columns.
 
     ``columns`` maps a column name to its dimension; a header may carry a unit suffix
     (``altitude_km``).  Returns ``{name: tuple}`` or None after reporting problems at
-    the CSV's own lines.
+    the CSV's own lines.  ``where``, if given, receives ``{name: (k, row_lines)}``: the
+    column's position k in each row and the file line of each data row, so that a later
+    problem with value i of a column is located at its own cell (:meth:`Context.cell`).
     """
     report = _Report(ctx, label)
     lines = split_lines(text)
+    ctx.lines.setdefault(label, tuple(lines))
     head_no = 0
     for i, line in enumerate(lines):
         s = line.strip(" \t\r")
@@ -172,6 +177,8 @@ def parse_table(ctx: Context, label: str, text: str, columns: dict, required) ->
             line_no = row_lines[bad]
             report(line_no, 1, f"number in column '{name}' is out of range", lines[line_no - 1])
         out[name] = tuple(values) if factor == 1.0 else tuple(v * factor for v in values)
+        if where is not None:
+            where[name] = (order.index(name), tuple(row_lines))
     report.close()
     if report.n:
         return None

@@ -226,9 +226,19 @@ def validate(
     )
 
 
+_INDEXED = re.compile(r"(.+)\[([0-9]+)\]\Z")
+
+
 def _where(ctx: Context, path: str) -> Loc | None:
+    """Deck location of a checked value path; value i of a column read from a CSV file
+    (``atmosphere.density[3]``) is located at its own cell in that file."""
     from posttraj.deck.spec import locate
 
+    m = _INDEXED.match(path)
+    if m and path not in ctx.prov:
+        loc = ctx.cell(m.group(1), int(m.group(2)))
+        if loc is not None:
+            return loc
     return locate(ctx.prov, path)
 
 
@@ -380,12 +390,15 @@ def _table_source(ctx, r: GroupReader, read_table, columns, required, file_key="
         label, text = got
         csv_columns = {(rename or {}).get(k, k): v for k, v in columns.items()}
         csv_required = tuple((rename or {}).get(k, k) for k in required)
-        table = parse_table(ctx, label, text, csv_columns, csv_required)
+        cells: dict = {}
+        table = parse_table(ctx, label, text, csv_columns, csv_required, cells)
         if table is not None:
             back = {v: k for k, v in (rename or {}).items()}
             table = {back.get(k, k): v for k, v in table.items()}
             for key in table:
                 ctx.prov[r.prefix + key] = r.loc(file_key)
+            for csv_key, (k, rows) in cells.items():
+                ctx.cells[r.prefix + back.get(csv_key, csv_key)] = (label, k, rows)
         return table
     table = {}
     for key in columns:

@@ -67,12 +67,15 @@ def check_system(system: System) -> list[tuple[str, str]]:
         bad = [(i, d) for i, d in enumerate(atm.density) if not d > 0]
         if bad:
             add(
-                "atmosphere.density",
+                f"atmosphere.density[{bad[0][0]}]",
                 f"table density must be > 0 (it is interpolated in log), found {bad[0][1]!r} "
                 f"(value {bad[0][0] + 1} of {len(atm.density)})",
             )
         if where := _out_of_order(atm.altitude, unit="m"):
-            add("atmosphere.altitude", f"table altitudes must be strictly increasing{where}")
+            add(
+                f"atmosphere.altitude[{_disorder(atm.altitude)}]",
+                f"table altitudes must be strictly increasing{where}",
+            )
         for col in ("density", "temperature", "pressure", "speed_of_sound"):
             v = getattr(atm, col)
             if v is not None and len(v) != len(atm.altitude):
@@ -89,7 +92,10 @@ def check_system(system: System) -> list[tuple[str, str]]:
         add("atmosphere.density_scale", f"density_scale must be >= 0, not {atm.density_scale!r}")
     wind = system.wind
     if where := _out_of_order(wind.altitude, unit="m"):
-        add("wind.altitude", f"wind altitudes must be strictly increasing{where}")
+        add(
+            f"wind.altitude[{_disorder(wind.altitude)}]",
+            f"wind altitudes must be strictly increasing{where}",
+        )
     for col in ("east", "north", "up"):
         if len(getattr(wind, col)) != len(wind.altitude):
             add(f"wind.{col}", f"wind column '{col}' has a different length from altitude")
@@ -129,11 +135,16 @@ def check_system(system: System) -> list[tuple[str, str]]:
             )
         elif where := _out_of_order(b.cd_mach):
             add(
-                f"{b.name}.cd_mach",
+                f"{b.name}.cd_mach[{_disorder(b.cd_mach)}]",
                 f"Mach points of the CD table of '{b.name}' must be strictly increasing{where}",
             )
-        elif any(not c >= 0 for c in b.cd_values):
-            add(f"{b.name}.cd_values", f"CD values of '{b.name}' must be >= 0")
+        elif bad_cd := [(i, c) for i, c in enumerate(b.cd_values) if not c >= 0]:
+            i, c = bad_cd[0]
+            add(
+                f"{b.name}.cd_values[{i}]",
+                f"CD values of '{b.name}' must be >= 0, found {c!r} "
+                f"(value {i + 1} of {len(b.cd_values)})",
+            )
         if not has_sound:
             add(
                 f"{b.name}.cd_mach",
@@ -141,7 +152,14 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 "speed of sound (add speed_of_sound to the atmosphere)",
             )
     if sound is not None and any(not a > 0 for a in np.atleast_1d(sound)):
-        add("atmosphere.speed_of_sound", "speed_of_sound must be > 0 m/s")
+        if isinstance(sound, tuple):  # a table column
+            i, a = next((i, a) for i, a in enumerate(sound) if not a > 0)
+            add(
+                f"atmosphere.speed_of_sound[{i}]",
+                f"speed_of_sound must be > 0 m/s, found {a!r} (value {i + 1} of {len(sound)})",
+            )
+        else:
+            add("atmosphere.speed_of_sound", "speed_of_sound must be > 0 m/s")
     for ln in system.lines:
         if not ln.l0 > 0:
             add(f"{ln.name}.l0", f"l0 of line '{ln.name}' must be > 0, not {ln.l0!r} m")
@@ -380,14 +398,17 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
                 tau, frac = inf.tau, inf.cds_fraction
                 if len(tau) < 2 or len(tau) != len(frac):
                     out.append((sp + ".tau", "the curve needs >= 2 points and as many fractions"))
-                elif any(q <= p for p, q in zip(tau, tau[1:], strict=False)) or tau[0] != 0.0:
-                    out.append((sp + ".tau", "tau must start at 0 and increase strictly"))
+                elif (i := _disorder(tau)) is not None or tau[0] != 0.0:
+                    out.append((f"{sp}.tau[{i or 0}]", "tau must start at 0 and increase strictly"))
                 elif frac[0] != 0.0 or any(not f >= 0 for f in frac):
-                    out.append((sp + ".cds_fraction", "the curve must start at 0 and stay >= 0"))
+                    i = next((i for i, f in enumerate(frac) if not f >= 0), 0)
+                    out.append(
+                        (f"{sp}.cds_fraction[{i}]", "the curve must start at 0 and stay >= 0")
+                    )
                 elif tau[-1] > 1.0:
                     out.append(
                         (
-                            sp + ".tau",
+                            f"{sp}.tau[{len(tau) - 1}]",
                             f"the curve goes on to tau = {tau[-1]!r}, but a fill ends at "
                             "tau = 1 (its fill time): points after 1 would never be read; "
                             "end the curve at tau = 1 (scale fill_time instead)",
@@ -482,16 +503,26 @@ def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
     return out
 
 
-def _out_of_order(values, strict: bool = True, unit: str = "") -> str:
-    """Where ``values`` first fail to increase (strictly, or to not decrease), in words a
-    user finds in a table: " (value 4 of 6, 3000 m after 5000 m)" (1-based: the data row of
-    a CSV file); "" when in order."""
+def _disorder(values, strict: bool = True) -> int | None:
+    """Index of the first of ``values`` that fails to increase (strictly, or to not
+    decrease), None when in order."""
     for i in range(1, len(values)):
         a, b = values[i - 1], values[i]
         if (b <= a) if strict else (b < a):
-            u = f" {unit}" if unit else ""
-            return f" (value {i + 1} of {len(values)}, {b!r}{u} after {a!r}{u})"
-    return ""
+            return i
+    return None
+
+
+def _out_of_order(values, strict: bool = True, unit: str = "") -> str:
+    """Where ``values`` first fail to increase (strictly, or to not decrease), in words a
+    user finds in a table: " (value 4 of 6, 3000 m after 5000 m)" (1-based: the data row of
+    a CSV file); "" when in order (the index: :func:`_disorder`)."""
+    i = _disorder(values, strict)
+    if i is None:
+        return ""
+    a, b = values[i - 1], values[i]
+    u = f" {unit}" if unit else ""
+    return f" (value {i + 1} of {len(values)}, {b!r}{u} after {a!r}{u})"
 
 
 def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
@@ -516,9 +547,18 @@ def _curve_problem(what: str, strain, load, start_at_zero: bool) -> str | None:
     return None
 
 
-def _curve_key(why: str, strain_key: str, load_key: str) -> str:
-    """The key a curve problem is located at: the strains' when it is about them."""
-    return strain_key if "strains must" in why or "start at strain" in why else load_key
+def _curve_key(why: str, strain_key: str, load_key: str, strain, load) -> str:
+    """The key a curve problem is located at: the strains' when it is about them, with
+    the index of the node at fault when there is one (``load[3]``: a CSV file's cell)."""
+    if "strains must" in why:
+        return f"{strain_key}[{_disorder(strain)}]"
+    if "start at strain" in why:
+        return f"{strain_key}[0]" if len(strain) else strain_key
+    if "loads must not decrease" in why:
+        return f"{load_key}[{_disorder(load, strict=False)}]"
+    if "last segment must rise" in why:
+        return f"{load_key}[{len(load) - 1}]"
+    return load_key
 
 
 def material_problems(ln) -> list[tuple[str, str]]:
@@ -535,7 +575,7 @@ def material_problems(ln) -> list[tuple[str, str]]:
     elif mat.ea is None:
         why = _curve_problem(f"load-strain table of {who}", mat.strain, mat.load, True)
         if why:
-            out.append((_curve_key(why, "strain", "load"), why))
+            out.append((_curve_key(why, "strain", "load", mat.strain, mat.load), why))
     if not (_finite(mat.loss_factor) and 0.0 <= mat.loss_factor < 1.0):
         out.append(
             ("loss_factor", f"loss_factor of {who} must be in [0, 1), not {mat.loss_factor!r}")
@@ -545,8 +585,11 @@ def material_problems(ln) -> list[tuple[str, str]]:
             out.append(("loss_factor", f"{who}: give loss_factor or an unloading curve, not both"))
         why = _curve_problem(f"unloading curve of {who}", mat.unload_strain, mat.unload_load, False)
         if why:
-            out.append((_curve_key(why, "unload_strain", "unload_load"), why))
-        elif not any(key == "load" for key, _ in out):
+            key = _curve_key(
+                why, "unload_strain", "unload_load", mat.unload_strain, mat.unload_load
+            )
+            out.append((key, why))
+        elif not any(key.partition("[")[0] == "load" for key, _ in out):
             why = _unloading_creates_energy(who, mat)
             if why:
                 out.append(("unload_load", why))

@@ -1,0 +1,89 @@
+"""A value problem in a table file is located at its own cell: file, line and column.
+
+A table read with ``file = 'atm.csv'`` whose values were wrong (a density <= 0, altitudes
+out of order, a material's load falling) was reported at the deck's ``file =`` key; the
+message said "value 3 of 4" but the user had to count data rows, skipping comments and
+blank lines. Now the problem names the CSV, the line and the column of the bad value,
+with that line echoed; an inline table still points at its deck key.
+"""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+from deck_helpers import DECKS, edit
+
+from posttraj.cli import main
+from posttraj.deck.errors import DeckError
+from posttraj.deck.load import load_deck
+
+CASE2 = (DECKS / "case2_equilibrium.deck").read_text()
+CONSTANT = "$atmosphere  model = 'constant', density = 0.0135  $end"
+
+
+def _deck(tmp_path, name, csv_text, old=CONSTANT, new=None):
+    (tmp_path / name).write_text(csv_text)
+    (tmp_path / "t.deck").write_text(edit(CASE2, old, new))
+    return tmp_path / "t.deck"
+
+
+def _one(path):
+    with pytest.raises(DeckError) as err:
+        load_deck(path)
+    (p,) = err.value.problems
+    return p
+
+
+# a comment and a blank line before the bad row: its line is not its data row
+ATM_HEAD = (
+    "# altitude [m], density [kg/m^3], speed of sound [m/s]\naltitude, density, speed_of_sound\n"
+)
+TABLE = "$atmosphere  model = 'table', file = 'atm.csv'  $end"
+
+
+@pytest.mark.parametrize(
+    "rows, line, col, message",
+    [
+        ("0.0, 0.015, 240\n\n5000.0, 0.012, 240\n3000.0, 0.013, 240\n", 6, 1, "altitudes must"),
+        ("0.0, 0.015, 240\n5000.0, -0.01, 240\n", 4, 9, "density must be > 0"),
+        ("0.0, 0.015, 240\n5000.0, 0.012, 0.0\n", 4, 16, "speed_of_sound must be > 0"),
+    ],
+)
+def test_an_atmosphere_table_value_is_located_at_its_cell(tmp_path, rows, line, col, message):
+    p = _one(_deck(tmp_path, "atm.csv", ATM_HEAD + rows, new=TABLE))
+    assert message in p.message
+    assert (p.file.endswith("atm.csv"), p.line, p.col) == (True, line, col), p.format()
+    assert p.source_line.rstrip("\n") == (ATM_HEAD + rows).splitlines()[line - 1]
+
+
+def test_a_wind_and_a_material_table_value_are_located_at_their_cells(tmp_path):
+    wind = "altitude,east\n0.0,1.0\n5000.0,2.0\n4000.0,3.0\n"
+    path = _deck(tmp_path, "wind.csv", wind, new=f"{CONSTANT}\n$wind  file = 'wind.csv'  $end")
+    p = _one(path)
+    assert "wind altitudes must be strictly increasing" in p.message
+    assert (p.file.endswith("wind.csv"), p.line, p.col) == (True, 4, 1), p.format()
+    curve = "strain,load\n0.0,0.0\n0.02,400.0\n0.05,300.0\n"
+    (tmp_path / "t.deck").write_text(
+        edit(CASE2, "l0 = 1.832,   k = 60000.0", "l0 = 1.832, material_file = 'nylon.csv'")
+    )
+    (tmp_path / "nylon.csv").write_text(curve)
+    p = _one(tmp_path / "t.deck")
+    assert "loads must not decrease" in p.message
+    assert (p.file.endswith("nylon.csv"), p.line, p.col) == (True, 4, 6), p.format()
+
+
+def test_a_cd_table_value_is_located_at_its_cell_through_check(tmp_path):
+    cd = "mach,cd\n0.0,0.46\n0.8,-0.5\n"
+    path = _deck(
+        tmp_path,
+        "cd.csv",
+        cd,
+        old="cd = 0.46, sref = 178.47",
+        new="sref = 178.47, aero_file = 'cd.csv'",
+    )
+    text = path.read_text().replace("density = 0.0135", "density = 0.0135, speed_of_sound = 240")
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert f"{tmp_path / 'cd.csv'}:3:5: CD values of 'parachute' must be >= 0" in result.stderr
+    assert "    0.8,-0.5\n        ^" in result.stderr, result.stderr
