@@ -13,6 +13,7 @@ as one tuple per column (a table is one value, not one object per cell).
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 
@@ -69,7 +70,11 @@ def _cell_problem(cell: str) -> str:
 
 
 def _header(report, head_no, head, columns):
+    """The columns of header row ``head`` (None for one reported) and their SI factors,
+    and the columns a reported header cell stands for (a known column with a misfitting
+    unit, or one a misspelling is offered as): not "missing" as well."""
     factors, order = [], []
+    meant: set[str] = set()
     col = 1
     for raw in head.split(","):
         name = raw.strip(" \t")
@@ -83,8 +88,10 @@ def _header(report, head_no, head, columns):
             factor = UNIT_TO_SI[unit][0]
         elif unit is not None and base in columns:
             report(head_no, col, unit_mismatch(base, unit, columns[base]), head)
+            meant.add(base)
             base, factor = None, 1.0
         else:
+            meant.update(difflib.get_close_matches(name, list(columns), n=3, cutoff=0.6))
             shown = _shown(raw)
             report(
                 head_no,
@@ -99,7 +106,7 @@ def _header(report, head_no, head, columns):
         order.append(base)
         factors.append(factor)
         col += len(raw) + 1
-    return order, factors
+    return order, factors, meant
 
 
 def parse_table(
@@ -129,9 +136,9 @@ def parse_table(
     head = lines[head_no - 1]
     if head.endswith("\r"):
         head = head[:-1]
-    order, factors = _header(report, head_no, head, columns)
+    order, factors, meant = _header(report, head_no, head, columns)
     for name in required:
-        if name not in order:
+        if name not in order and name not in meant:
             report(head_no, 1, f"table needs a column '{name}'", head)
     ncol = len(order)
     data: list[list[float]] = [[] for _ in order]

@@ -151,3 +151,27 @@ def test_a_table_out_of_order_names_the_value(tmp_path):
     assert "(value 3 of 4, 3000.0 m after 5000.0 m)" in p.message
     (p,) = problems(table_deck(tmp_path, "altitude,density\n0.0,0.015\n5000.0,0.0\n"))
     assert "found 0.0 (value 2 of 2)" in p.message
+
+
+@pytest.mark.parametrize(
+    ("head", "message"),
+    [
+        ("altitude_deg,density", "unit 'deg' does not fit 'altitude', which is a length"),
+        ("altitude,densty", "unknown column 'densty'; columns are "),
+    ],
+)
+def test_a_bad_required_column_is_one_problem(tmp_path, head, message):
+    """A header cell naming a required column with a misfitting unit (or misspelt) gave a
+    second, follow-on problem "table needs a column 'altitude'" for the same mistake."""
+    (p,) = problems(table_deck(tmp_path, head + "\n0.0,0.015\n10000.0,0.01\n"))
+    assert message in p.message and p.line == 1, p.message
+
+
+def test_a_material_table_with_load_deg_is_one_problem(tmp_path):
+    (tmp_path / "t.deck").write_text(
+        CASE2.replace("l0 = 1.832,   k = 60000.0", "l0 = 1.832, material_file = 'nylon.csv'")
+    )
+    (tmp_path / "nylon.csv").write_text("strain,load_deg\n0.0,0.0\n0.02,400.0\n0.05,1500.0\n")
+    (p,) = problems(tmp_path / "t.deck")
+    assert "unit 'deg' does not fit 'load', which is a force" in p.message
+    assert (p.line, p.col) == (1, 8)
