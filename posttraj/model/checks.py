@@ -1417,11 +1417,101 @@ def initial_load_problems(run) -> list[tuple[str, str]]:
     return out
 
 
-def _added_mass_jump(system: System, path: str) -> str | None:
+def _gust_enu(gust, t: float) -> tuple[float, ...]:
+    """The 1-cosine gust's wind (east, north, up) [m/s] at time ``t`` [s], as
+    ``core.environment.wind_enu`` adds it (zero outside its window)."""
+    if gust is None or not gust.duration > 0:
+        return (0.0, 0.0, 0.0)
+    tau = t - gust.start_time
+    if not 0.0 <= tau <= gust.duration:
+        return (0.0, 0.0, 0.0)
+    shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * tau / gust.duration))
+    return tuple(shape * a for a in gust.amplitude_enu)
+
+
+def _gust_window(gust) -> str:
+    if gust is None or not gust.duration > 0:
+        return "no gust"
+    return f"the gust blows over t = {gust.start_time:g} .. {gust.start_time + gust.duration:g} s"
+
+
+def _gust_jump(old, new, start: tuple[float, float]) -> str | None:
+    """How the gust's wind would change at a phase start in [lo, hi] [s] when the phase
+    replaces gust ``old`` by ``new`` (None: it cannot change, both being still there, or
+    the start known and the two equal at it)."""
+    lo, hi = start
+    if lo == hi:
+        a, b = _gust_enu(old, lo), _gust_enu(new, lo)
+        if a == b:
+            return None
+        enu = lambda v: "(" + ", ".join(f"{x:.4g}" for x in v) + ")"  # noqa: E731
+        return (
+            f"at the phase's start, t = {lo:g} s, the gust's wind (east, north, up) would "
+            f"jump from {enu(a)} to {enu(b)} m/s"
+        )
+
+    def quiet(g) -> bool:  # no wind from g anywhere in [lo, hi]
+        if g is None or not g.duration > 0:
+            return True
+        return not (g.start_time < hi and lo < g.start_time + g.duration)
+
+    if (quiet(old) and quiet(new)) or old == new:
+        return None
+    return (
+        f"the phase may start at any t in {lo:g} .. {hi:g} s (an event ends a phase before "
+        f"it), while {_gust_window(old)} before the set and {_gust_window(new)} after it"
+    )
+
+
+def _table_wind_changes(old, new) -> bool:
+    """True if the tabulated wind (times its scale) differs between winds ``old`` and
+    ``new`` (a set of ``wind.*``): not when both are calm or the two are the same."""
+
+    def calm(w) -> bool:
+        return w.scale == 0 or not any(v != 0.0 for col in (w.east, w.north, w.up) for v in col)
+
+    same = (old.altitude, old.east, old.north, old.up, old.scale) == (
+        new.altitude,
+        new.east,
+        new.north,
+        new.up,
+        new.scale,
+    )
+    return not (same or (calm(old) and calm(new)))
+
+
+def phase_start_bounds(run) -> list[tuple[float, float]]:
+    """The earliest and latest time [s] each phase of ``run`` can start: exact after
+    phases that end at a time (``time``, ``phase_time``), up to ``t_max`` after one that
+    ends at an event."""
+    lo = hi = float(run.initial.time)
+    t_max = float(run.t_max)
+    out = []
+    for ph in run.phases:
+        out.append((lo, hi))
+        end = ph.end
+        if end.kind == "time" and _finite(end.value):
+            lo, hi = max(lo, end.value), max(hi, end.value)
+        elif end.kind == "phase_time" and _finite(end.value):
+            lo, hi = lo + max(end.value, 0.0), hi + max(end.value, 0.0)
+        else:
+            hi = t_max
+        lo, hi = min(lo, t_max), min(hi, t_max)
+    return out
+
+
+def _added_mass_jump(
+    system: System, path: str, after: System | None = None, start=None
+) -> str | None:
     """Why a phase's ``set`` of ``path`` after the run's start would change at once a
     body's added mass or the velocity of the air it moves through (an impulse the
     equations do not carry: a body with added mass m_a would have to jump by
-    m_a / (m + m_a) of the air's jump), or None."""
+    m_a / (m + m_a) of the air's jump), or None.
+
+    ``after``: the system once the phase's sets are applied, and ``start``: the bounds
+    of the phase's start time (:func:`phase_start_bounds`): a gust that does not blow
+    at the phase's start, before or after the set, or a wind table that is calm before
+    and after, changes no air velocity there (without them, any such set is refused)."""
     added = [b for b in system.bodies if b.added_mass_model != "none"]
     if not added:
         return None
@@ -1437,10 +1527,19 @@ def _added_mass_jump(system: System, path: str) -> str | None:
             f"follows the density, so a phase setting '{path}' would change it at once: {tail}"
         )
     if names[0] in ("wind", "gust") or path == "planet.omega":
+        how = ""
+        if after is not None and start is not None and names[0] == "gust":
+            how = _gust_jump(system.wind.gust, after.wind.gust, start)
+            if how is None:
+                return None
+            how = f"; {how}"
+        elif after is not None and names[0] == "wind":
+            if not _table_wind_changes(system.wind, after.wind):
+                return None
         return (
             f"'{path}' would change at once the velocity of the air around "
             f"'{added[0].name}', which has added mass (the body would have to jump by "
-            f"m_a / (m + m_a) of the air's change): {tail}"
+            f"m_a / (m + m_a) of the air's change){how}; {tail}"
         )
     if path in ("planet.r_equator", "planet.r_polar") and (geometric or system.wind.blows):
         return (
@@ -1464,14 +1563,33 @@ def check_phase_added_mass(run) -> list[tuple[str, str]]:
     (or the air velocity it moves through) jump: paths ``phase.<name>.set.<path>`` and
     ``phase.<name>.fill``.  At the first phase's start the model is set before the run
     begins, so no jump."""
+    from posttraj.model import paths
+
     out: list[tuple[str, str]] = []
     system = run.system
     added = {b.name for b in system.bodies if b.added_mass_model != "none"}
+    if not added:
+        return out
+    starts = phase_start_bounds(run)
+    current = run
+    for k, ph in enumerate(run.phases):
+        try:  # the model each phase starts from: the sets before it applied in order
+            after = paths.set_values(current, ph.set) if ph.set else current
+        except paths.PathError:  # said by the phase's own check: refuse as before
+            after = None
+        if k > 0:
+            for path, _value in ph.set:
+                why = _added_mass_jump(
+                    current.system,
+                    path,
+                    None if after is None else after.system,
+                    starts[k],
+                )
+                if why:
+                    out.append((f"phase.{ph.name}.set.{path}", why))
+        if after is not None:
+            current = after
     for ph in run.phases[1:]:
-        for path, _value in ph.set:
-            why = _added_mass_jump(system, path)
-            if why:
-                out.append((f"phase.{ph.name}.set.{path}", why))
         for body in ph.fill:
             if body in added:
                 out.append(

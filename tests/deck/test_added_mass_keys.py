@@ -182,3 +182,52 @@ def test_a_later_phase_set_of_sref_is_fine_when_every_stage_gives_its_drag_area(
         "name = 'full', disreef_delay", "name = 'full', cds = 80.0, disreef_delay"
     )
     loads_deck(text, source="ok.deck")
+
+
+# REEFED with a 1-cosine gust over t = 5 .. 7 s (p2 starts at t = 1 s)
+GUST = REEFED.replace(
+    "$wind  altitude", "$gust  start_time = 5.0, duration = 2.0, east = 6.0  $end\n$wind  altitude"
+)
+CALM = GUST.replace("east = 10.0, 10.0", "east = 0.0, 0.0")
+
+
+@pytest.mark.parametrize(
+    "text, setting",
+    [
+        (GUST, "set = 'gust.start_time', 8.0"),  # before and after: no gust at t = 1 s
+        (GUST, "set = 'gust.amplitude_enu[0]', 9.0"),
+        (GUST, "set = 'gust.duration', 3.0"),
+        (CALM, "set = 'wind.scale', 2.0"),  # a calm table: no wind to scale
+    ],
+)
+def test_a_later_phase_set_of_a_still_gust_or_a_calm_wind_is_accepted(text, setting):
+    """A phase set of gust.* was refused as 'would change at once the velocity of the
+    air' even when the gust blows neither before nor after the set at the phase's start
+    (its 1-cosine wind is 0 outside its window), and a set of wind.* with a calm table."""
+    run = loads_deck(text.replace("SET", setting), source="ok.deck").run
+    assert run.phases[1].set
+
+
+@pytest.mark.parametrize(
+    "p1_end, setting, why",
+    [
+        # the new window holds p2's start (t = 1 s): the air jumps by 6 * 0.5 m/s east
+        ("end = 'time', value = 1.0", "set = 'gust.start_time', 0.0", "would jump from (0, 0, 0)"),
+        # p2 starts while the gust blows (t = 6 s): the gust would vanish at once
+        ("end = 'time', value = 6.0", "set = 'gust.start_time', 20.0", "to (0, 0, 0) m/s"),
+        # p1 ends at an event: p2 may start while the gust blows
+        (
+            "end = 'altitude', target = 'veh', value = 2900.0",
+            "set = 'gust.start_time', 20.0",
+            "the phase may start at any t in 0 .. 100 s",
+        ),
+    ],
+)
+def test_a_later_phase_set_of_a_blowing_gust_is_refused(p1_end, setting, why):
+    text = GUST.replace("SET", setting).replace("end = 'time', value = 1.0", p1_end, 1)
+    text = text.replace("end = 'time', value = 3.0", "end = 'time', value = 30.0")
+    with pytest.raises(DeckError) as exc:
+        loads_deck(text, source="bad.deck")
+    got = str(exc.value)
+    assert "would change at once the velocity of the air" in got and why in got, got
+    assert f"bad.deck:{line_of(text, 'p2')}:" in got, got
