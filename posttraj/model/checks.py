@@ -1217,32 +1217,72 @@ def stability_problems(run) -> list[tuple[str, str]]:
 MAX_TURN_PER_STEP = 1.0
 
 
-def _initial_rate_problems(run) -> list[tuple[str, str]]:
-    """6DOF bodies whose initial rate turns them more than ``MAX_TURN_PER_STEP`` in a
-    fixed RK4 step of the first phase: a run at 1e4 rad a step said OK, its attitude noise."""
-    if not run.phases:
-        return []
-    first = run.phases[0]
-    dt = first.dt or run.dt
-    if (first.integrator or run.integrator) != "rk4" or not (
-        isinstance(dt, float | int) and dt > 0
-    ):
-        return []
+def _rk4_steps(run):
+    """(index, phase, dt) of each phase integrated with fixed RK4 steps (the phase's
+    integrator and dt, or the ones it inherits: a phase leaving them out keeps the
+    previous phase's, as the executive does)."""
+    integrator, dt = run.integrator, run.dt
+    for k, ph in enumerate(run.phases):
+        integrator = ph.integrator or integrator
+        dt = ph.dt or dt
+        if integrator == "rk4" and isinstance(dt, float | int) and dt > 0:
+            yield k, ph, float(dt)
+
+
+def _initial_turns(run, dt: float):
+    """(body name, |omega| [rad/s]) of each 6DOF body whose initial rate turns it more
+    than ``MAX_TURN_PER_STEP`` in a step of ``dt``."""
     six = {b.name for b in run.system.bodies if b.dof == 6}
-    out = []
     for bi in run.initial.bodies:
         w = math.sqrt(sum(float(v) ** 2 for v in bi.omega_B))
         if bi.name in six and _finite(w) and w * dt > MAX_TURN_PER_STEP:
+            yield bi.name, w
+
+
+_TURN_WHY = (
+    "a fixed RK4 step resolves a turn of at most {limit:g} rad (its attitude lags by 1.4 % "
+    "of the spin at 3 rad a step and is noise beyond 5.66): dt <= {dt_max:.3g} s here"
+)
+
+
+def _initial_rate_problems(run) -> list[tuple[str, str]]:
+    """6DOF bodies whose initial rate turns them more than ``MAX_TURN_PER_STEP`` in a
+    fixed RK4 step of the first phase: a run at 1e4 rad a step said OK, its attitude noise.
+    (Only the first phase starts at the initial state: a later phase's rate is the run's,
+    :func:`initial_rate_warnings`.)"""
+    out = []
+    for k, ph, dt in _rk4_steps(run):
+        if k > 0:
+            break
+        for name, w in _initial_turns(run, dt):
+            why = _TURN_WHY.format(limit=MAX_TURN_PER_STEP, dt_max=MAX_TURN_PER_STEP / w)
             out.append(
                 (
-                    f"initial.{bi.name}.omega_B",
-                    f"initial rate of '{bi.name}' |omega| = {w:.6g} rad/s turns it "
-                    f"{w * dt:.3g} rad in a step of phase '{first.name}' (dt = {dt:g} s): a "
-                    f"fixed RK4 step resolves a turn of at most {MAX_TURN_PER_STEP:g} rad (its "
-                    "attitude lags by 1.4 % of the spin at 3 rad a step and is noise beyond "
-                    f"5.66): dt <= {MAX_TURN_PER_STEP / w:.3g} s here; is the unit rad/s "
-                    "(omega_deg_per_s, omega_rpm)?",
+                    f"initial.{name}.omega_B",
+                    f"initial rate of '{name}' |omega| = {w:.6g} rad/s turns it "
+                    f"{w * dt:.3g} rad in a step of phase '{ph.name}' (dt = {dt:g} s): {why}; "
+                    "is the unit rad/s (omega_deg_per_s, omega_rpm)?",
                 )
+            )
+    return out
+
+
+def initial_rate_warnings(run) -> list[str]:
+    """Phases after the first, with fixed RK4 steps, in which a 6DOF body would turn more
+    than ``MAX_TURN_PER_STEP`` a step if it kept its initial rate (the first phase's are
+    refused, :func:`_initial_rate_problems`).  A warning, not an error: the rate at a later
+    phase's start is the run's (line and aerodynamic moments may spin the body up or
+    down), but a coarser later phase (or RK4 after a dp54 first phase) was not looked at
+    at all, and with the spin kept its attitude would be noise there."""
+    out = []
+    for k, ph, dt in _rk4_steps(run):
+        if k == 0:
+            continue
+        for name, w in _initial_turns(run, dt):
+            why = _TURN_WHY.format(limit=MAX_TURN_PER_STEP, dt_max=MAX_TURN_PER_STEP / w)
+            out.append(
+                f"phase '{ph.name}': '{name}' starts the run at |omega| = {w:.6g} rad/s; if "
+                f"it keeps that rate, a step of dt = {dt:g} s turns it {w * dt:.3g} rad: {why}"
             )
     return out
 
@@ -1262,8 +1302,9 @@ def resolution_warnings(run) -> list[str]:
     """Phases with fixed RK4 steps inside the stability region (:func:`stability_problems`
     refuses the others) whose stiffest line mode has |lambda| dt > ``RESOLUTION_LAMBDA_DT``
     (``RESOLUTION_LAMBDA_DT_OVERDAMPED`` for a damping ratio >= 1):
-    its snatch loads are not resolved (peaks several % low), with the dt giving 0.5."""
-    out = []
+    its snatch loads are not resolved (peaks several % low), with the dt giving 0.5; and
+    later phases whose step an initial spin kept would outrun (:func:`initial_rate_warnings`)."""
+    out = initial_rate_warnings(run)
     for ph, dt, modes in phase_line_modes(run):
         if not modes:
             continue

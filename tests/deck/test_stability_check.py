@@ -295,3 +295,52 @@ def test_an_initial_rate_the_step_cannot_resolve_is_refused():
     load_deck(  # an adaptive step follows the rate
         DECKS / "case2_equilibrium.deck", ["initial.lander.omega_B[0]=1e6", "run.integrator=dp54"]
     )
+
+
+TWO_PHASES = (
+    "$phase  name = 'descent', end = 'time', value = 60.0  $end",
+    "$phase  name = 'first', end = 'time', value = 1.0  $end\n"
+    "$phase  name = 'coarse', DT end = 'time', value = 60.0  $end",
+)
+
+
+def _two_phase_check(tmp_path, first_integrator: str, dt: str):
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    text = (DECKS / "case2_equilibrium.deck").read_text()
+    text = text.replace(TWO_PHASES[0], TWO_PHASES[1].replace("DT", dt))
+    text = text.replace(
+        "dt = 0.01, output_dt = 0.01, integrator = 'rk4'",
+        f"dt = 0.001, output_dt = 0.01, integrator = '{first_integrator}'",
+    )
+    text = text.replace("omega = 0.0, 0.0, 0.0", "omega = 100.0, 0.0, 0.0")  # the lander's
+    (tmp_path / "t.deck").write_text(text)
+    return CliRunner().invoke(main, ["check", str(tmp_path / "t.deck")])
+
+
+@pytest.mark.parametrize(
+    "first_integrator, dt",
+    [
+        ("rk4", "dt = 0.02,"),  # a coarser later phase: 2 rad a step (0.1 in the first)
+        ("dp54", "integrator = 'rk4', dt = 0.02,"),  # adaptive first, RK4 later
+    ],
+)
+def test_an_initial_rate_is_looked_at_in_every_rk4_phase(tmp_path, first_integrator, dt):
+    """The initial-rate check read only the first phase: a later phase with a coarser fixed
+    step (or RK4 after a dp54 first phase) passed without a word, its attitude noise if
+    the spin lasts. The rate there is the run's, so it is a warning that says so."""
+    result = _two_phase_check(tmp_path, first_integrator, dt)
+    assert result.exit_code == 0, result.output
+    assert (
+        "phase 'coarse': 'lander' starts the run at |omega| = 100 rad/s; if it keeps that "
+        "rate, a step of dt = 0.02 s turns it 2 rad" in result.stderr
+    ), result.stderr
+    assert "dt <= 0.01 s here" in result.stderr
+
+
+def test_an_initial_rate_a_later_phase_resolves_is_not_warned(tmp_path):
+    result = _two_phase_check(tmp_path, "rk4", "dt = 0.01,")  # 1 rad a step: the limit
+    assert result.exit_code == 0, result.output
+    assert "starts the run at |omega|" not in result.stderr
