@@ -5,6 +5,7 @@ markers."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -87,28 +88,80 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+#: event suffix -> (words, line style): the kind of a canopy mark is its line style
 _MARKS = {
-    ".line_stretch": ("line stretch", "tab:red", "--"),
-    ".disreef": ("disreef", "tab:purple", ":"),
+    ".line_stretch": ("line stretch", "--"),
+    ".disreef": ("disreef", ":"),
 }
+#: each canopy's colour and marker symbol, in the order of the canopies' first events: a
+#: cluster's canopies disreef together, and one colour for all made their lines one line
+_CANOPY_STYLES = (
+    ("tab:red", "v"),
+    ("tab:purple", "^"),
+    ("tab:brown", "s"),
+    ("tab:olive", "D"),
+    ("tab:cyan", "o"),
+    ("tab:pink", "P"),
+    ("tab:gray", "X"),
+    ("darkgoldenrod", "*"),
+)
 
 
-def canopy_marks(traj) -> list[tuple[float, str, str, str]]:
-    """(time, label, colour, line style) of every line-stretch and disreef event."""
+class CanopyMark(NamedTuple):
+    """A line-stretch or disreef event as drawn: the canopy's colour and marker, the kind's
+    line style, the canopy's row of markers (``level``: 0 at the top) and a label."""
+
+    time: float
+    label: str  # legend text: canopy and kind ('main_2 disreef')
+    colour: str
+    style: str
+    marker: str
+    level: int
+    note: str  # the stage a disreef starts ('reef_2'), written beside its marker
+
+
+def canopy_marks(traj) -> list[CanopyMark]:
+    """Every line-stretch and disreef event, each canopy in its own colour and marker
+    symbol (cycled beyond eight canopies), each kind in its own line style."""
     out = []
+    bodies: list[str] = []
     for e in traj.events:
-        for suffix, (what, colour, style) in _MARKS.items():
+        for suffix, (what, style) in _MARKS.items():
             if e.event.endswith(suffix):
                 body = e.event[: -len(suffix)]
-                label = f"{body} {what}" + (f" ({e.target})" if suffix == ".disreef" else "")
-                out.append((e.time, label, colour, style))
+                if body not in bodies:
+                    bodies.append(body)
+                k = bodies.index(body)
+                colour, marker = _CANOPY_STYLES[k % len(_CANOPY_STYLES)]
+                note = e.target if suffix == ".disreef" else ""
+                out.append(CanopyMark(e.time, f"{body} {what}", colour, style, marker, k, note))
     return out
 
 
 def _mark(ax, marks, lo, hi) -> None:
-    for t, label, colour, style in marks:
-        if lo <= t <= hi:
-            ax.axvline(t, color=colour, ls=style, lw=0.9, label=label)
+    """Draw ``marks`` between ``lo`` and ``hi`` [s]: a line each, and the canopy's marker
+    on it in the canopy's row near the top (coincident lines of several canopies stay
+    apart), a disreef's stage beside it; one legend entry per canopy and kind."""
+    import matplotlib.transforms as mtransforms
+
+    trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
+    labelled: set[str] = set()
+    for m in marks:
+        if not lo <= m.time <= hi:
+            continue
+        ax.axvline(m.time, color=m.colour, ls=m.style, lw=0.9)
+        y = 0.9 - 0.07 * (m.level % 8)
+        label = m.label if m.label not in labelled else "_nolegend_"
+        labelled.add(m.label)
+        ax.plot(
+            [m.time], [y], transform=trans, color=m.colour, ls=m.style, marker=m.marker,
+            ms=5, lw=0.9, clip_on=False, label=label,
+        )  # fmt: skip
+        if m.note:
+            ax.text(
+                m.time, y, f"  {m.note}", transform=trans, fontsize=6, va="center",
+                color=m.colour,
+            )  # fmt: skip
 
 
 def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
@@ -175,7 +228,7 @@ def plot_run(traj, outdir, zoom_s: float = 2.0) -> list[str]:
         b["name"] for b in traj.meta.get("bodies", []) if f"{b['name']}.cds" in traj.columns
     ]
     if canopies:
-        marks_end = max([m[0] for m in marks], default=t0)
+        marks_end = max([m.time for m in marks], default=t0)
         hi = min(t[-1], marks_end + 0.25 * (marks_end - t0) + 2.0)
         mask = t <= hi
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
