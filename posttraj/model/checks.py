@@ -139,10 +139,10 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 f"Mach points of the CD table of '{b.name}' must be strictly increasing{where}",
             )
         elif bad_cd := [(i, c) for i, c in enumerate(b.cd_values) if not c >= 0]:
-            i, c = bad_cd[0]
+            i, cd_bad = bad_cd[0]
             add(
                 f"{b.name}.cd_values[{i}]",
-                f"CD values of '{b.name}' must be >= 0, found {c!r} "
+                f"CD values of '{b.name}' must be >= 0, found {cd_bad!r} "
                 f"(value {i + 1} of {len(b.cd_values)})",
             )
         if not has_sound:
@@ -1570,10 +1570,10 @@ def _added_mass_jump(
     if names[0] in ("wind", "gust") or path == "planet.omega":
         how = ""
         if after is not None and start is not None and names[0] == "gust":
-            how = _gust_jump(system.wind.gust, after.wind.gust, start)
-            if how is None:
+            jump = _gust_jump(system.wind.gust, after.wind.gust, start)
+            if jump is None:
                 return None
-            how = f"; {how}"
+            how = f"; {jump}"
         elif after is not None and names[0] == "wind":
             if not _table_wind_changes(system.wind, after.wind):
                 return None
