@@ -205,15 +205,16 @@ def test_deck_material_errors_are_located(case2_text):
 
 
 @pytest.mark.parametrize(
-    "table, key",
+    "table, key, value",
     [
-        ("strain = 0.0, 0.05, 0.02, load = 0.0, 400.0, 1500.0", "strain"),  # not increasing
-        ("strain = 0.01, 0.02, 0.05, load = 0.0, 400.0, 1500.0", "strain"),  # not from 0
-        ("strain = 0.0, 0.02, 0.05, load = 0.0, 400.0, 300.0", "load"),  # a load falls
+        ("strain = 0.0, 0.05, 0.02, load = 0.0, 400.0, 1500.0", "strain", "0.02"),  # not rising
+        ("strain = 0.01, 0.02, 0.05, load = 0.0, 400.0, 1500.0", "strain", "0.01"),  # not from 0
+        ("strain = 0.0, 0.02, 0.05, load = 0.0, 400.0, 300.0", "load", "300.0"),  # a load falls
     ],
 )
-def test_a_table_problem_is_located_at_the_column_it_is_about(case2_text, table, key):
-    """'strains must be strictly increasing' pointed at the load column."""
+def test_a_table_problem_is_located_at_the_column_it_is_about(case2_text, table, key, value):
+    """'strains must be strictly increasing' pointed at the load column; the problem is
+    now located at the value at fault, among its own key's values."""
     import re
 
     first = re.search(r"k = [0-9.eE+]+", case2_text)
@@ -221,5 +222,6 @@ def test_a_table_problem_is_located_at_the_column_it_is_about(case2_text, table,
     with pytest.raises(DeckError) as err:
         loads_deck(text, source="bad.deck")
     row = text[: first.start()].count("\n") + 1
-    col = text.splitlines()[row - 1].index(f"{key} = ") + 1
+    line = text.splitlines()[row - 1]
+    col = line.index(value, line.index(f"{key} = ")) + 1
     assert f"bad.deck:{row}:{col}:" in str(err.value), str(err.value)
