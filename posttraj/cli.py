@@ -249,7 +249,7 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
             parts.append(count(len(deck.dispersions), "dispersion"))
         click.echo(f"OK {path}: {', '.join(parts)}; sha256 {deck.sha256[:12]}")
         from posttraj.executive.ranges import initial_range_warnings
-        from posttraj.model.checks import resolution_warnings
+        from posttraj.model.stability import resolution_warnings
 
         warnings = initial_range_warnings(deck.run) + _time_limit_warnings(deck.run)
         for warning in warnings + resolution_warnings(deck.run):

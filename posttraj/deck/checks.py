@@ -12,11 +12,10 @@ from posttraj.model.checks import (  # noqa: F401
     check_run_choices,
     check_system,
     inertia_problem,
-    initial_load_problems,
     never_reached,
-    stability_problems,
 )
 from posttraj.model.spec import RunSpec
+from posttraj.model.stability import initial_load_problems, stability_problems
 
 
 def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:

@@ -939,7 +939,7 @@ def _dt_advice(run: RunSpec, phase) -> str:
     """What an instability of ``phase`` advises after "reduce dt": :data:`CHECK_HINT` if
     check's line-mode estimate refuses the phase's dt, else :data:`UNMODELLED_HINT` (a
     100 km/s snatch's drag, ~rho V CdS / m = 7e3 1/s on case 2's chute, is such a mode)."""
-    from posttraj.model.checks import stability_problems
+    from posttraj.model.stability import stability_problems
 
     try:
         problems = stability_problems(run)

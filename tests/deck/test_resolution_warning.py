@@ -16,7 +16,7 @@ import pytest
 
 from posttraj.deck.load import load_deck
 from posttraj.executive.run import simulate
-from posttraj.model.checks import resolution_warnings
+from posttraj.model.stability import resolution_warnings
 
 DECKS = Path(__file__).resolve().parents[2] / "decks"
 DECK = """

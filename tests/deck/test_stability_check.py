@@ -18,7 +18,7 @@ from deck_helpers import DECKS
 
 from posttraj.deck.errors import DeckError
 from posttraj.deck.load import load_deck
-from posttraj.model.checks import rk4_stable_step
+from posttraj.model.stability import rk4_stable_step
 
 STIFF = [f"{n}.k={k}" for n, k in (("single_riser", 6e6), ("riser_1", 4.7e6))] + [
     f"riser_{i}.k=4.7e6" for i in (2, 3)
@@ -234,7 +234,7 @@ def test_one_stiff_leg_of_a_soft_network_is_not_refused_and_runs_stably():
 
 def _star(k, c, m):
     """Lines k[i], c[i] from one equilibrium point 'ep' to point masses m[i] (point-mass
-    confluences 'e0', 'e1', ...): the arguments of checks._network_modes."""
+    confluences 'e0', 'e1', ...): the arguments of stability._network_modes."""
     from types import SimpleNamespace
 
     lines = [
@@ -250,7 +250,7 @@ def test_network_modes_are_the_massless_limit_of_a_massive_point():
     """The modes of lines into an equilibrium point are those of the same system with a
     point of mass eps -> 0 (its own mode going to infinity): an independent eigen-analysis
     of the full undamped system M x'' + L x = 0 (L the lines' Laplacian) at eps = 1e-9 kg."""
-    from posttraj.model.checks import _network_modes
+    from posttraj.model.stability import _network_modes
 
     k = np.array([6.0e4, 4.7e4, 9.0e5, 2.0e5])
     m = np.array([8.0, 120.0, 40.0, 300.0])
@@ -275,7 +275,7 @@ def test_network_mode_of_two_ends_is_the_series_formula():
     """Two lines through a point: one mode, k1 k2 / (k1 + k2) on the ends' reduced mass,
     with the dampers' series c1 c2 / (c1 + c2) (a massless point between two
     spring-dampers of proportional damping, c_i = beta k_i, is exactly that)."""
-    from posttraj.model.checks import _network_modes
+    from posttraj.model.stability import _network_modes
 
     k, c, m = np.array([6.0e4, 1.5e5]), np.array([600.0, 1500.0]), np.array([8.0, 760.0])
     lines, stiff, mass_of = _star(k, c, m)

@@ -9,8 +9,8 @@ from pathlib import Path
 from posttraj.deck.load import load_deck
 from posttraj.executive.result import RunStatus
 from posttraj.executive.run import CHECK_HINT, UNMODELLED_HINT, _dt_advice, simulate
-from posttraj.model.checks import stability_problems
 from posttraj.model.paths import set_system_value
+from posttraj.model.stability import stability_problems
 
 DECKS = Path(__file__).resolve().parents[2] / "decks"
 
