@@ -1426,4 +1426,26 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
             if key == path or key.startswith(path + "["):
                 ctx.prov[key] = loc
         ctx.prov[path] = loc
+        # a problem of the whole value this one is part of (an inertia not positive
+        # definite after --set parachute.inertia[4]=-5 or .ixx) is the override's: it was
+        # located at the deck's key, whose values are fine
+        whole = _whole_value(run, path)
+        if whole != path:
+            ctx.prov[whole] = loc
     return run
+
+
+def _whole_value(run, path: str) -> str:
+    """The path of the value that ``path`` is an element or a virtual part of
+    (``parachute.inertia`` for ``parachute.inertia[4]`` or ``parachute.ixx``), else
+    ``path``."""
+    try:
+        ref = paths.resolve(run, path)
+    except paths.PathError:
+        return path
+    head = path.rsplit(".", 1)[0]
+    if ref.virtual in ("horizontal_speed", "heading"):
+        return f"{head}.velocity_enu"
+    if ref.virtual:
+        return f"{head}.inertia"
+    return path.split("[", 1)[0]

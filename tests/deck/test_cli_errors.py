@@ -384,3 +384,16 @@ def test_phase_and_model_problems_come_in_the_same_pass(tmp_path, case2_text):
     assert "mass of 'parachute' must be > 0, not -16.0 kg" in result.stderr, result.stderr
     assert "unknown key 'dirction' in $phase; did you mean 'direction'?" in result.stderr
     assert "3 problems found" in result.stderr
+
+
+@pytest.mark.parametrize("override", ["parachute.inertia[4]=-5", "parachute.iyy=-5"])
+def test_an_override_that_breaks_a_whole_value_is_located_at_the_override(override):
+    """--set of one inertia element made the tensor not positive definite, and the problem
+    was located at the deck's inertia key (whose values are fine), not at the --set."""
+    result = CliRunner().invoke(
+        main, ["check", str(DECKS / "case2_equilibrium.deck"), "--set", override]
+    )
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "--set#1:1:1: inertia of 'parachute' is not positive definite" in result.stderr, (
+        result.stderr
+    )
