@@ -205,6 +205,15 @@ def check_times(run: RunSpec) -> list[tuple[str, str]]:
                 )
             )
     small = _min_step(run)
+    # the limit grows with the largest time (a float64 time resolves 2^-52 of itself): say
+    # so, or "dt = 1e-07 s is below 9.09e-07 s" names no cause (t_max = 1e6 s)
+    why = ""
+    if small > MIN_DT:
+        big = "t_max" if abs(t_max) >= abs(t0) else "t_start"
+        why = (
+            f" at times up to {big} = {max(abs(t_max), abs(t0)):g} s (a step must be at "
+            f"least 2^-40 of the largest time; a t_max nearer the run's length lowers it)"
+        )
     steps = [("run.", run.dt, run.output_dt)] + [
         (f"phase.{ph.name}.", ph.dt, ph.output_dt) for ph in run.phases
     ]
@@ -215,7 +224,7 @@ def check_times(run: RunSpec) -> list[tuple[str, str]]:
                     (
                         pre + name,
                         f"{name} = {v!r} s is below {small:.3g} s: time steps that small "
-                        f"cannot be resolved (use {name} >= {small:.3g} s)",
+                        f"cannot be resolved{why} (use {name} >= {small:.3g} s)",
                     )
                 )
     finest = min([run.dt, *(ph.dt for ph in run.phases if ph.dt is not None)])

@@ -191,3 +191,12 @@ def test_a_phase_ending_on_a_line_it_releases_is_refused():
     assert "line 'riser_2' is released when this phase starts" in p.message
     assert p.line == text[: text.index("target = 'riser_2'")].count("\n") + 1
     loads_deck(edit(text, "target = 'riser_2'", "target = 'riser_1'"), source="x.deck")
+
+
+def test_a_step_below_the_time_resolution_of_a_large_t_max_names_it():
+    """With t_max = 1e11 s the smallest resolvable step is 2^-40 of it: 'dt = 0.01 s is
+    below 0.0909 s' named no cause and pointed at dt; the message now names t_max."""
+    with pytest.raises(DeckError) as err:
+        loads_deck(CASE2, source="x.deck", overrides=["run.t_max=1e11"])
+    p = next(q for q in err.value.problems if q.message.startswith("dt = 0.01 s is below 0.0909"))
+    assert "cannot be resolved at times up to t_max = 1e+11 s" in p.message, p.message
