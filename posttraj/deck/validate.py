@@ -537,6 +537,7 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
             cd_mach, cd_values = tuple(table["cd_mach"]), tuple(table["cd_values"])
     aero = _read_coefficients(ctx, r, read_table)
     attach: list[tuple[str, tuple[float, float, float]]] = []
+    before = len(ctx.problems)  # an attach point refused: no follow-on "has no attach point"
     for entry, factor in r.entries("attach"):
         vals = entry.values
         if not vals or len(vals) % 4:
@@ -575,6 +576,8 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
             x, y, z = (float(v.value) * factor for v in xyz)
             attach.append((pname.value, (x, y, z)))
             ctx.prov[f"{name}.attach.{pname.value}"] = pname.loc
+    if len(ctx.problems) > before and name:
+        ctx.broken.add(name)
     if name is None or mass is None or dof not in (3, 6) or (dof == 6 and inertia is None):
         if name:
             ctx.broken.add(name)
@@ -751,7 +754,12 @@ def _check_names(ctx, bodies, confluences, groups) -> _Names:
                 loc, f"duplicate name '{name}': already used by the {other} on line {first.line}"
             )
         seen.setdefault(name, (kind, loc))
-    return _Names({b.name: b for b in bodies}, {}, {c.name: c for c in confluences})
+    # a body or confluence whose name was refused is no name to offer as "did you mean"
+    return _Names(
+        {b.name: b for b in bodies if _NAME_RE.match(b.name)},
+        {},
+        {c.name: c for c in confluences if _NAME_RE.match(c.name)},
+    )
 
 
 def _endpoints(names: _Names) -> list[str]:
@@ -868,6 +876,12 @@ def _read_material(ctx, r: GroupReader, name: str, kind: str, read_table) -> Lin
     )
 
 
+def _a_name_was_refused(ctx) -> bool:
+    """True if a group's name was refused (not letters, digits and _): a reference to an
+    unknown name may then be to it, and its error would only follow the first."""
+    return any(not _NAME_RE.match(b) for b in ctx.broken)
+
+
 def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
     if end in names.confluences:
         return True
@@ -890,6 +904,8 @@ def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
                 f"body '{body}' has no attach point '{point}'; its attach points are {have}",
             )
         return False
+    if _a_name_was_refused(ctx):
+        return False  # the body or confluence whose name was refused may be the one meant
     ctx.error(
         loc,
         f"line end '{end}' is neither a confluence nor body.attach_point{suggest(end, _endpoints(names))}",
@@ -939,6 +955,8 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
         pool = names.bodies if body is not None else names.confluences
         if name in ctx.broken:
             continue
+        if name not in pool and _a_name_was_refused(ctx):
+            continue  # it may name the body or confluence whose name was refused
         if name not in pool:
             kind = "body" if body is not None else "confluence"
             ctx.error(

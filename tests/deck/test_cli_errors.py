@@ -397,3 +397,30 @@ def test_an_override_that_breaks_a_whole_value_is_located_at_the_override(overri
     assert "--set#1:1:1: inertia of 'parachute' is not positive definite" in result.stderr, (
         result.stderr
     )
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "name = 'parachute'",
+            "name = 'para chute'",
+            "body name 'para chute': a name must be letters, digits and _",
+        ),
+        ("name = 'parachute'", "name = ''", "body name is empty"),
+        (
+            "attach = 'riser', -8.0, 0.0, 0.0",
+            "attach(1) = 'riser', -8.0, 0.0, 0.0",
+            "'attach' is a single value, not a list",
+        ),
+    ],
+)
+def test_a_refused_name_or_attach_point_is_one_problem(tmp_path, case2_text, old, new, message):
+    """A body whose name or attach point was refused gave follow-on problems for the same
+    mistake: "line end 'parachute.riser' is neither ...; did you mean 'para chute.riser'?"
+    (a name just refused), "$initial names body 'parachute', which does not exist", and
+    "body 'parachute' has no attach point 'riser'"."""
+    text = edit(case2_text, old, new)
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert message in result.stderr and "1 problem found" in result.stderr, result.stderr
