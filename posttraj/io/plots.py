@@ -94,15 +94,16 @@ _MARKS = {
     ".disreef": ("disreef", ":"),
 }
 #: each canopy's colour and marker symbol, in the order of the canopies' first events: a
-#: cluster's canopies disreef together, and one colour for all made their lines one line
+#: cluster's canopies disreef together, and one colour for all made their lines one line.
+#: Dark colours outside matplotlib's default cycle (tab:*), which draws the curves
 _CANOPY_STYLES = (
-    ("tab:red", "v"),
-    ("tab:purple", "^"),
-    ("tab:brown", "s"),
-    ("tab:olive", "D"),
-    ("tab:cyan", "o"),
-    ("tab:pink", "P"),
-    ("tab:gray", "X"),
+    ("black", "v"),
+    ("darkred", "^"),
+    ("navy", "s"),
+    ("darkgreen", "D"),
+    ("darkmagenta", "o"),
+    ("saddlebrown", "P"),
+    ("darkcyan", "X"),
     ("darkgoldenrod", "*"),
 )
 

@@ -70,3 +70,14 @@ def test_the_legend_names_each_canopy_and_kind_once_and_the_stages_are_written()
     assert len(shown) == 3
     notes = [t.get_text().strip() for t in ax.texts]
     assert sorted(notes) == ["full"] * 3 + ["reef_2"] * 3
+
+
+def test_the_marks_colours_are_not_the_curves():
+    """The first marks were tab:red, tab:purple, tab:brown: the colours of the 4th to
+    6th curves (a cluster's legs), so a leg and a canopy's marks looked alike."""
+    import matplotlib as mpl
+
+    cycle = {mpl.colors.to_hex(c) for c in mpl.rcParams["axes.prop_cycle"].by_key()["color"]}
+    tab = {mpl.colors.to_hex(f"tab:{n}") for n in ("red", "purple", "brown", "olive", "cyan")}
+    marks = {mpl.colors.to_hex(m.colour) for m in canopy_marks(_cluster_events())}
+    assert not marks & (cycle | tab)
