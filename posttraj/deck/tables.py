@@ -13,6 +13,7 @@ as one tuple per column (a table is one value, not one object per cell).
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 
@@ -69,7 +70,11 @@ def _cell_problem(cell: str) -> str:
 
 
 def _header(report, head_no, head, columns):
+    """The columns of header row ``head`` (None for one reported) and their SI factors,
+    and the columns a reported header cell stands for (a known column with a misfitting
+    unit, or one a misspelling is offered as): not "missing" as well."""
     factors, order = [], []
+    meant: set[str] = set()
     col = 1
     for raw in head.split(","):
         name = raw.strip(" \t")
@@ -83,8 +88,10 @@ def _header(report, head_no, head, columns):
             factor = UNIT_TO_SI[unit][0]
         elif unit is not None and base in columns:
             report(head_no, col, unit_mismatch(base, unit, columns[base]), head)
+            meant.add(base)
             base, factor = None, 1.0
         else:
+            meant.update(difflib.get_close_matches(name, list(columns), n=3, cutoff=0.6))
             shown = _shown(raw)
             report(
                 head_no,
@@ -99,18 +106,23 @@ def _header(report, head_no, head, columns):
         order.append(base)
         factors.append(factor)
         col += len(raw) + 1
-    return order, factors
+    return order, factors, meant
 
 
-def parse_table(ctx: Context, label: str, text: str, columns: dict, required) -> dict | None:
+def parse_table(
+    ctx: Context, label: str, text: str, columns: dict, required, where: dict | None = None
+) -> dict | None:
     """Parse CSV ``text`` (file ``label``) into SI columns.
 
     ``columns`` maps a column name to its dimension; a header may carry a unit suffix
     (``altitude_km``).  Returns ``{name: tuple}`` or None after reporting problems at
-    the CSV's own lines.
+    the CSV's own lines.  ``where``, if given, receives ``{name: (k, row_lines)}``: the
+    column's position k in each row and the file line of each data row, so that a later
+    problem with value i of a column is located at its own cell (:meth:`Context.cell`).
     """
     report = _Report(ctx, label)
     lines = split_lines(text)
+    ctx.lines.setdefault(label, tuple(lines))
     head_no = 0
     for i, line in enumerate(lines):
         s = line.strip(" \t\r")
@@ -124,9 +136,9 @@ def parse_table(ctx: Context, label: str, text: str, columns: dict, required) ->
     head = lines[head_no - 1]
     if head.endswith("\r"):
         head = head[:-1]
-    order, factors = _header(report, head_no, head, columns)
+    order, factors, meant = _header(report, head_no, head, columns)
     for name in required:
-        if name not in order:
+        if name not in order and name not in meant:
             report(head_no, 1, f"table needs a column '{name}'", head)
     ncol = len(order)
     data: list[list[float]] = [[] for _ in order]
@@ -172,6 +184,8 @@ def parse_table(ctx: Context, label: str, text: str, columns: dict, required) ->
             line_no = row_lines[bad]
             report(line_no, 1, f"number in column '{name}' is out of range", lines[line_no - 1])
         out[name] = tuple(values) if factor == 1.0 else tuple(v * factor for v in values)
+        if where is not None:
+            where[name] = (order.index(name), tuple(row_lines))
     report.close()
     if report.n:
         return None

@@ -226,9 +226,19 @@ def validate(
     )
 
 
+_INDEXED = re.compile(r"(.+)\[([0-9]+)\]\Z")
+
+
 def _where(ctx: Context, path: str) -> Loc | None:
+    """Deck location of a checked value path; value i of a column read from a CSV file
+    (``atmosphere.density[3]``) is located at its own cell in that file."""
     from posttraj.deck.spec import locate
 
+    m = _INDEXED.match(path)
+    if m and path not in ctx.prov:
+        loc = ctx.cell(m.group(1), int(m.group(2)))
+        if loc is not None:
+            return loc
     return locate(ctx.prov, path)
 
 
@@ -380,12 +390,15 @@ def _table_source(ctx, r: GroupReader, read_table, columns, required, file_key="
         label, text = got
         csv_columns = {(rename or {}).get(k, k): v for k, v in columns.items()}
         csv_required = tuple((rename or {}).get(k, k) for k in required)
-        table = parse_table(ctx, label, text, csv_columns, csv_required)
+        cells: dict = {}
+        table = parse_table(ctx, label, text, csv_columns, csv_required, cells)
         if table is not None:
             back = {v: k for k, v in (rename or {}).items()}
             table = {back.get(k, k): v for k, v in table.items()}
             for key in table:
                 ctx.prov[r.prefix + key] = r.loc(file_key)
+            for csv_key, (k, rows) in cells.items():
+                ctx.cells[r.prefix + back.get(csv_key, csv_key)] = (label, k, rows)
         return table
     table = {}
     for key in columns:
@@ -524,6 +537,7 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
             cd_mach, cd_values = tuple(table["cd_mach"]), tuple(table["cd_values"])
     aero = _read_coefficients(ctx, r, read_table)
     attach: list[tuple[str, tuple[float, float, float]]] = []
+    before = len(ctx.problems)  # an attach point refused: no follow-on "has no attach point"
     for entry, factor in r.entries("attach"):
         vals = entry.values
         if not vals or len(vals) % 4:
@@ -562,6 +576,8 @@ def _read_body(ctx, group, read_table=None) -> Body | None:
             x, y, z = (float(v.value) * factor for v in xyz)
             attach.append((pname.value, (x, y, z)))
             ctx.prov[f"{name}.attach.{pname.value}"] = pname.loc
+    if len(ctx.problems) > before and name:
+        ctx.broken.add(name)
     if name is None or mass is None or dof not in (3, 6) or (dof == 6 and inertia is None):
         if name:
             ctx.broken.add(name)
@@ -738,7 +754,12 @@ def _check_names(ctx, bodies, confluences, groups) -> _Names:
                 loc, f"duplicate name '{name}': already used by the {other} on line {first.line}"
             )
         seen.setdefault(name, (kind, loc))
-    return _Names({b.name: b for b in bodies}, {}, {c.name: c for c in confluences})
+    # a body or confluence whose name was refused is no name to offer as "did you mean"
+    return _Names(
+        {b.name: b for b in bodies if _NAME_RE.match(b.name)},
+        {},
+        {c.name: c for c in confluences if _NAME_RE.match(c.name)},
+    )
 
 
 def _endpoints(names: _Names) -> list[str]:
@@ -855,6 +876,12 @@ def _read_material(ctx, r: GroupReader, name: str, kind: str, read_table) -> Lin
     )
 
 
+def _a_name_was_refused(ctx) -> bool:
+    """True if a group's name was refused (not letters, digits and _): a reference to an
+    unknown name may then be to it, and its error would only follow the first."""
+    return any(not _NAME_RE.match(b) for b in ctx.broken)
+
+
 def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
     if end in names.confluences:
         return True
@@ -877,6 +904,8 @@ def _endpoint_ok(ctx, loc, end: str, names: _Names) -> bool:
                 f"body '{body}' has no attach point '{point}'; its attach points are {have}",
             )
         return False
+    if _a_name_was_refused(ctx):
+        return False  # the body or confluence whose name was refused may be the one meant
     ctx.error(
         loc,
         f"line end '{end}' is neither a confluence nor body.attach_point{suggest(end, _endpoints(names))}",
@@ -926,6 +955,8 @@ def _read_initials(ctx, groups, names: _Names, t_start) -> InitialState | None:
         pool = names.bodies if body is not None else names.confluences
         if name in ctx.broken:
             continue
+        if name not in pool and _a_name_was_refused(ctx):
+            continue  # it may name the body or confluence whose name was refused
         if name not in pool:
             kind = "body" if body is not None else "confluence"
             ctx.error(
@@ -1413,4 +1444,26 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
             if key == path or key.startswith(path + "["):
                 ctx.prov[key] = loc
         ctx.prov[path] = loc
+        # a problem of the whole value this one is part of (an inertia not positive
+        # definite after --set parachute.inertia[4]=-5 or .ixx) is the override's: it was
+        # located at the deck's key, whose values are fine
+        whole = _whole_value(run, path)
+        if whole != path:
+            ctx.prov[whole] = loc
     return run
+
+
+def _whole_value(run, path: str) -> str:
+    """The path of the value that ``path`` is an element or a virtual part of
+    (``parachute.inertia`` for ``parachute.inertia[4]`` or ``parachute.ixx``), else
+    ``path``."""
+    try:
+        ref = paths.resolve(run, path)
+    except paths.PathError:
+        return path
+    head = path.rsplit(".", 1)[0]
+    if ref.virtual in ("horizontal_speed", "heading"):
+        return f"{head}.velocity_enu"
+    if ref.virtual:
+        return f"{head}.inertia"
+    return path.split("[", 1)[0]

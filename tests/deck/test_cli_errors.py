@@ -384,3 +384,43 @@ def test_phase_and_model_problems_come_in_the_same_pass(tmp_path, case2_text):
     assert "mass of 'parachute' must be > 0, not -16.0 kg" in result.stderr, result.stderr
     assert "unknown key 'dirction' in $phase; did you mean 'direction'?" in result.stderr
     assert "3 problems found" in result.stderr
+
+
+@pytest.mark.parametrize("override", ["parachute.inertia[4]=-5", "parachute.iyy=-5"])
+def test_an_override_that_breaks_a_whole_value_is_located_at_the_override(override):
+    """--set of one inertia element made the tensor not positive definite, and the problem
+    was located at the deck's inertia key (whose values are fine), not at the --set."""
+    result = CliRunner().invoke(
+        main, ["check", str(DECKS / "case2_equilibrium.deck"), "--set", override]
+    )
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "--set#1:1:1: inertia of 'parachute' is not positive definite" in result.stderr, (
+        result.stderr
+    )
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "name = 'parachute'",
+            "name = 'para chute'",
+            "body name 'para chute': a name must be letters, digits and _",
+        ),
+        ("name = 'parachute'", "name = ''", "body name is empty"),
+        (
+            "attach = 'riser', -8.0, 0.0, 0.0",
+            "attach(1) = 'riser', -8.0, 0.0, 0.0",
+            "'attach' is a single value, not a list",
+        ),
+    ],
+)
+def test_a_refused_name_or_attach_point_is_one_problem(tmp_path, case2_text, old, new, message):
+    """A body whose name or attach point was refused gave follow-on problems for the same
+    mistake: "line end 'parachute.riser' is neither ...; did you mean 'para chute.riser'?"
+    (a name just refused), "$initial names body 'parachute', which does not exist", and
+    "body 'parachute' has no attach point 'riser'"."""
+    text = edit(case2_text, old, new)
+    path, result = run_check(tmp_path, text)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert message in result.stderr and "1 problem found" in result.stderr, result.stderr

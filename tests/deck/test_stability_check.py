@@ -18,7 +18,7 @@ from deck_helpers import DECKS
 
 from posttraj.deck.errors import DeckError
 from posttraj.deck.load import load_deck
-from posttraj.model.checks import rk4_stable_step
+from posttraj.model.stability import rk4_stable_step
 
 STIFF = [f"{n}.k={k}" for n, k in (("single_riser", 6e6), ("riser_1", 4.7e6))] + [
     f"riser_{i}.k=4.7e6" for i in (2, 3)
@@ -234,7 +234,7 @@ def test_one_stiff_leg_of_a_soft_network_is_not_refused_and_runs_stably():
 
 def _star(k, c, m):
     """Lines k[i], c[i] from one equilibrium point 'ep' to point masses m[i] (point-mass
-    confluences 'e0', 'e1', ...): the arguments of checks._network_modes."""
+    confluences 'e0', 'e1', ...): the arguments of stability._network_modes."""
     from types import SimpleNamespace
 
     lines = [
@@ -250,7 +250,7 @@ def test_network_modes_are_the_massless_limit_of_a_massive_point():
     """The modes of lines into an equilibrium point are those of the same system with a
     point of mass eps -> 0 (its own mode going to infinity): an independent eigen-analysis
     of the full undamped system M x'' + L x = 0 (L the lines' Laplacian) at eps = 1e-9 kg."""
-    from posttraj.model.checks import _network_modes
+    from posttraj.model.stability import _network_modes
 
     k = np.array([6.0e4, 4.7e4, 9.0e5, 2.0e5])
     m = np.array([8.0, 120.0, 40.0, 300.0])
@@ -275,7 +275,7 @@ def test_network_mode_of_two_ends_is_the_series_formula():
     """Two lines through a point: one mode, k1 k2 / (k1 + k2) on the ends' reduced mass,
     with the dampers' series c1 c2 / (c1 + c2) (a massless point between two
     spring-dampers of proportional damping, c_i = beta k_i, is exactly that)."""
-    from posttraj.model.checks import _network_modes
+    from posttraj.model.stability import _network_modes
 
     k, c, m = np.array([6.0e4, 1.5e5]), np.array([600.0, 1500.0]), np.array([8.0, 760.0])
     lines, stiff, mass_of = _star(k, c, m)
@@ -295,3 +295,52 @@ def test_an_initial_rate_the_step_cannot_resolve_is_refused():
     load_deck(  # an adaptive step follows the rate
         DECKS / "case2_equilibrium.deck", ["initial.lander.omega_B[0]=1e6", "run.integrator=dp54"]
     )
+
+
+TWO_PHASES = (
+    "$phase  name = 'descent', end = 'time', value = 60.0  $end",
+    "$phase  name = 'first', end = 'time', value = 1.0  $end\n"
+    "$phase  name = 'coarse', DT end = 'time', value = 60.0  $end",
+)
+
+
+def _two_phase_check(tmp_path, first_integrator: str, dt: str):
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    text = (DECKS / "case2_equilibrium.deck").read_text()
+    text = text.replace(TWO_PHASES[0], TWO_PHASES[1].replace("DT", dt))
+    text = text.replace(
+        "dt = 0.01, output_dt = 0.01, integrator = 'rk4'",
+        f"dt = 0.001, output_dt = 0.01, integrator = '{first_integrator}'",
+    )
+    text = text.replace("omega = 0.0, 0.0, 0.0", "omega = 100.0, 0.0, 0.0")  # the lander's
+    (tmp_path / "t.deck").write_text(text)
+    return CliRunner().invoke(main, ["check", str(tmp_path / "t.deck")])
+
+
+@pytest.mark.parametrize(
+    "first_integrator, dt",
+    [
+        ("rk4", "dt = 0.02,"),  # a coarser later phase: 2 rad a step (0.1 in the first)
+        ("dp54", "integrator = 'rk4', dt = 0.02,"),  # adaptive first, RK4 later
+    ],
+)
+def test_an_initial_rate_is_looked_at_in_every_rk4_phase(tmp_path, first_integrator, dt):
+    """The initial-rate check read only the first phase: a later phase with a coarser fixed
+    step (or RK4 after a dp54 first phase) passed without a word, its attitude noise if
+    the spin lasts. The rate there is the run's, so it is a warning that says so."""
+    result = _two_phase_check(tmp_path, first_integrator, dt)
+    assert result.exit_code == 0, result.output
+    assert (
+        "phase 'coarse': 'lander' starts the run at |omega| = 100 rad/s; if it keeps that "
+        "rate, a step of dt = 0.02 s turns it 2 rad" in result.stderr
+    ), result.stderr
+    assert "dt <= 0.01 s here" in result.stderr
+
+
+def test_an_initial_rate_a_later_phase_resolves_is_not_warned(tmp_path):
+    result = _two_phase_check(tmp_path, "rk4", "dt = 0.01,")  # 1 rad a step: the limit
+    assert result.exit_code == 0, result.output
+    assert "starts the run at |omega|" not in result.stderr
