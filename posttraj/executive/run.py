@@ -39,7 +39,7 @@ from posttraj.core.planet import (
     rotate_N_to_P,
     rotate_P_to_N,
 )
-from posttraj.core.rhs import TRAPEZOID, Memory, advance_memory, rhs
+from posttraj.core.rhs import RESTART_DT, TRAPEZOID, Memory, advance_memory, rhs
 from posttraj.executive import canopy, interrupt
 from posttraj.executive.ranges import altitude_tolerance, range_exits
 from posttraj.executive.result import (
@@ -270,7 +270,22 @@ def _seed_new_equilibrium_points(points, t_a, t, y, old: PhaseModel, new: PhaseM
 
 
 def _initial_memory(P, t0, y0, h) -> Memory:
-    """Memory at t0: lengths and points of the solve with no damping (L_dot = 0)."""
+    """Memory for the evaluations from t0: lengths and points of the solve with no
+    damping (L_dot = 0), dated ``lag`` before t0.
+
+    An equilibrium point joined by damped lines is a first-order system: its position
+    at t0 is the initial condition (the undamped solve's), its velocity there follows
+    from the balance with the bodies' velocities.  With the kinematic rate the point's
+    velocity is ``c0 (p - p_hat)``, ``c0 ~ 1 / lag`` from this memory, so the state at t0
+    is that of backward Euler over ``lag``: the run's start is a kink, whose right-hand
+    velocity is found as at every kink (``core.rhs.step_memory``), over RESTART_DT.
+    Dated one step ``h`` before t0 (as it was) the t0 state was the point's relaxation
+    over a step that never happened: a riser stretched 1 cm, lander at 20 m/s, read
+    870 N at dt 0.01 s, 3306 N at 1e-3 and 6896 N at 1e-4 against the balance's ~6.9 kN.
+    The paper's backward difference keeps one step ``h`` (its rate reads lengths, and
+    at t0 the bodies' velocities do not enter it either way).
+    """
+    lag = RESTART_DT if P.damping_rate == DAMP_BDF2 and P.n_ep > 0 else h
     nl = P.line_topo.shape[0]
     nc = P.conf_i.shape[0]
     from posttraj.core.rhs import body_dcms, point_positions
@@ -291,10 +306,10 @@ def _initial_memory(P, t0, y0, h) -> Memory:
     out = rhs(t0, y0, P, Memory(-math.inf, np.zeros(nl), mem_p, np.zeros(nl)))
     mem_p[:, :3] = out.conf_rel_N
     # the points moved with body 0 over the last step (the all-slack rule's motion)
-    mem_p[:, MP_R0_A : MP_R0_A + 3] = origin - h * y0[o0 + S_V : o0 + S_V + 3]
+    mem_p[:, MP_R0_A : MP_R0_A + 3] = origin - lag * y0[o0 + S_V : o0 + S_V + 3]
     mem_p[:, MP_KINK] = 1.0
     # a line starts virgin: its peak strain is its initial strain (0 if slack)
-    return Memory(t0 - h, out.lengths.copy(), mem_p, out.peaks.copy())
+    return Memory(t0 - lag, out.lengths.copy(), mem_p, out.peaks.copy())
 
 
 @interrupt.deferred_interrupts
