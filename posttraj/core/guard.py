@@ -127,7 +127,8 @@ FAILURE_GROWTH = 16.0
     GC_WIN_MAX,  # largest |r| h in the current window
     GC_WIN_PREV,  # largest |r| h of the previous window (0: none / not oscillating)
     GC_WIN_STREAK,  # consecutive growing oscillating windows
-    GC_FLAG,  # 0 none, 1 fast growth, 2 growing unresolved oscillation, 3 energy
+    GC_FLAG,  # 0 none, 1 fast growth, 2 growing unresolved oscillation, 3 energy,
+    # 4 bounce shorter than the step, 5 a contact inside one step (core.integrate)
     GC_FLAG_T,  # time of the flag [s]
     GC_FLAG_Q,  # q at the flag
     GC_FLAG_R,  # the growth factor of |r| (fast) or of the windows' amplitude (slow)

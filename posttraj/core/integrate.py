@@ -45,7 +45,15 @@ from posttraj.core import rhs as core_rhs
 from posttraj.core._jit import borrowed, jit, jit_inline
 from posttraj.core.confluence import DAMP_BDF2, EP_CONVERGED
 from posttraj.core.environment import density, speed_of_sound
-from posttraj.core.guard import guard_step
+from posttraj.core.guard import (
+    GC_FLAG,
+    GC_FLAG_Q,
+    GC_FLAG_R,
+    GC_FLAG_T,
+    GC_FLOOR,
+    GC_T0,
+    guard_step,
+)
 from posttraj.core.kinematics import dcm_NB
 from posttraj.core.params import (
     AF_AXIS,
@@ -228,11 +236,15 @@ class RowOffsets(NamedTuple):
 class StepWork(NamedTuple):
     """Scratch of an explicit RK step (:func:`rk_step`): the stage slopes ``k``
     (n_stages, n_state), the stage state ``yi`` (n_state,) and the stages' RHS buffer
-    ``w`` (``core.rhs.rhs_work_size``)."""
+    ``w`` (``core.rhs.rhs_work_size``); per line (n_lines,) the largest tension [N] of
+    the stages after the first, ``stage_q``, and that stage's node c (a fraction of the
+    step), ``stage_c`` (:func:`_hidden_contact` reads them)."""
 
     k: np.ndarray
     yi: np.ndarray
     w: np.ndarray
+    stage_q: np.ndarray
+    stage_c: np.ndarray
 
 
 class Slot(NamedTuple):
@@ -339,6 +351,9 @@ def rk_step(t, y, h, k1, P, mem, tab, atol, rtol, sw, y_new):
     for m in range(n):
         K[0, m] = k1[m]
     yi = sw.yi
+    sq, sc_ = sw.stage_q, sw.stage_c
+    sq[:] = 0.0
+    sc_[:] = 0.0
     for i in range(1, s):
         for m in range(n):
             acc = y[m]
@@ -346,6 +361,10 @@ def rk_step(t, y, h, k1, P, mem, tab, atol, rtol, sw, y_new):
                 acc += (h * A[i, j]) * K[j, m]
             yi[m] = acc
         out = rhs_into(t + C[i] * h, yi, P, mem, sw.w)
+        for li in range(sq.shape[0]):
+            if out.tensions[li] > sq[li]:
+                sq[li] = out.tensions[li]
+                sc_[li] = C[i]
         yd = out.y_dot
         for m in range(n):
             K[i, m] = yd[m]
@@ -565,6 +584,42 @@ def _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0, sw, 
     st = rk_step(t, y, hm, cur.y_dot, P, mem, tab, ctl.atol, ctl.rtol, sw, slot.y)
     normalize_quaternions(st.y, P)
     return st, _evaluate(t + hm, st.y, hm, h, P, mem, mem_next, ev, t_phase0, slot)
+
+
+@jit
+def _hidden_contact(t, y, cur, new, hh, side, ev, sw, P, mem, stats):
+    """A line slack (as its taut event reads it) at both ends of the step (t, y) ->
+    ``new`` of length hh whose stages loaded it (``sw.stage_q`` above the loose-line
+    bound): the step's cubic Hermite state at that stage's node is evaluated (memory
+    ``mem``, the stages'), and if the line is taut there the contact is real in the
+    step's own dense output.  Returns (its taut event's index, the time, the tension
+    there [N]) of the earliest such point, or (-1, nan, 0); then the index of the line
+    event whose stages loaded it most while the dense output shows it slack at their
+    node, and that stage tension [N] (-1, 0: none): the step integrated a load that
+    neither its points nor its dense output carry."""
+    y, cur, new, side, ev, sw, P = borrowed((y, cur, new, side, ev, sw, P))
+    best_i, best_t, best_q = -1, np.nan, 0.0
+    hid_i, hid_q = -1, 0.0
+    for i in range(ev.value.shape[0]):
+        if ev.i[i, EVC_KIND] != EV_LINE_LENGTH or side[i] > 0 or new.g[i] > 0.0:
+            continue
+        li = ev.i[i, EVC_TARGET]
+        c = sw.stage_c[li]
+        if not (sw.stage_q[li] > LOOSE_TENSION * P.ep_f_tol and 0.0 < c < 1.0):
+            continue
+        ts = t + c * hh
+        y_s = _hermite(t, y, cur.y_dot, new.t, new.y, new.f.y_dot, ts)
+        normalize_quaternions(y_s, P)
+        o = rhs(ts, y_s, P, mem)
+        stats[_ST_RHS] += 1
+        if o.status != EP_CONVERGED:
+            continue
+        if taut_stretch(li, P, o.lengths, o.tensions, o.points_rel_N) > TAUT_STRETCH:
+            if best_i < 0 or ts < best_t:
+                best_i, best_t, best_q = i, ts, o.tensions[li]
+        elif sw.stage_q[li] > hid_q:
+            hid_i, hid_q = i, sw.stage_q[li]
+    return best_i, best_t, best_q, hid_i, hid_q
 
 
 @jit
@@ -1181,6 +1236,8 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     step_yi = np.empty(n_state)
     step_w = np.empty(n_work)
     n_lines = mem0.lengths.shape[0]
+    step_q = np.empty(n_lines)
+    step_c = np.empty(n_lines)
     mem_l = np.empty((2, n_lines))
     mem_p = np.empty((2, mem0.points.shape[0], mem0.points.shape[1]))
     mem_k = np.empty((2, n_lines))
@@ -1192,10 +1249,20 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     pk_q0 = np.empty((3, n_q))
     refine = (pp_y0, pp_f0, pk_q0)
     # alive to every return (numba frees a local array after its last use)
-    owned = (slot_y, slot_w, slot_g, step_k, step_yi, step_w, mem_l, mem_p, mem_k, phat, refine)
+    owned = (
+        slot_y,
+        slot_w,
+        slot_g,
+        (step_k, step_yi, step_w, step_q, step_c),
+        mem_l,
+        mem_p,
+        mem_k,
+        phat,
+        refine,
+    )
     pp_y, pp_f, pk_q = borrowed(refine)
     sy, sw_, sg = borrowed((slot_y, slot_w, slot_g))
-    sw = borrowed(StepWork(step_k, step_yi, step_w))
+    sw = borrowed(StepWork(step_k, step_yi, step_w, step_q, step_c))
     ml, mp, mk, ph = borrowed((mem_l, mem_p, mem_k, phat))
     i_mem = -1  # the memory set ``mem`` is in (-1: its own arrays, the copy of mem0)
     i_smem = -1  # the set ``smem`` is in (kinematic rate)
@@ -1288,6 +1355,49 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         if new.f.status != EP_CONVERGED:
             fail = Failure(t_new, new.f.status, new.f.ep_residual)
             return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
+
+        # ---- a contact inside the step: slack at both ends, taut between -----
+        # (its events would see no sign change, its peak only the slack ends): the step
+        # is cut at the point of its dense output where the line is taut, so that the
+        # taut crossing is located below like any other
+        i_h, t_h, q_h, i_s, q_s = _hidden_contact(t, y, cur, new, hh, side, ev, sw, P, smem, stats)
+        if i_h < 0 and i_s >= 0 and fixed:
+            li_s = ev.i[i_s, EVC_TARGET]
+            if q_s > guard[li_s, GC_FLOOR]:
+                # the stages loaded a line above the weight that neither the step's ends
+                # nor its dense output show taut: a contact the step cannot resolve
+                guard[li_s, GC_FLAG] = 5.0
+                guard[li_s, GC_FLAG_T] = t + hh
+                guard[li_s, GC_FLAG_Q] = q_s
+                guard[li_s, GC_FLAG_R] = 1.0
+                guard[li_s, GC_T0] = t
+                return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
+        if i_h >= 0:
+            hc = t_h - t
+            st, new = _trial_step(
+                t, y, hc, h, cur, P, smem, mem_next, tab, ctl, ev, t_phase0, sw, new_slot
+            )
+            stats[_ST_RHS] += n_stages
+            if st.status != EP_CONVERGED:
+                fail = Failure(t, st.status, st.residual)
+                return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
+            if new.f.status != EP_CONVERGED:
+                fail = Failure(new.t, new.f.status, new.f.ep_residual)
+                return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side, stats, fail, owned)
+            li_h = ev.i[i_h, EVC_TARGET]
+            if fixed and not new.g[i_h] > 0.0 and q_h > guard[li_h, GC_FLOOR]:
+                # the step's own end at that point is slack: the step cannot carry the
+                # contact its dense output shows (a bounce shorter than the step)
+                guard[li_h, GC_FLAG] = 5.0
+                guard[li_h, GC_FLAG_T] = t_h
+                guard[li_h, GC_FLAG_Q] = q_h
+                guard[li_h, GC_FLAG_R] = hh / h_nominal
+                guard[li_h, GC_T0] = t
+                return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
+            hh = hc
+            out_hit = abs(new.t - t_out) <= 1e-9 * h
+            stop_hit = False
+            err = st.error_norm
 
         # ---- event location: earliest crossing inside (t, t_new] ----------
         if _find_active(side, new, ev, last_fire, h_nominal, locate):

@@ -1004,6 +1004,15 @@ def _instability(guard, system, code, phase, peaks, advice: str = CHECK_HINT) ->
                 f"region bounces for at least 0.72 of a step (1.11 undamped), so this one is "
                 f"outside it and its load is not resolved (reduce dt; {advice})"
             )
+        if guard[j, cg.GC_FLAG] == 5:
+            return (
+                f"numerically unstable at t = {guard[j, cg.GC_T0]:.6f} s in phase "
+                f"{phase.name!r}: {what} was loaded inside one step (to t = {t:.6f} s) at "
+                f"up to {q:.4g} {unit} by the integrator's stages, above the system's weight "
+                f"({guard[j, cg.GC_FLOOR]:.4g} N), while slack at both ends of the step: a "
+                f"contact shorter than the step, which no event, peak or row would show "
+                f"(reduce dt; {advice})"
+            )
         if guard[j, cg.GC_FLAG] == 1:
             how = (
                 f"its rate of change grew x {growth:.3g} over {int(guard[j, cg.GC_STREAK])} "

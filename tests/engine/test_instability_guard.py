@@ -66,12 +66,19 @@ def test_stiff_risers_forced_through_stop_numerically_unstable(stiff_case3):
     # moves with any change of the steps (until loose lines read as slack, spurious
     # taut/slack events cut steps at 0.02 s and 1.10 s, and the risers were flagged at
     # 2.96 s); that the bounce test flags it, before the energy test would, does not.
-    assert "bounced taut -> slack within" in traj.reason, traj.reason
+    # Since the stages' loads are watched (a contact inside one step), the first snatch
+    # at 1.42 s is flagged there: its stages loaded the single riser with 3638 N, above
+    # the weight, while the step's ends and dense output read it slack.
     assert t_flag < 7.6
-    frac = float(traj.reason.split("within ")[1].split(" of a step")[0])
-    assert frac < cg.BOUNCE_STEPS
     flagged = traj.reason.split("line '")[1].split("'")[0]
-    assert traj.peaks.tension[flagged].value > 2875.0
+    if "loaded inside one step" in traj.reason:
+        load = float(traj.reason.split("at up to ")[1].split(" N")[0])
+        assert load > 2875.0
+    else:
+        assert "bounced taut -> slack within" in traj.reason, traj.reason
+        frac = float(traj.reason.split("within ")[1].split(" of a step")[0])
+        assert frac < cg.BOUNCE_STEPS
+        assert traj.peaks.tension[flagged].value > 2875.0
     assert traj.events[-1].event == "run_failed"
 
 
@@ -277,6 +284,46 @@ def test_an_undamped_bounce_of_one_step_is_flagged():
     )
     traj = simulate(time_run(system, init, 2.0, 0.01))
     assert traj.status is RunStatus.NUMERICAL_INSTABILITY, (traj.status, traj.reason)
-    assert "bounced taut -> slack within" in traj.reason
+    # Its first contact (0.5 ms) used to be hidden inside the first step (slack at both
+    # its ends); since a contact inside one step is located (the step cut at its stage
+    # node), that snatch is on record and the energy test stops it at its end (0.01 s),
+    # before any later bounce could be timed.
+    bounce = "bounced taut -> slack within" in traj.reason
+    assert bounce or ("energy from nowhere" in traj.reason and traj.time[-1] <= 0.02), traj.reason
     assert cg.bounce_steps(8e6, 0.0, 0.01) > 1.07  # undamped: 0.97 of 1.11
     assert cg.bounce_steps(6e4, 600.0, 0.01) == cg.BOUNCE_STEPS  # the paper's riser
+
+
+def _tether_run(k, c, offset, t_end, dt=0.01):
+    """Two free masses (1000 kg, 100 kg) in vacuum on one line of free length 10 m, the
+    lighter one leaving at 20 m/s from ``offset`` [m] (check is not run: forced)."""
+    from posttraj.model.spec import Body, BodyInitial, Line, System
+
+    from .helpers import NO_AIR, time_run
+
+    earth = load_deck(DECKS / "earth_droptest.deck").run.system.planet
+    anchor = Body("anchor", mass=1000.0, dof=3, attach=(("p", (0.0, 0.0, 0.0)),))
+    puller = Body("puller", mass=100.0, dof=3, attach=(("p", (0.0, 0.0, 0.0)),))
+    lines = (Line("tether", "anchor.p", "puller.p", 10.0, k=k, c=c),)
+    system = System(earth, NO_AIR, (anchor, puller), lines, ())
+    init = (
+        BodyInitial("anchor", altitude=100000.0),
+        BodyInitial(
+            "puller", relative_to="anchor", offset_enu=(offset, 0.0, 0.0), velocity_enu=(20, 0, 0)
+        ),
+    )
+    return simulate(time_run(system, init, t_end, dt))
+
+
+def test_a_contact_inside_one_step_is_not_a_quiet_zero():
+    """An undamped 3e7 N/m tether at dt 0.01 s (omega dt 5.7, forced past check) bounces
+    for 0.55 of a step (pi / omega): 1 cm short of taut at the start, it came taut and
+    went slack inside the first step, both ends slack.  The run ended COMPLETED with no
+    taut event, a 0 N peak and the bodies closing at ~180 m/s (20 m/s apart before, an
+    elastic bounce; the energy test starts after the first step).  The RK stages loaded
+    the line with MN; the step's dense output shows it slack at their node, so the step
+    cannot carry that contact: NUMERICAL_INSTABILITY, nothing after the step's start."""
+    traj = _tether_run(3e7, 0.0, 9.99, 0.05)
+    assert traj.status is RunStatus.NUMERICAL_INSTABILITY, (traj.status, traj.reason)
+    assert "'tether'" in traj.reason and "inside one step" in traj.reason
+    assert traj.time[-1] == 0.0
