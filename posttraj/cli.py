@@ -251,7 +251,12 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         from posttraj.executive.ranges import initial_range_warnings
         from posttraj.model.stability import resolution_warnings
 
-        warnings = initial_range_warnings(deck.run) + _time_limit_warnings(deck.run)
+        warnings = (
+            initial_range_warnings(deck.run)
+            + _time_limit_warnings(deck.run)
+            + _start_side_warnings(deck.run)
+            + _stretch_line_warnings(deck.run)
+        )
         for warning in warnings + resolution_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
         if deck.dispersions:
@@ -286,6 +291,55 @@ def _time_limit_warnings(run) -> list[str]:
             )
             return out
         t = t_end
+    return out
+
+
+def _start_side_warnings(run) -> list[str]:
+    """The first phase ends on its target's altitude crossing a value in one direction
+    from the side it cannot cross from (falling through a value above the start, rising
+    through one below): the phase ends only if the body first climbs (or falls) past it,
+    else at t_max (MAX_TIME, a failure).  A warning: a body can climb."""
+    import numpy as np
+
+    from posttraj.core.planet import geodetic_N
+    from posttraj.model.system import PhaseModel, initial_state_vector
+
+    end = run.phases[0].end
+    if end.kind != "altitude" or end.direction == 0:
+        return []
+    pm = PhaseModel(run.system)
+    y0 = initial_state_vector(run, pm)
+    planet = run.system.planet
+    r_N = np.ascontiguousarray(y0[pm.layout.slice(f"{end.target}.r_BN_N")])
+    alt = geodetic_N(r_N, run.initial.time, planet.omega, planet.r_equator, planet.r_polar)[2]
+    falling = end.direction < 0
+    if (alt < end.value) if falling else (alt > end.value):
+        way, past = ("falling", "climbs above") if falling else ("rising", "falls below")
+        return [
+            f"phase '{run.phases[0].name}' ends on {end.target}'s altitude {way} through "
+            f"{end.value:g} m, but {end.target} starts at {alt:.6g} m, on the side it "
+            f"crosses to: it ends only if {end.target} first {past} {end.value:g} m, else "
+            f"the run stops at t_max with status MAX_TIME (a failure)"
+        ]
+    return []
+
+
+def _stretch_line_warnings(run) -> list[str]:
+    """A canopy whose line stretch is a line that does not end on the canopy body (its
+    inflation then starts when a line elsewhere goes taut: a typo of the line's name?)."""
+    lines = {ln.name: ln for ln in run.system.lines}
+    out = []
+    for can in run.system.canopies:
+        ev = can.line_stretch
+        if ev is None or ev.kind != "taut" or ev.target not in lines:
+            continue
+        ln = lines[ev.target]
+        if can.body not in (ln.end_a.split(".")[0], ln.end_b.split(".")[0]):
+            out.append(
+                f"canopy '{can.body}' starts inflating when line '{ln.name}' goes taut, "
+                f"but that line runs from '{ln.end_a}' to '{ln.end_b}': neither end is on "
+                f"'{can.body}', so it inflates at another line's stretch (a typo of the line?)"
+            )
     return out
 
 

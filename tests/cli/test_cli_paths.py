@@ -175,3 +175,42 @@ def test_run_of_a_deck_with_dispersions_says_it_is_the_nominal_run(tmp_path):
     assert (
         "note:" not in _invoke("run", _deck(tmp_path), "-o", tmp_path / "o2", "--no-plots").output
     )
+
+
+@pytest.mark.parametrize(
+    ("value", "direction", "warned"),
+    [(9000.0, "falling", True), (8000.0, "falling", False), (8000.0, "rising", True)],
+)
+def test_check_warns_of_an_altitude_end_on_the_side_the_start_is(
+    tmp_path, value, direction, warned
+):
+    """A first phase ending on the lander's altitude falling through 9000 m, the lander
+    starting at 8400 m, passed check with a plain OK; the run went on to t_max (MAX_TIME,
+    exit 2).  Now check warns; falling through 8000 m (reachable) is not warned."""
+    deck = tmp_path / "side.deck"
+    end = f"end = 'altitude', target = 'lander', value = {value}, direction = '{direction}'"
+    deck.write_text(CASE2.replace("end = 'time', value = 60.0", end))
+    res = _invoke("check", deck)
+    assert res.exit_code == 0 and "OK " in res.output
+    said = "but lander starts at 8400 m, on the side it crosses to" in res.output
+    assert said is warned, res.output
+    if warned:
+        past = "climbs above 9000 m" if direction == "falling" else "falls below 8000 m"
+        assert f"it ends only if lander first {past}" in res.output
+
+
+def test_check_warns_of_a_stretch_line_that_does_not_end_on_its_canopy(tmp_path):
+    """cluster_3mains with main_1's stretch_line = 'leg_1' (a capsule leg) passed check: its
+    inflation would start when that leg goes taut."""
+    text = (ROOT / "decks" / "cluster_3mains.deck").read_text()
+    old = "body = 'main_1', stretch_line = 'riser_1'"
+    assert old in text
+    deck = tmp_path / "stretch.deck"
+    deck.write_text(text.replace(old, "body = 'main_1', stretch_line = 'leg_1'"))
+    res = _invoke("check", deck)
+    assert res.exit_code == 0
+    assert (
+        "canopy 'main_1' starts inflating when line 'leg_1' goes taut, but that line runs "
+        "from 'riser_conf' to 'capsule.leg_1': neither end is on 'main_1'" in res.output
+    )
+    assert "warning" not in _invoke("check", ROOT / "decks" / "cluster_3mains.deck").output
