@@ -72,7 +72,12 @@ def test_a_wind_and_a_material_table_value_are_located_at_their_cells(tmp_path):
     assert (p.file.endswith("nylon.csv"), p.line, p.col) == (True, 4, 6), p.format()
 
 
-def test_a_cd_table_value_is_located_at_its_cell_through_check(tmp_path):
+def test_a_cd_table_value_is_located_at_its_cell_through_check(tmp_path, monkeypatch):
+    # messages name a file relative to the working folder: run from the deck's, so the
+    # expected name does not depend on where the suite runs (it passed from a checkout
+    # three folders below /, as a substring of '../../../tmp/...', and failed from one
+    # folder below /tmp)
+    monkeypatch.chdir(tmp_path)
     cd = "mach,cd\n0.0,0.46\n0.8,-0.5\n"
     path = _deck(
         tmp_path,
@@ -85,5 +90,5 @@ def test_a_cd_table_value_is_located_at_its_cell_through_check(tmp_path):
     path.write_text(text)
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 1 and "Traceback" not in result.output
-    assert f"{tmp_path / 'cd.csv'}:3:5: CD values of 'parachute' must be >= 0" in result.stderr
+    assert result.stderr.startswith("cd.csv:3:5: CD values of 'parachute' must be >= 0")
     assert "    0.8,-0.5\n        ^" in result.stderr, result.stderr
