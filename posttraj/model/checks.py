@@ -68,6 +68,17 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 f"table density must be > 0 (it is interpolated in log), found {bad[0][1]!r} "
                 f"(value {bad[0][0] + 1} of {len(atm.density)})",
             )
+        for col, unit in (("temperature", "K"), ("pressure", "Pa")):
+            # not used by the model (density and speed of sound are), but kept with the
+            # table and read by users: an absolute temperature or pressure is > 0
+            v = getattr(atm, col)
+            bad = [(i, x) for i, x in enumerate(v or ()) if not (_finite(x) and x > 0)]
+            if bad:
+                add(
+                    f"atmosphere.{col}[{bad[0][0]}]",
+                    f"table {col} must be > 0 {unit} (an absolute {col}), found "
+                    f"{bad[0][1]!r} (value {bad[0][0] + 1} of {len(v or ())})",
+                )
         if where := _out_of_order(atm.altitude, unit="m"):
             add(
                 f"atmosphere.altitude[{_disorder(atm.altitude)}]",

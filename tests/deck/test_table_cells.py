@@ -92,3 +92,32 @@ def test_a_cd_table_value_is_located_at_its_cell_through_check(tmp_path, monkeyp
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert result.stderr.startswith("cd.csv:3:5: CD values of 'parachute' must be >= 0")
     assert "    0.8,-0.5\n        ^" in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize(
+    "header, rows, line, col, message",
+    [
+        (
+            "altitude, density, temperature\n",
+            "0.0, 0.015, 210.0\n20000.0, 0.001, -50.0\n",
+            3,
+            17,
+            "table temperature must be > 0 K",
+        ),
+        (
+            "altitude, density, speed_of_sound, pressure\n",
+            "0.0, 0.015, 240, 0.0\n20000.0, 0.001, 230, 50.0\n",
+            2,
+            18,
+            "table pressure must be > 0 Pa",
+        ),
+    ],
+)
+def test_an_atmosphere_tables_temperature_and_pressure_are_absolute(
+    tmp_path, header, rows, line, col, message
+):
+    """A table's temperature and pressure columns were read and kept, never checked: a
+    temperature of -50 (degrees C, not K) passed check."""
+    p = _one(_deck(tmp_path, "atm.csv", header + rows, new=TABLE))
+    assert message in p.message, p.format()
+    assert (p.file.endswith("atm.csv"), p.line, p.col) == (True, line, col), p.format()
