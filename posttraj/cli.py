@@ -299,19 +299,12 @@ def _start_side_warnings(run) -> list[str]:
     from the side it cannot cross from (falling through a value above the start, rising
     through one below): the phase ends only if the body first climbs (or falls) past it,
     else at t_max (MAX_TIME, a failure).  A warning: a body can climb."""
-    import numpy as np
-
-    from posttraj.core.planet import geodetic_N
-    from posttraj.model.system import PhaseModel, initial_state_vector
+    from posttraj.executive.ranges import initial_altitudes
 
     end = run.phases[0].end
     if end.kind != "altitude" or end.direction == 0:
         return []
-    pm = PhaseModel(run.system)
-    y0 = initial_state_vector(run, pm)
-    planet = run.system.planet
-    r_N = np.ascontiguousarray(y0[pm.layout.slice(f"{end.target}.r_BN_N")])
-    alt = geodetic_N(r_N, run.initial.time, planet.omega, planet.r_equator, planet.r_polar)[2]
+    alt = initial_altitudes(run)[end.target]
     falling = end.direction < 0
     if (alt < end.value) if falling else (alt > end.value):
         way, past = ("falling", "climbs above") if falling else ("rising", "falls below")
@@ -594,13 +587,10 @@ def _print_run_table(s: dict) -> None:
     """Per-line table: peak tension, its time, final tension (and, with --verify-dt, the
     peak's change at dt/2 and its Richardson error estimate); and event times."""
     ver = (s.get("verify_dt") or {}).get("peaks", {})
-    if not s["lines"]:
-        click.echo("     no lines")
     head = f"     {'line':16s} {'peak [N]':>12s} {'at [s]':>9s} {'final [N]':>11s}"
     if ver:
         head += f" {'dt/2 change':>12s} {'error est.':>11s}"
-    if s["lines"]:
-        click.echo(head)
+    click.echo(head if s["lines"] else "     no lines")
     for name, rec in s["lines"].items():
         row = (
             f"     {name:16s} {_fmt(rec.get('peak_tension'), '12.1f'):>12s} "

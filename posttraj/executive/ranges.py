@@ -202,20 +202,31 @@ def _exits_between_rows(
     return out
 
 
+def initial_altitudes(run) -> dict[str, float]:
+    """Geodetic altitude [m] of each body's CG in ``run``'s initial state, by name."""
+    from posttraj.core.planet import geodetic_N
+    from posttraj.model.system import PhaseModel, initial_state_vector
+
+    pm = PhaseModel(run.system)
+    y0 = initial_state_vector(run, pm)
+    pl = run.system.planet
+    out = {}
+    for b in run.system.bodies:
+        r_N = np.ascontiguousarray(y0[pm.layout.slice(f"{b.name}.r_BN_N")])
+        h = geodetic_N(r_N, run.initial.time, pl.omega, pl.r_equator, pl.r_polar)[2]
+        out[b.name] = float(h)
+    return out
+
+
 def initial_range_warnings(run) -> list[str]:
     """Warnings for bodies that start outside a table's range (``posttraj check``; the
     run then reports an exit at its start): an initial altitude outside an atmosphere or
     wind table, or a 3DOF body (it flies at zero angle of attack) whose coefficient
     table's angle-of-attack grid excludes 0."""
-    from posttraj.core.planet import geodetic_N
-    from posttraj.model.system import PhaseModel, initial_state_vector
-
     system = run.system
-    pm = PhaseModel(system)
-    y0 = initial_state_vector(run, pm)
-    planet = system.planet
     out = []
     dof = {b.name: b.dof for b in system.bodies}
+    altitudes = initial_altitudes(run)
     for rng in table_ranges(system):
         if rng.quantity == "alpha_total" and dof[rng.body] == 3:
             tol = end_tolerance(system, rng.quantity, rng.low, rng.high)
@@ -228,8 +239,7 @@ def initial_range_warnings(run) -> list[str]:
             continue
         if rng.quantity != "altitude":
             continue
-        r_N = np.ascontiguousarray(y0[pm.layout.slice(f"{rng.body}.r_BN_N")])
-        alt = geodetic_N(r_N, run.initial.time, planet.omega, planet.r_equator, planet.r_polar)[2]
+        alt = altitudes[rng.body]
         tol = end_tolerance(system, rng.quantity, rng.low, rng.high)
         if not rng.low - tol <= alt <= rng.high + tol:
             out.append(

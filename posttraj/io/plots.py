@@ -170,10 +170,10 @@ def _heading(title: str, what: str) -> str:
     return f"{title}: {what}" if title else what
 
 
-def plot_run(traj, outdir, zoom_s: float = 2.0, name: str = "") -> list[str]:
+def plot_run(traj, outdir, zoom_s: float = 2.0, deck_name: str = "") -> list[str]:
     """Write tensions.png, tensions_zoom.png (when the run has lines), altitude.png and
-    speed.png into outdir.  Their titles start with the deck's title, or with ``name`` (the
-    deck's file name) for an untitled deck.
+    speed.png into outdir.  Their titles start with the deck's title, or with ``deck_name``
+    (the deck's file name) for an untitled deck.
 
     Curves are min/max-decimated (no peak is lost); phases are shaded and the first
     occurrence of each event is marked; every line stretch and disreef gets a labelled
@@ -188,7 +188,7 @@ def plot_run(traj, outdir, zoom_s: float = 2.0, name: str = "") -> list[str]:
     t = traj.time
     names = [ln["name"] for ln in traj.meta.get("lines", [])]
     written = []
-    title = plain_text(traj.meta.get("title") or name)
+    title = plain_text(traj.meta.get("title") or deck_name)
     spans = phase_spans(t, traj.columns["phase"]) if "phase" in traj.columns else []
     events = first_events([(e.time, e.event) for e in traj.events])
     t0 = t[0]

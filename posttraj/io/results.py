@@ -354,7 +354,7 @@ def write_run(
         from posttraj.io.plots import plot_run
 
         try:
-            summary["plots"] = plot_run(traj, outdir, name=Path(deck_name).stem)
+            summary["plots"] = plot_run(traj, outdir, deck_name=Path(deck_name).stem)
         except Exception as exc:  # noqa: BLE001  a figure must never cost the run's results
             import matplotlib.pyplot as plt
 

@@ -301,7 +301,7 @@ def test_a_failing_plot_leaves_every_other_product_and_says_so(tmp_path, monkeyp
     import posttraj.io.plots as plots
     from posttraj.batch import run_deck
 
-    def broken(traj, outdir, zoom_s=2.0, name=""):
+    def broken(traj, outdir, zoom_s=2.0, deck_name=""):
         raise RuntimeError("a figure bug")
 
     monkeypatch.setattr(plots, "plot_run", broken)
