@@ -251,6 +251,8 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         from posttraj.executive.ranges import initial_range_warnings
         from posttraj.model.stability import resolution_warnings
 
+        for located in deck.warnings:  # each at its value: FILE:LINE:COL, the line, a caret
+            click.echo(f"warning: {located.format()}", err=True)
         warnings = (
             initial_range_warnings(deck.run)
             + _time_limit_warnings(deck.run)

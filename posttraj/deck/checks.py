@@ -14,6 +14,7 @@ from posttraj.model.checks import (  # noqa: F401
     inertia_problem,
     never_reached,
 )
+from posttraj.model.plausibility import implausible_values
 from posttraj.model.spec import RunSpec
 from posttraj.model.stability import initial_load_problems, stability_problems
 
@@ -132,6 +133,25 @@ def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
                     out.extend(estimate(run))
                 except (ArithmeticError, ValueError, np.linalg.LinAlgError):
                     pass
+    return out
+
+
+def run_warnings(run: RunSpec) -> list[tuple[str, str]]:
+    """Possible but implausible values of a run (:mod:`posttraj.model.plausibility`),
+    including those a phase's ``set`` brings (located at that ``set``)."""
+    out = implausible_values(run.system)
+    seen = {p for p, _ in out}
+    current = run
+    for ph in run.phases:
+        if not ph.set:
+            continue
+        current = paths.set_values(current, ph.set)
+        for path, msg in implausible_values(current.system):
+            if path not in seen:
+                seen.add(path)
+                out.append(
+                    (f"phase.{ph.name}.set", f"after phase '{ph.name}' sets its values: {msg}")
+                )
     return out
 
 

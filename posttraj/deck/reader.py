@@ -45,12 +45,16 @@ class Context:
         col += len(cells[k]) - len(cells[k].lstrip(" \t")) if k < len(cells) else 0
         return Loc(label, rows[index], col)
 
-    def error(self, loc: Loc | None, message: str) -> None:
+    def problem(self, loc: Loc | None, message: str) -> Problem:
+        """``message`` at ``loc`` (the deck's start if None), with its line's text."""
         if loc is None:
             loc = Loc(self.source, 1, 1)
         lines = self.lines.get(loc.file, ())
         text = lines[loc.line - 1] if 0 < loc.line <= len(lines) else ""
-        self.problems.append(Problem(loc.file, loc.line, loc.col, message, text))
+        return Problem(loc.file, loc.line, loc.col, message, text)
+
+    def error(self, loc: Loc | None, message: str) -> None:
+        self.problems.append(self.problem(loc, message))
 
 
 def suggest(word: str, options) -> str:

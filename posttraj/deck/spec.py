@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from posttraj.deck.errors import Loc
+from posttraj.deck.errors import Loc, Problem
 from posttraj.model.spec import RunSpec
 
 DISTRIBUTIONS = ("normal", "truncated_normal", "uniform", "lognormal", "choice")
@@ -70,6 +70,8 @@ class MonteCarloSpec:
 class DeckSpec:
     """A validated deck.
 
+    ``warnings`` are the located problems of values that are possible but far outside
+    anything flown (:func:`posttraj.deck.checks.run_warnings`).
     ``provenance`` maps a value path (``'parachute.mass'``), a group path
     (``'parachute'``, ``'initial.lander'``, ``'phase.descent'``) or a group name
     (``'planet'``) to where it was written.
@@ -85,6 +87,8 @@ class DeckSpec:
     provenance: dict[str, Loc] = field(default_factory=dict, compare=False, hash=False)
     # table files the deck read: (name as written in the deck, resolved path)
     tables: tuple[tuple[str, str], ...] = field(default=(), compare=False)
+    # possible but implausible values (``posttraj check`` prints them), each at its value
+    warnings: tuple[Problem, ...] = field(default=(), compare=False)
 
     def where(self, path: str) -> Loc | None:
         """Deck location of a value path, or of the nearest enclosing group."""

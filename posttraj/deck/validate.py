@@ -17,7 +17,7 @@ from typing import Any
 
 from posttraj.deck.canopy import GROUPS as CANOPY_GROUPS
 from posttraj.deck.canopy import read_canopy_groups
-from posttraj.deck.checks import check_run, check_system
+from posttraj.deck.checks import check_run, check_system, run_warnings
 from posttraj.deck.dispersions import read_dispersion, read_montecarlo
 from posttraj.deck.errors import DeckError, Loc
 from posttraj.deck.parse import RawDeck, RawGroup, parse_values
@@ -210,6 +210,7 @@ def validate(
                 )
     if ctx.problems or run is None:
         raise DeckError(ctx.problems)
+    warnings = tuple(ctx.problem(_where(ctx, path), msg) for path, msg in run_warnings(run))
     seed = (
         montecarlo.seed
         if montecarlo is not None and montecarlo.seed is not None
@@ -223,6 +224,7 @@ def validate(
         seed=seed,
         montecarlo=montecarlo,
         provenance=dict(ctx.prov),
+        warnings=warnings,
     )
 
 

@@ -1,0 +1,133 @@
+"""`posttraj check` warns of values that are possible but far outside anything flown, each
+at its value's FILE:LINE:COL with the reason and what was expected (model/plausibility.py):
+a 1.6e31 kg parachute, a 1e30 kg/m^3 atmosphere, a planet radius in km passed check
+silently and ran.  Impossible values stay errors (exit 1); implausible ones exit 0."""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+from deck_helpers import DECKS, edit, line_of
+
+from posttraj.cli import main
+from posttraj.deck.load import load_deck, loads_deck
+
+# (old text, new text, the value's text on its line, words of the message)
+CASES = [
+    ("mass = 16.0", "mass = 1.6e31", "mass = 1.6e31", "outside 0.001 to 1e+06 kg"),
+    ("mass = 16.0", "mass = 16000.0", "mass = 16000.0", "more than the 761 kg of the bodies"),
+    ("density = 0.0135", "density = 1e30", "density = 1e30", "above 200 kg/m^3"),
+    (
+        "r_equator = 3393940.0, r_polar = 3376780.0",
+        "r_equator = 3393.94, r_polar = 3376.78",
+        "r_equator = 3393.94",
+        "r_equator = 3393.94 m is outside 100000 to 1e+09 m",
+    ),
+    ("mu = 4.2828286853e13", "mu = 4.2828286853e4", "mu = 4.2828286853e4", "surface gravity"),
+    ("r_polar = 3376780.0", "r_polar = 3376.78", "r_polar = 3376.78", "a flattening of 0.999"),
+    ("j2 = 0.0", "j2 = 1960.45", "j2 = 1960.45", "above 0.1 in size"),
+    (
+        "model = 'constant', density = 0.0135",
+        "model = 'exponential', density0 = 0.0135, scale_height = 11.1",
+        "scale_height = 11.1",
+        "outside 1000 to 500000 m",
+    ),
+    ("sref = 178.47", "sref = 178470.0", "sref = 178470.0", "above 10000 m^2"),
+    (
+        "density = 0.0135  $end",
+        "density = 0.0135, speed_of_sound = 0.24  $end",
+        "speed_of_sound = 0.24",
+        "is outside 50 to 5000 m/s",
+    ),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "at", "words"), CASES, ids=[c[1] for c in CASES])
+def test_an_implausible_value_is_a_located_warning(case2_text, old, new, at, words):
+    text = edit(case2_text, old, new)
+    (warning,) = [w for w in loads_deck(text, source="x.deck").warnings if words in w.message]
+    line = line_of(text, new.split(",")[-1].strip() if "scale_height" in new else at)
+    assert (warning.file, warning.line) == ("x.deck", line)
+    assert warning.source_line[warning.col - 1 :].startswith(at.split(" = ")[0])
+
+
+def test_check_prints_the_warning_at_the_value_and_exits_0(tmp_path, case2_text):
+    path = tmp_path / "heavy.deck"
+    text = edit(case2_text, "mass = 16.0", "mass = 1.6e31")
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    line = line_of(text, "mass = 1.6e31")
+    col = text.split("\n")[line - 1].index("mass = 1.6e31") + 1
+    assert f"warning: {path}:{line}:{col}: mass of 'parachute' is 1.6e+31 kg" in result.output
+    assert "Traceback" not in result.output
+
+
+LONE = """
+$run  t_max = 1.0 $end
+$planet  mu = 4.2828286853e13, r_equator = 3393940.0 $end
+$atmosphere  model = 'constant', density = 0.0135 $end
+$body  name = 'lander', mass = 761.0, inertia = 238.02, 179.13, 212.51 $end
+$initial  body = 'lander', altitude = 8400.0 $end
+$phase  name = 'fall', end = 'time', value = 1.0 $end
+"""
+
+
+def test_moments_too_small_for_the_mass_are_a_warning():
+    """A 761 kg lander with moments of 1.35 kg m^2: denser than osmium (the sum of the
+    moments of a mass is least for a uniform ball of the densest material)."""
+    text = edit(LONE, "inertia = 238.02, 179.13, 212.51", "inertia = 0.5, 0.4, 0.45")
+    (warning,) = loads_deck(text, source="x.deck").warnings
+    assert "inertia of 'lander' is too small for its 761 kg" in warning.message
+    assert "osmium" in warning.message
+    assert warning.line == line_of(text, "inertia = 0.5, 0.4, 0.45")
+    # moments in kg mm^2 (x 1e6): the mass 0.64 km from the CG
+    text = edit(LONE, "inertia = 238.02, 179.13, 212.51", "inertia = 238.02e6, 179.13e6, 212.51e6")
+    (warning,) = loads_deck(text, source="x.deck").warnings
+    assert "at an RMS distance sqrt(trace / 2m) = 643" in warning.message
+    # the paper's lander, 0.64 m RMS radius: no warning
+    assert loads_deck(LONE, source="x.deck").warnings == ()
+
+
+def test_a_phase_set_of_an_implausible_value_is_located_at_the_set(case2_text):
+    text = edit(
+        case2_text,
+        "$phase  name = 'descent', end = 'time', value = 60.0  $end",
+        "$phase  name = 'descent', end = 'time', value = 60.0,\n"
+        "        set = 'atmosphere.density', 2.0e3  $end",
+    )
+    (warning,) = loads_deck(text, source="x.deck").warnings
+    assert warning.line == line_of(text, "set = 'atmosphere.density'")
+    assert "after phase 'descent' sets its values" in warning.message
+
+
+def test_an_implausible_table_value_is_located_at_its_csv_cell(tmp_path, case2_text):
+    (tmp_path / "atm.csv").write_text("altitude,density\n0,0.02\n5000,1.5e3\n20000,0.004\n")
+    text = edit(
+        case2_text,
+        "$atmosphere  model = 'constant', density = 0.0135  $end",
+        "$atmosphere  model = 'table', file = 'atm.csv'  $end",
+    )
+    path = tmp_path / "t.deck"
+    path.write_text(text)
+    (warning,) = load_deck(path).warnings
+    assert warning.file.endswith("atm.csv") and (warning.line, warning.col) == (3, 6)
+    assert "table density 1500 kg/m^3" in warning.message
+
+
+def test_impossible_values_stay_errors(tmp_path, case2_text):
+    for old, new in (
+        ("inertia = 238.02, 179.13, 212.51", "inertia = 238.02, 17.913, 212.51"),
+        ("mass = 16.0", "mass = -16.0"),
+        ("density = 0.0135", "density = -1.0"),
+    ):
+        path = tmp_path / "bad.deck"
+        path.write_text(edit(case2_text, old, new))
+        result = CliRunner().invoke(main, ["check", str(path)])
+        assert result.exit_code == 1, (new, result.output)
+        assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize("path", sorted(DECKS.glob("*.deck")), ids=lambda p: p.name)
+def test_no_bundled_deck_is_implausible(path):
+    assert load_deck(path).warnings == ()
