@@ -261,6 +261,8 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         )
         for warning in warnings + resolution_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
+        for where, warning in _trigger_start_warnings(deck.run):
+            click.echo(f"warning: {_located(deck, where, warning)}", err=True)
         if deck.dispersions:
             from posttraj.deck.dispersions import dispersion_warnings
             from posttraj.deck.spec import MonteCarloSpec
@@ -317,6 +319,71 @@ def _start_side_warnings(run) -> list[str]:
             f"the run stops at t_max with status MAX_TIME (a failure)"
         ]
     return []
+
+
+def _located(deck, path: str, message: str) -> str:
+    """``FILE:LINE:COL: message``, the deck line and a caret, at the deck value ``path``."""
+    from posttraj.deck.errors import Problem
+
+    loc = deck.where(path)
+    if loc is None:
+        return f"{deck.source}: {message}"
+    lines = deck.text.split("\n") if loc.file == deck.source else []
+    text = lines[loc.line - 1] if 0 < loc.line <= len(lines) else ""
+    return Problem(loc.file, loc.line, loc.col, message, text).format()
+
+
+def _trigger_start_warnings(run) -> list[tuple[str, str]]:
+    """(deck path, message) for each canopy trigger (line stretch, disreef) whose condition
+    already holds at the run's start (``executive.run.start_triggers``): the executive
+    fires it at once when it is armed (docs/PHYSICS.md, Reefing), not at the crossing the
+    deck describes, e.g. a disreef 'altitude' falling through 2990 m with the body at
+    2980 m.  A warning: the deck may mean it."""
+    from posttraj.executive.run import start_triggers
+    from posttraj.model.spec import EVENT_UNITS
+
+    try:
+        held, started = start_triggers(run)
+    except (ValueError, ArithmeticError):
+        return []  # the start's own problems are check's errors
+    out = []
+    canopies = {can.body: can for can in run.system.canopies}
+    for body, k, g in held:
+        can = canopies[body]
+        stage = can.stages[k - 1]
+        ev = can.line_stretch if k == 1 else stage.event
+        what = "line stretch" if k == 1 else f"the disreef to stage '{stage.name}'"
+        if ev.kind == "taut":
+            now = f"line '{ev.target}' is already taut at the start ({g:.3g} m past taut)"
+            when = f"when line '{ev.target}' comes taut"
+        else:
+            unit = EVENT_UNITS.get(ev.kind, "")
+            way, side = ("rises", "above") if ev.direction > 0 else ("falls", "below")
+            of = {"tension": "line ", "phase_time": ""}.get(ev.kind, "")
+            who = f" of {of}'{ev.target}'" if ev.target else ""
+            quantity = {"speed": "air-relative speed"}.get(ev.kind, ev.kind.replace("_", " "))
+            threshold = f"{ev.value:.6g} {unit}".rstrip()
+            when = f"when the {quantity}{who} {way} through {threshold}"
+            now = f"it is already {ev.value + g:.6g} {unit} at the start, {side} {threshold}"
+        if (body, k) in started:
+            then = "so it fires at once, at the run's start"
+        else:
+            armed = "at line stretch" if k == 2 else f"when stage '{can.stages[k - 2].name}' starts"
+            then = f"so it fires as soon as it is armed ({armed}) unless that changes first"
+        path = (
+            f"canopy.{body}.stretch_line"
+            if k == 1
+            else f"canopy.{body}.{stage.name}.{'disreef' if ev.kind == 'taut' else 'value'}"
+        )
+        out.append(
+            (
+                path,
+                f"canopy '{body}': {what} comes {when}, but {now}: its crossing is over, "
+                f"{then} (a trigger that holds when armed fires at once; docs/PHYSICS.md, "
+                "Reefing)",
+            )
+        )
+    return out
 
 
 def _stretch_line_warnings(run) -> list[str]:

@@ -312,6 +312,57 @@ def _initial_memory(P, t0, y0, h) -> Memory:
     return Memory(t0 - lag, out.lengths.copy(), mem_p, out.peaks.copy())
 
 
+def _start(run: RunSpec):
+    """The run's start as :func:`simulate` begins it: (pm, P, y, mem, marked, pending)
+    after the first phase's changes, the deployments and the canopy stages whose timers
+    are due at t0 (their records in ``pending``), with the memory at t0."""
+    t = float(run.initial.time)
+    pm = _apply_phase(PhaseModel(run.system), run.phases[0], t)
+    y = initial_state_vector(run, pm)
+    _check_above_ground(run, pm, y, t)
+    P = build_params(pm)
+    y = canopy.apply_deployments(run.system, P, y)
+    marked: frozenset = frozenset()  # (body, stage) whose end of fill is logged
+    pending: list[EventRecord] = []  # canopy events at the run start
+    pm, P, marked = _fire_due(pm, P, t, y, t, marked, run.phases[0].name, pending)
+    mem = _initial_memory(P, t, y, run.phases[0].dt or run.dt)
+    return pm, P, y, mem, marked, pending
+
+
+def start_triggers(run: RunSpec) -> tuple[list[tuple[str, int, float]], set[tuple[str, int]]]:
+    """The canopy trigger events of ``run`` at its start, as the executive sees them.
+
+    Returns ``(held, started)``: ``held`` lists ``(body, stage, g)`` for each trigger event
+    (stage 1: line stretch; later stages: disreef) whose condition already holds at t0, g =
+    quantity - value there on the side its direction crosses to (for 'taut', the line's
+    stretch past taut [m]); ``started`` the ``(body, stage)`` the run starts at t0 (a
+    trigger that holds fires as soon as it is armed: :func:`_holding`).  Events that
+    wait for their next crossing (:func:`waits_for_crossing`) are never held.
+    """
+    t = float(run.initial.time)
+    pm, P, y, mem, marked, _ = _start(run)
+    pm, P, marked = _fire_due(pm, P, t, y, t, marked, run.phases[0].name, [], mem, t)
+    started = {(body, k) for body, k, t0, *_ in pm.canopy_state if t0 == t}
+    triggers = []
+    for can in run.system.canopies:
+        events = [can.line_stretch] + [st.event for st in can.stages[1:]]
+        for k, ev in enumerate(events, start=1):
+            if ev is not None and ev.kind != "time" and not waits_for_crossing(ev):
+                triggers.append((can.body, k, ev))
+    if not triggers:
+        return [], started
+    rows = [_event_row(pm.system, ev) for _, _, ev in triggers]
+    g = _event_g(pm, P, t, y, mem, t, rows)
+    if g is None:
+        return [], started
+    held = [
+        (body, k, float(gi))
+        for (body, k, _), r, gi in zip(triggers, rows, g, strict=True)
+        if r[3] * gi > 0.0
+    ]
+    return held, started
+
+
 @interrupt.deferred_interrupts
 def simulate(
     run: RunSpec,
@@ -344,17 +395,9 @@ def simulate(
     t = float(run.initial.time)
     phases = run.phases
     _check_phases(run)
-    pm = _apply_phase(PhaseModel(system), phases[0], t)
-    y = initial_state_vector(run, pm)
-    _check_above_ground(run, pm, y, t)
+    pm, P, y, mem, marked, pending = _start(run)
     dt = phases[0].dt or run.dt
-    P = build_params(pm)
-    y = canopy.apply_deployments(system, P, y)
     t_run0 = t
-    marked: frozenset = frozenset()  # (body, stage) whose end of fill is logged
-    pending: list[EventRecord] = []  # canopy events at the run start
-    pm, P, marked = _fire_due(pm, P, t, y, t_run0, marked, phases[0].name, pending)
-    mem = _initial_memory(P, t, y, dt)
 
     from posttraj.executive.columns import (
         assemble_columns,
@@ -811,24 +854,37 @@ def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
     'tension' falling): a line is slack and unloaded before its load comes, so there the
     trigger waits for the crossing after it (a disreef once the opening load has
     decayed below a value)."""
-    ev_trig = [
-        a
-        for a in trig
-        if a.event is not None
-        and not (a.event.kind == "slack" or (a.event.kind == "tension" and a.event.direction < 0))
-    ]
+    ev_trig = [a for a in trig if a.event is not None and not waits_for_crossing(a.event)]
     rows = [_event_row(pm.system, a.event) for a in ev_trig]
     if not any(r[3] for r in rows):
         return []
+    g = _event_g(pm, P, t, y, mem, t_phase0, rows)
+    if g is None:  # the loop reports the failed solve at its start
+        return []
+    return [a for a, r, gi in zip(ev_trig, rows, g, strict=True) if r[3] * gi > 0.0]
+
+
+def waits_for_crossing(ev) -> bool:
+    """True if a trigger event whose condition holds when it is armed waits for its next
+    crossing instead of firing at once (:func:`_holding`): a line's way down ('slack', a
+    'tension' falling) and an event in either direction ('taut' is always rising)."""
+    if ev.kind in ("taut", "slack"):
+        return ev.kind == "slack"
+    return ev.direction == 0 or (ev.kind == "tension" and ev.direction < 0)
+
+
+def _event_g(pm, P, t, y, mem, t_phase0, rows) -> np.ndarray | None:
+    """g = quantity - value of each event row (:func:`_event_row`) at (t, y), as the
+    compiled loop evaluates it; None if the equilibrium points' solve fails there."""
     table = np.zeros((len(rows), 4), dtype=np.int64)
     table[:, ci.EVC_KIND] = [r[0] for r in rows]
     table[:, ci.EVC_TARGET] = [r[1] for r in rows]
     table[:, ci.EVC_DIRECTION] = [r[3] for r in rows]
     value = np.array([r[2] for r in rows], dtype=np.float64)
     out = rhs(t, y, P, mem)
-    if out.status != EP_CONVERGED:  # the loop reports the failed solve at its start
-        return []
-    g = ci._all_events(
+    if out.status != EP_CONVERGED:
+        return None
+    return ci._all_events(
         ci.Events(table, value),
         t,
         t_phase0,
@@ -839,7 +895,6 @@ def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
         out.points_rel_N,
         np.empty(len(rows)),
     )
-    return [a for a, r, gi in zip(ev_trig, rows, g, strict=True) if r[3] * gi > 0.0]
 
 
 def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events, mem=None, t_phase0=0.0):

@@ -1,0 +1,80 @@
+"""`posttraj check` warns of a canopy trigger (line stretch, disreef) whose condition already
+holds at the run's start: the executive fires it as soon as it is armed (docs/PHYSICS.md,
+Reefing), not at the crossing the deck describes.  A disreef 'altitude' falling through
+1600 m on a drop from 1500 m disreefed at line stretch, and check said only OK."""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+from deck_helpers import DECKS, edit, line_of
+
+from posttraj.cli import _trigger_start_warnings, main
+from posttraj.deck.load import load_deck, loads_deck
+
+DELAY = "name = 'full', disreef_delay = 6.0,"
+
+
+@pytest.fixture(scope="module")
+def drop_text() -> str:
+    return (DECKS / "earth_droptest.deck").read_text()
+
+
+def _disreef(text: str, kind: str, value: float, direction: str = "falling") -> str:
+    return edit(
+        text,
+        DELAY,
+        f"name = 'full', disreef = '{kind}', target = 'vehicle', value = {value}, "
+        f"direction = '{direction}',",
+    )
+
+
+def test_a_disreef_past_its_threshold_at_the_start_is_a_located_warning(tmp_path, drop_text):
+    text = _disreef(drop_text, "altitude", 1600.0)
+    path = tmp_path / "drop.deck"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    line = line_of(text, "value = 1600.0")
+    col = text.split("\n")[line - 1].index("value = 1600.0") + 1
+    assert (
+        f"warning: {path}:{line}:{col}: canopy 'main': the disreef to stage 'full' comes when "
+        "the altitude of 'vehicle' falls through 1600 m, but it is already 1500 m at the start, "
+        "below 1600 m: its crossing is over, so it fires as soon as it is armed (at line "
+        "stretch)"
+    ) in result.output
+
+
+def test_a_trigger_armed_at_the_start_fires_at_once(drop_text):
+    # line stretch at the run's start (no stretch_line): the disreef is armed at t0
+    text = edit(drop_text, "stretch_line = 'riser', cds_initial", "cds_initial")
+    deck = loads_deck(_disreef(text, "speed", 60.0), source="x.deck")
+    ((where, warning),) = _trigger_start_warnings(deck.run)
+    assert where == "canopy.main.full.value"
+    assert "air-relative speed of 'vehicle' falls through 60 m/s" in warning
+    assert "already 53.8516 m/s at the start" in warning
+    assert "so it fires at once, at the run's start" in warning
+
+
+def test_a_stretch_line_taut_at_the_start_is_warned_of(drop_text):
+    text = edit(drop_text, "offset_enu = 0.0, 0.0, 3.0", "offset_enu = 0.0, 0.0, 30.0")
+    deck = loads_deck(text, source="x.deck")
+    ((where, warning),) = _trigger_start_warnings(deck.run)
+    assert where == "canopy.main.stretch_line"
+    assert "line 'riser' is already taut at the start" in warning
+    assert deck.where(where).line == line_of(text, "stretch_line = 'riser'")
+
+
+@pytest.mark.parametrize(
+    ("value", "direction"),
+    [(1400.0, "falling"), (1600.0, "either"), (1600.0, "rising")],
+    ids=["falling-ahead", "either", "rising-ahead"],
+)
+def test_a_trigger_still_to_come_is_not_warned_of(drop_text, value, direction):
+    deck = loads_deck(_disreef(drop_text, "altitude", value, direction), source="x.deck")
+    assert _trigger_start_warnings(deck.run) == []
+
+
+def test_no_bundled_deck_has_a_trigger_holding_at_its_start():
+    for path in sorted(DECKS.glob("*.deck")):
+        assert _trigger_start_warnings(load_deck(path).run) == [], path.name
