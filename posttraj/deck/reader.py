@@ -39,11 +39,15 @@ class Context:
         label, k, rows = got
         if not 0 <= index < len(rows):
             return None
-        text = self.lines.get(label, ())[rows[index] - 1].rstrip("\r")
+        return self.cell_at(label, k, rows[index])
+
+    def cell_at(self, label: str, k: int, line: int) -> Loc:
+        """Where cell ``k`` (from 0) of line ``line`` of the CSV file ``label`` starts."""
+        text = self.lines.get(label, ())[line - 1].rstrip("\r")
         cells = text.split(",")
         col = 1 + sum(len(c) + 1 for c in cells[:k])
         col += len(cells[k]) - len(cells[k].lstrip(" \t")) if k < len(cells) else 0
-        return Loc(label, rows[index], col)
+        return Loc(label, line, col)
 
     def problem(self, loc: Loc | None, message: str) -> Problem:
         """``message`` at ``loc`` (the deck's start if None), with its line's text."""

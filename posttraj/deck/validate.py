@@ -654,16 +654,26 @@ def _read_coefficients(ctx, r: GroupReader, read_table) -> dict:
             return out
         label, text = got
         cols = {"alpha": "angle", "mach": None, "ca": None, "cn": None, "cm": None}
-        table = parse_table(ctx, label, text, cols, ("alpha", "ca"))
+        cells: dict = {}
+        table = parse_table(ctx, label, text, cols, ("alpha", "ca"), cells)
         if table is None:
             return out
-        grid = _grid_from_rows(table)
-        if isinstance(grid, str):
-            ctx.error(r.loc("aero_table"), f"{label}: {grid}")
+        grid, rows = _grid_from_rows(table)
+        if isinstance(grid, str):  # a row twice: at its alpha cell; one missing: at the key
+            k, lines = cells["alpha"]
+            if rows:
+                ctx.error(ctx.cell_at(label, k, lines[rows[0]]), grid)
+            else:
+                ctx.error(r.loc("aero_table"), f"{label}: {grid}")
             return out
         out.update(grid)
         for key in _COEFF_KEYS:
             ctx.prov[r.prefix + key] = r.loc("aero_table")
+        # value i of each grid field is located at the cell of the row it came from
+        for key, column in zip(_COEFF_KEYS, ("alpha", "mach", "ca", "cn", "cm"), strict=True):
+            if column in cells:
+                k, lines = cells[column]
+                ctx.cells[r.prefix + key] = (label, k, tuple(lines[j] for j in rows[key]))
         return out
     if not any(r.has(k) for k in _COEFF_KEYS):
         return out
@@ -687,33 +697,48 @@ def _read_coefficients(ctx, r: GroupReader, read_table) -> dict:
     return out
 
 
-def _grid_from_rows(table: dict) -> dict | str:
-    """Grid fields from long-form rows, or why the rows are not a full grid."""
+def _grid_from_rows(table: dict):
+    """Grid fields from long-form rows and, for each field, the data row each of its
+    values came from: ``(fields, {field: row indices})``; or why the rows are not a full
+    grid: ``(message, [the offending row])`` (``[]`` for a row missing from the grid)."""
     alpha = table["alpha"]
     mach = table.get("mach") or (0.0,) * len(alpha)
-    zeros = (0.0,) * len(alpha)
-    cn, cm = table.get("cn") or zeros, table.get("cm") or zeros
     a_grid, m_grid = sorted(set(alpha)), sorted(set(mach))
-    cells: dict[tuple[float, float], tuple[float, float, float]] = {}
-    for a, m, x, y, z in zip(alpha, mach, table["ca"], cn, cm, strict=True):
+    cells: dict[tuple[float, float], int] = {}  # (alpha, mach) -> its data row
+    for j, (a, m) in enumerate(zip(alpha, mach, strict=True)):
         if (a, m) in cells:
-            return f"two rows for alpha = {a!r} rad, mach = {m!r}"
-        cells[(a, m)] = (x, y, z)
+            return (
+                f"two rows for alpha = {math.degrees(a):.6g} deg, mach = {m!r} (data rows "
+                f"{cells[(a, m)] + 1} and {j + 1})"
+            ), [j]
+        cells[(a, m)] = j
     missing = [(a, m) for a in a_grid for m in m_grid if (a, m) not in cells]
     if missing:
         a, m = missing[0]
         return (
             f"rows do not fill the grid of {len(a_grid)} angles x {len(m_grid)} Mach numbers "
             f"({len(missing)} missing, e.g. alpha = {math.degrees(a):.6g} deg, mach = {m:.6g})"
-        )
-    rows = [cells[(a, m)] for a in a_grid for m in m_grid]
-    return dict(
+        ), []
+    rows = [cells[(a, m)] for a in a_grid for m in m_grid]  # alpha-major
+    first = {}  # the first row of each grid value
+    for j in range(len(alpha) - 1, -1, -1):
+        first[("a", alpha[j])], first[("m", mach[j])] = j, j
+    zeros = (0.0,) * len(alpha)
+    fields = dict(
         aero_alpha=tuple(a_grid),
         aero_mach=tuple(m_grid) if "mach" in table else (),
-        ca=tuple(r[0] for r in rows),
-        cn=tuple(r[1] for r in rows),
-        cm=tuple(r[2] for r in rows),
+        ca=tuple(table["ca"][j] for j in rows),
+        cn=tuple((table.get("cn") or zeros)[j] for j in rows),
+        cm=tuple((table.get("cm") or zeros)[j] for j in rows),
     )
+    sources = {
+        "aero_alpha": [first[("a", a)] for a in a_grid],
+        "aero_mach": [first[("m", m)] for m in m_grid],
+        "ca": rows,
+        "cn": rows,
+        "cm": rows,
+    }
+    return fields, sources
 
 
 def _read_confluence(ctx, group) -> Confluence | None:

@@ -761,14 +761,33 @@ def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
             )
         return
     na, nm = len(b.aero_alpha), max(1, len(b.aero_mach))
-    where = _out_of_order(b.aero_alpha, unit="rad")
-    if where or not (0 <= b.aero_alpha[0] and b.aero_alpha[-1] <= math.pi):
+    # each problem names its value (aero_alpha[i]): the deck's value, or a long-form
+    # aero_table's cell
+    if where := _out_of_order(b.aero_alpha, unit="rad"):
         add(
-            f"{n}.aero_alpha",
+            f"{n}.aero_alpha[{_disorder(b.aero_alpha)}]",
             f"angle-of-attack grid of '{n}' must be strictly increasing within 0..180 deg{where}",
         )
+    elif outside := [i for i, a in enumerate(b.aero_alpha) if not 0 <= a <= math.pi]:
+        i = outside[0]
+        add(
+            f"{n}.aero_alpha[{i}]",
+            f"angle-of-attack grid of '{n}' must lie within 0..180 deg (the total angle of "
+            f"attack), found {math.degrees(b.aero_alpha[i]):.6g} deg (value {i + 1} of "
+            f"{len(b.aero_alpha)})",
+        )
     if where := _out_of_order(b.aero_mach):
-        add(f"{n}.aero_mach", f"Mach grid of '{n}' must be strictly increasing{where}")
+        add(
+            f"{n}.aero_mach[{_disorder(b.aero_mach)}]",
+            f"Mach grid of '{n}' must be strictly increasing{where}",
+        )
+    elif negative := [i for i, m in enumerate(b.aero_mach) if not m >= 0]:
+        i = negative[0]
+        add(
+            f"{n}.aero_mach[{i}]",
+            f"Mach grid of '{n}' must be >= 0, found {b.aero_mach[i]!r} (value {i + 1} of "
+            f"{len(b.aero_mach)})",
+        )
     for key in ("ca", "cn", "cm"):
         vals = getattr(b, key)
         if len(vals) != na * nm:
@@ -776,8 +795,11 @@ def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
                 f"{n}.{key}",
                 f"{key} of '{n}' has {len(vals)} values; the grid needs {na} x {nm} = {na * nm}",
             )
-        elif not all(_finite(v) for v in vals):
-            add(f"{n}.{key}", f"{key} of '{n}' has a non-finite value")
+        elif bad := [i for i, v in enumerate(vals) if not _finite(v)]:
+            add(
+                f"{n}.{key}[{bad[0]}]",
+                f"{key} of '{n}' has a non-finite value (value {bad[0] + 1} of {len(vals)})",
+            )
     if b.cd_mach:
         add(f"{n}.cd_mach", f"'{n}' has both a CD(Mach) table and coefficient tables: give one")
     if not b.sref > 0:

@@ -9,6 +9,8 @@ with that line echoed; an inline table still points at its deck key.
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 from click.testing import CliRunner
 from deck_helpers import DECKS, edit
@@ -121,3 +123,50 @@ def test_an_atmosphere_tables_temperature_and_pressure_are_absolute(
     p = _one(_deck(tmp_path, "atm.csv", header + rows, new=TABLE))
     assert message in p.message, p.format()
     assert (p.file.endswith("atm.csv"), p.line, p.col) == (True, line, col), p.format()
+
+
+def _aero_deck(tmp_path, edit_csv):
+    """mars_dgb_aero.deck in ``tmp_path`` with its long-form aero_table edited."""
+    shutil.copytree(DECKS / "tables", tmp_path / "tables")
+    csv = tmp_path / "tables" / "dgb_aero.csv"
+    csv.write_text(edit_csv(csv.read_text()))
+    (tmp_path / "m.deck").write_text((DECKS / "mars_dgb_aero.deck").read_text())
+    return tmp_path / "m.deck", csv.read_text().splitlines()
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("\n180, ", "\n200, ", "must lie within 0..180 deg (the total angle of attack)"),
+        ("\n0, 0.9,", "\n0, 0.6,", "two rows for alpha = 0 deg, mach = 0.6 (data rows 3 and 4)"),
+        (", 2.0, ", ", -2.0, ", "Mach grid of 'parachute' must be >= 0"),
+    ],
+    ids=["alpha-range", "row-twice", "negative-mach"],
+)
+def test_a_long_form_aero_table_value_is_located_at_its_cell(tmp_path, old, new, message):
+    """The long form's values were located at the deck's aero_table key (the other tables
+    at their cells since 84b46c4): its grid values are mapped back to the rows they came
+    from (a grid value at the first row holding it; a row given twice at the second)."""
+    path, lines = _aero_deck(tmp_path, lambda text: text.replace(old, new))
+    p = _one(path)
+    assert message in p.message, p.format()
+    cut = new.strip("\n")
+    line = next(
+        i
+        for i, s in enumerate(lines, start=1)
+        if s.startswith(cut) or (cut.startswith(",") and cut in s and not s.startswith("#"))
+    )
+    if "two rows" in message:
+        line += 1  # the second of the two rows
+    col = lines[line - 1].index("-2.0") + 1 if "Mach" in message else 1  # else: the alpha cell
+    assert (p.file.endswith("dgb_aero.csv"), p.line, p.col) == (True, line, col), p.format()
+    assert p.source_line.rstrip("\n") == lines[line - 1]
+
+
+def test_an_inline_coefficient_grid_value_is_located_at_the_value(tmp_path):
+    inline = "aero_alpha_deg = 0, 10, 200, ca = 1, 2, 3"
+    text = edit(CASE2, "cd = 0.46, sref = 178.47", f"sref = 178.47, {inline}")
+    (tmp_path / "t.deck").write_text(text)
+    p = _one(tmp_path / "t.deck")
+    assert "found 200 deg (value 3 of 3)" in p.message
+    assert p.source_line[p.col - 1 :].startswith("200, ca"), p.format()
