@@ -53,6 +53,10 @@ DENSEST_MATERIAL = 22590.0
 # RMS distance of a body's mass from its CG, sqrt(trace(I) / 2m) [m]: a 45.7 m canopy
 # (Ares I main, the largest flown) has ~20 m.
 MAX_GYRATION = 200.0
+# Drag coefficient on a body's own reference area: ~0.3 to ~1 for parachutes on their
+# nominal area, up to ~2 for a flat plate or a cup normal to the flow (Hoerner, Fluid-
+# Dynamic Drag, 1965, ch. 3).
+MAX_CD = 5.0
 # Reference area [m^2]: the largest parachute flown (Ares I main, 45.7 m) has ~1640 m^2.
 MAX_SREF = 10000.0
 
@@ -82,7 +86,8 @@ def _planet(system: System) -> list[tuple[str, str]]:
         )
         return out  # gravity and density follow from the same slip
     g = pl.mu / pl.r_equator**2
-    rho = 3.0 * pl.mu / (4.0 * math.pi * GRAVITATIONAL_CONSTANT * pl.r_equator**2 * pl.r_polar)
+    # of the sphere of radius r_equator: a slip in r_polar is the flattening's warning
+    rho = 3.0 * pl.mu / (4.0 * math.pi * GRAVITATIONAL_CONSTANT * pl.r_equator**3)
     why = []
     if _outside(g, SURFACE_GRAVITY_RANGE):
         lo, hi = SURFACE_GRAVITY_RANGE
@@ -93,7 +98,7 @@ def _planet(system: System) -> list[tuple[str, str]]:
     if _outside(rho, PLANET_DENSITY_RANGE):
         lo, hi = PLANET_DENSITY_RANGE
         why.append(
-            f"mean density 3 mu / (4 pi G r_equator^2 r_polar) = {rho:.3g} kg/m^3 (planets: "
+            f"mean density 3 mu / (4 pi G r_equator^3) = {rho:.3g} kg/m^3 (planets: "
             f"687 (Saturn) to 5514 (Earth); expected {lo:g} to {hi:g})"
         )
     if why:
@@ -222,6 +227,21 @@ def _bodies(system: System) -> list[tuple[str, str]]:
                     "canopies): a parachute is typically 1 to 10 % of its load; is the unit kg?",
                 )
             )
+        cds = [(f"{b.name}.cd", b.cd)] + [
+            (f"{b.name}.cd_values[{i}]", c) for i, c in enumerate(b.cd_values)
+        ]
+        for path, cd in cds:
+            if math.isfinite(cd) and cd > MAX_CD:
+                out.append(
+                    (
+                        path,
+                        f"drag coefficient {cd:.6g} of '{b.name}' is above {MAX_CD:g}: on the "
+                        "body's own reference area it is ~0.3 to 1 for a parachute, up to ~2 "
+                        "for a plate or cup normal to the flow; is it in percent, or a drag "
+                        "area CdS (give sref the area)?",
+                    )
+                )
+                break
         if math.isfinite(b.sref) and b.sref > MAX_SREF:
             out.append(
                 (

@@ -33,6 +33,7 @@ CASES = [
         "outside 1000 to 500000 m",
     ),
     ("sref = 178.47", "sref = 178470.0", "sref = 178470.0", "above 10000 m^2"),
+    ("cd = 0.46", "cd = 46.0", "cd = 46.0", "drag coefficient 46 of 'parachute' is above 5"),
     (
         "density = 0.0135  $end",
         "density = 0.0135, speed_of_sound = 0.24  $end",
