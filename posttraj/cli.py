@@ -256,12 +256,11 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         warnings = (
             initial_range_warnings(deck.run)
             + _time_limit_warnings(deck.run)
-            + _start_side_warnings(deck.run)
             + _stretch_line_warnings(deck.run)
         )
         for warning in warnings + resolution_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
-        for where, warning in _trigger_start_warnings(deck.run):
+        for where, warning in _start_side_warnings(deck.run) + _trigger_start_warnings(deck.run):
             click.echo(f"warning: {_located(deck, where, warning)}", err=True)
         if deck.dispersions:
             from posttraj.deck.dispersions import dispersion_warnings
@@ -298,27 +297,62 @@ def _time_limit_warnings(run) -> list[str]:
     return out
 
 
-def _start_side_warnings(run) -> list[str]:
-    """The first phase ends on its target's altitude crossing a value in one direction
-    from the side it cannot cross from (falling through a value above the start, rising
-    through one below): the phase ends only if the body first climbs (or falls) past it,
-    else at t_max (MAX_TIME, a failure).  A warning: a body can climb."""
-    from posttraj.executive.ranges import initial_altitudes
+def _start_side_warnings(run) -> list[tuple[str, str]]:
+    """(deck path, message) when the first phase ends on a crossing in one direction but
+    its quantity starts on the side it crosses to (an altitude falling through a value
+    above the start, a speed falling through one above it, a line taut at the start for a
+    'taut' end): the phase ends only if the quantity first crosses back, else at t_max
+    (MAX_TIME, a failure).  The start's values are the executive's own
+    (``executive.run.start_events``).  A warning: a body can climb, a line can go slack.
+    Not a line's way down ('slack', a 'tension' falling), which comes after its load."""
+    from posttraj.executive.run import start_events, waits_for_crossing
+    from posttraj.model.spec import EVENT_UNITS
 
-    end = run.phases[0].end
-    if end.kind != "altitude" or end.direction == 0:
+    ph = run.phases[0]
+    end = ph.end
+    if end.kind in ("time", "phase_time") or waits_for_crossing(end):
         return []
-    alt = initial_altitudes(run)[end.target]
-    falling = end.direction < 0
-    if (alt < end.value) if falling else (alt > end.value):
-        way, past = ("falling", "climbs above") if falling else ("rising", "falls below")
+    try:
+        values, _ = start_events(run, [end])
+    except (ValueError, ArithmeticError):
+        return []  # the start's own problems are check's errors
+    if not values:
+        return []  # the equilibrium points' solve failed at the start: the run says so
+    g = values[0]
+    rising = end.direction > 0 or end.kind == "taut"
+    if not (g > 0 if rising else g < 0):
+        return []
+    tail = "else the run stops at t_max with status MAX_TIME (a failure)"
+    if end.kind == "taut":
         return [
-            f"phase '{run.phases[0].name}' ends on {end.target}'s altitude {way} through "
-            f"{end.value:g} m, but {end.target} starts at {alt:.6g} m, on the side it "
-            f"crosses to: it ends only if {end.target} first {past} {end.value:g} m, else "
-            f"the run stops at t_max with status MAX_TIME (a failure)"
+            (
+                f"phase.{ph.name}.end",
+                f"phase '{ph.name}' ends when line '{end.target}' comes taut, but it is already "
+                f"taut at the start ({g:.3g} m past taut): it ends only if the line first goes "
+                f"slack and comes taut again, {tail}",
+            )
         ]
-    return []
+    value, now, who = end.value, end.value + g, end.target
+    if end.kind == "altitude":
+        way, past = ("rising", "falls below") if rising else ("falling", "climbs above")
+        message = (
+            f"phase '{ph.name}' ends on {who}'s altitude {way} through {value:g} m, but {who} "
+            f"starts at {now:.6g} m, on the side it crosses to: it ends only if {who} first "
+            f"{past} {value:g} m, {tail}"
+        )
+    else:
+        unit = EVENT_UNITS.get(end.kind, "")
+        quantity = {"speed": "air-relative speed"}.get(end.kind, end.kind.replace("_", " "))
+        of = "line " if end.kind == "tension" else ""
+        way, side, back = (
+            ("rises", "above", "falls below") if rising else ("falls", "below", "rises above")
+        )
+        message = (
+            f"phase '{ph.name}' ends when the {quantity} of {of}'{who}' {way} through "
+            f"{value:g} {unit}, but it is already {now:.6g} {unit} at the start, {side} it (the "
+            f"side it crosses to): it ends only if it first {back} {value:g} {unit}, {tail}"
+        )
+    return [(f"phase.{ph.name}.value", message)]
 
 
 def _located(deck, path: str, message: str) -> str:

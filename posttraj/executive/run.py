@@ -329,36 +329,57 @@ def _start(run: RunSpec):
     return pm, P, y, mem, marked, pending
 
 
-def start_triggers(run: RunSpec) -> tuple[list[tuple[str, int, float]], set[tuple[str, int]]]:
-    """The canopy trigger events of ``run`` at its start, as the executive sees them.
+def start_events(run: RunSpec, events) -> tuple[list[float] | None, set[tuple[str, int]]]:
+    """``events`` (``model.spec.Event``, not 'time') at the run's start, as the first
+    phase's loop sees them: after its changes, the deployments, and the canopy stages
+    that start at t0.
 
-    Returns ``(held, started)``: ``held`` lists ``(body, stage, g)`` for each trigger event
-    (stage 1: line stretch; later stages: disreef) whose condition already holds at t0, g =
-    quantity - value there on the side its direction crosses to (for 'taut', the line's
-    stretch past taut [m]); ``started`` the ``(body, stage)`` the run starts at t0 (a
-    trigger that holds fires as soon as it is armed: :func:`_holding`).  Events that
-    wait for their next crossing (:func:`waits_for_crossing`) are never held.
+    Returns ``(g, started)``: g = quantity - value of each event at t0 (for 'taut' and
+    'slack', the line's stretch past taut [m]; an altitude the exact geodetic one, not the
+    loop's far-away bound), None if the equilibrium points' solve fails there; and the
+    ``(body, stage)`` of the canopy stages the run starts at t0 (:func:`_fire_due`).
     """
     t = float(run.initial.time)
     pm, P, y, mem, marked, _ = _start(run)
     pm, P, marked = _fire_due(pm, P, t, y, t, marked, run.phases[0].name, [], mem, t)
     started = {(body, k) for body, k, t0, *_ in pm.canopy_state if t0 == t}
+    if not events:
+        return [], started
+    rows = [_event_row(pm.system, ev) for ev in events]
+    g = _event_g(pm, P, t, y, mem, t, rows)
+    if g is None:
+        return None, started
+    out = []
+    for ev, r, gi in zip(events, rows, g, strict=True):
+        if ev.kind == "altitude":
+            o = int(P.body_offset[r[1]]) + S_R
+            gi = geodetic_N(y[o : o + 3].copy(), t, P.omega_planet, P.r_eq, P.r_pol)[2] - ev.value
+        out.append(float(gi))
+    return out, started
+
+
+def start_triggers(run: RunSpec) -> tuple[list[tuple[str, int, float]], set[tuple[str, int]]]:
+    """The canopy trigger events of ``run`` that already hold at its start.
+
+    Returns ``(held, started)``: ``held`` lists ``(body, stage, g)`` for each trigger event
+    (stage 1: line stretch; later stages: disreef) whose g (:func:`start_events`) is on
+    the side its direction crosses to; ``started`` the ``(body, stage)`` the run starts
+    at t0 (a trigger that holds fires as soon as it is armed: :func:`_holding`).  Events
+    that wait for their next crossing (:func:`waits_for_crossing`) are never held.
+    """
     triggers = []
     for can in run.system.canopies:
         events = [can.line_stretch] + [st.event for st in can.stages[1:]]
         for k, ev in enumerate(events, start=1):
             if ev is not None and ev.kind != "time" and not waits_for_crossing(ev):
                 triggers.append((can.body, k, ev))
-    if not triggers:
-        return [], started
-    rows = [_event_row(pm.system, ev) for _, _, ev in triggers]
-    g = _event_g(pm, P, t, y, mem, t, rows)
-    if g is None:
+    g, started = start_events(run, [ev for _, _, ev in triggers])
+    if not g:
         return [], started
     held = [
-        (body, k, float(gi))
-        for (body, k, _), r, gi in zip(triggers, rows, g, strict=True)
-        if r[3] * gi > 0.0
+        (body, k, gi)
+        for (body, k, ev), gi in zip(triggers, g, strict=True)
+        if _event_row(run.system, ev)[3] * gi > 0.0
     ]
     return held, started
 

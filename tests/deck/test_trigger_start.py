@@ -78,3 +78,42 @@ def test_a_trigger_still_to_come_is_not_warned_of(drop_text, value, direction):
 def test_no_bundled_deck_has_a_trigger_holding_at_its_start():
     for path in sorted(DECKS.glob("*.deck")):
         assert _trigger_start_warnings(load_deck(path).run) == [], path.name
+
+
+CASE2 = (DECKS / "case2_equilibrium.deck").read_text()
+
+
+@pytest.mark.parametrize(
+    ("end", "said"),
+    [
+        (
+            "end = 'speed', target = 'lander', value = 5.0, direction = 'falling'",
+            "ends when the air-relative speed of 'lander' falls through 5 m/s, but it is "
+            "already 0 m/s at the start, below it (the side it crosses to): it ends only if it "
+            "first rises above 5 m/s",
+        ),
+        (
+            "end = 'dynamic_pressure', target = 'parachute', value = 100.0, direction = 'falling'",
+            "ends when the dynamic pressure of 'parachute' falls through 100 Pa, but it is "
+            "already 0 Pa at the start",
+        ),
+        ("end = 'speed', target = 'lander', value = 5.0, direction = 'rising'", None),
+        ("end = 'tension', target = 'riser_1', value = 100.0, direction = 'falling'", None),
+    ],
+    ids=["speed-falling", "q-falling", "speed-rising", "tension-falling"],
+)
+def test_a_first_phase_end_past_its_threshold_is_a_located_warning(tmp_path, end, said):
+    """The first phase's end on any crossing (not only an altitude's, f66c6e4) from the side
+    it crosses to: a fall from rest ending on the speed falling through 5 m/s ends only
+    after the speed first rises above it; check said OK."""
+    text = edit(CASE2, "end = 'time', value = 60.0", end)
+    path = tmp_path / "end.deck"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    if said is None:
+        assert "warning" not in result.output, result.output
+        return
+    line = line_of(text, end)
+    col = text.split("\n")[line - 1].index("value =") + 1
+    assert f"warning: {path}:{line}:{col}: phase 'descent' {said}" in result.output
