@@ -105,6 +105,9 @@ def run_deck(
     check_outdir(outdir, deck_path, overwrite, keep=[path for _, path in deck.tables])
     run = dataclasses.replace(deck.run, strict=True) if strict else deck.run
     traj = simulate(run, on_chunk=on_chunk)
+    if deck.warnings:  # implausible deck values (check's warnings): not a clean OK either
+        said = tuple(f"{w.file}:{w.line}:{w.col}: {w.message}" for w in deck.warnings)
+        traj = dataclasses.replace(traj, warnings=(*said, *traj.warnings))
     extra = {}
     if verify_dt or deck.run.verify_dt:
         from posttraj.verify import verify_dt as _verify

@@ -132,3 +132,22 @@ def test_impossible_values_stay_errors(tmp_path, case2_text):
 @pytest.mark.parametrize("path", sorted(DECKS.glob("*.deck")), ids=lambda p: p.name)
 def test_no_bundled_deck_is_implausible(path):
     assert load_deck(path).warnings == ()
+
+
+def test_a_run_of_an_implausible_deck_says_warn(tmp_path):
+    """`posttraj run` of a deck check warns of says WARN and lists the warning in
+    summary.json (it said a plain OK)."""
+    import json
+
+    path = tmp_path / "lone.deck"
+    path.write_text(
+        edit(LONE, "mass = 761.0", "mass = 7.61e8")
+        .replace("t_max = 1.0", "t_max = 0.1")
+        .replace("value = 1.0", "value = 0.1")
+    )
+    out = tmp_path / "out"
+    result = CliRunner().invoke(main, ["run", str(path), "-o", str(out), "--no-plots"])
+    assert result.exit_code == 0, result.output
+    assert "WARN" in result.output and "mass of 'lander' is 7.61e+08 kg" in result.output
+    (said,) = json.loads((out / "summary.json").read_text())["warnings"]
+    assert said.startswith(f"{path}:5:") and "outside 0.001 to 1e+06 kg" in said
