@@ -947,6 +947,8 @@ def mc(
         sys.exit(1)
     from posttraj.deck.dispersions import dispersion_warnings
 
+    for located in camp.spec.warnings:  # implausible deck values, at their FILE:LINE:COL
+        click.echo(f"warning: {located.format()}", err=True)
     for warning in dispersion_warnings(camp.spec.run, camp.plan.dispersions, camp.n):
         click.echo(f"warning: {warning}", err=True)
     try:

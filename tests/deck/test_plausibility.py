@@ -151,3 +151,16 @@ def test_a_run_of_an_implausible_deck_says_warn(tmp_path):
     assert "WARN" in result.output and "mass of 'lander' is 7.61e+08 kg" in result.output
     (said,) = json.loads((out / "summary.json").read_text())["warnings"]
     assert said.startswith(f"{path}:5:") and "outside 0.001 to 1e+06 kg" in said
+
+
+def test_a_campaign_of_an_implausible_deck_says_so(tmp_path):
+    path = tmp_path / "lone.deck"
+    text = edit(LONE, "mass = 761.0", "mass = 7.61e8").replace("value = 1.0", "value = 0.05")
+    path.write_text(
+        text + "$dispersion  target = 'lander.mass', distribution = 'uniform', "
+        "half_width_percent = 1  $end\n"
+    )
+    args = ["mc", str(path), "-n", "2", "--workers", "1", "-o", str(tmp_path / "c")]
+    result = CliRunner().invoke(main, [*args, "--no-report", "--no-trajectories"])
+    assert result.exit_code == 0, result.output
+    assert f"warning: {path}:5:" in result.output and "is 7.61e+08 kg" in result.output
