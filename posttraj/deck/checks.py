@@ -139,14 +139,15 @@ def check_run(run: RunSpec, estimates: bool = True) -> list[tuple[str, str]]:
 def run_warnings(run: RunSpec) -> list[tuple[str, str]]:
     """Possible but implausible values of a run (:mod:`posttraj.model.plausibility`),
     including those a phase's ``set`` brings (located at that ``set``)."""
-    out = implausible_values(run.system)
+    ground = run.ground_altitude if _finite(run.ground_altitude) else 0.0
+    out = implausible_values(run.system, ground)
     seen = {p for p, _ in out}
     current = run
     for ph in run.phases:
         if not ph.set:
             continue
         current = paths.set_values(current, ph.set)
-        for path, msg in implausible_values(current.system):
+        for path, msg in implausible_values(current.system, ground):
             if path not in seen:
                 seen.add(path)
                 out.append(

@@ -65,9 +65,10 @@ def _outside(value: float, bounds: tuple[float, float]) -> bool:
     return math.isfinite(value) and not bounds[0] <= value <= bounds[1]
 
 
-def implausible_values(system: System) -> list[tuple[str, str]]:
-    """Warnings for the planet, atmosphere and bodies of ``system`` (see the module)."""
-    return _planet(system) + _atmosphere(system) + _bodies(system)
+def implausible_values(system: System, ground_altitude: float = 0.0) -> list[tuple[str, str]]:
+    """Warnings for the planet, atmosphere and bodies of ``system`` (see the module); an
+    exponential atmosphere's density is also read at ``ground_altitude`` [m] (its surface)."""
+    return _planet(system) + _atmosphere(system, ground_altitude) + _bodies(system)
 
 
 def _planet(system: System) -> list[tuple[str, str]]:
@@ -133,7 +134,7 @@ def _planet(system: System) -> list[tuple[str, str]]:
     return out
 
 
-def _atmosphere(system: System) -> list[tuple[str, str]]:
+def _atmosphere(system: System, ground: float) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
     atm = system.atmosphere
     scale = atm.density_scale if math.isfinite(atm.density_scale) else 1.0
@@ -141,6 +142,17 @@ def _atmosphere(system: System) -> list[tuple[str, str]]:
         densities = [("atmosphere.density", "density", atm.density)]
     elif isinstance(atm, ExponentialAtmosphere):
         densities = [("atmosphere.density0", "density0", atm.density0)]
+        rise = (atm.reference_altitude - ground) / atm.scale_height  # e-folds to the ground
+        if 0 < rise < 700 and atm.density0 <= MAX_AIR_DENSITY and atm.scale_height > 0:
+            at_ground = atm.density0 * math.exp(rise)
+            densities.append(
+                (
+                    "atmosphere.reference_altitude",
+                    f"density at the ground ({ground:g} m; density0 at reference_altitude "
+                    f"{atm.reference_altitude:g} m, scale_height {atm.scale_height:g} m) is",
+                    at_ground,
+                )
+            )
     elif isinstance(atm, TabulatedAtmosphere) and atm.density:
         i = max(range(len(atm.density)), key=lambda j: atm.density[j])
         densities = [(f"atmosphere.density[{i}]", "table density", atm.density[i])]

@@ -32,6 +32,13 @@ CASES = [
         "scale_height = 11.1",
         "outside 1000 to 500000 m",
     ),
+    (
+        "model = 'constant', density = 0.0135",
+        "model = 'exponential', density0 = 0.0135, scale_height = 11100.0, "
+        "reference_altitude_km = 200.0",
+        "reference_altitude_km = 200.0",
+        "density at the ground (0 m; density0 at reference_altitude 200000 m",
+    ),
     ("sref = 178.47", "sref = 178470.0", "sref = 178470.0", "above 10000 m^2"),
     ("cd = 0.46", "cd = 46.0", "cd = 46.0", "drag coefficient 46 of 'parachute' is above 5"),
     (
