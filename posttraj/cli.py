@@ -260,7 +260,12 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         )
         for warning in warnings + resolution_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
-        for where, warning in _start_side_warnings(deck.run) + _trigger_start_warnings(deck.run):
+        at_start = (
+            _start_side_warnings(deck.run)
+            + _trigger_start_warnings(deck.run)
+            + _recontact_start_warnings(deck.run)
+        )
+        for where, warning in at_start:
             click.echo(f"warning: {_located(deck, where, warning)}", err=True)
         if deck.dispersions:
             from posttraj.deck.dispersions import dispersion_warnings
@@ -417,6 +422,34 @@ def _trigger_start_warnings(run) -> list[tuple[str, str]]:
                 "Reefing)",
             )
         )
+    return out
+
+
+def _recontact_start_warnings(run) -> list[tuple[str, str]]:
+    """(deck path, message) for each recontact whose bodies start closer than its distance:
+    its event is their distance falling below it, so the contact they start in is never
+    logged, and a later one only after they first separate beyond it."""
+    from posttraj.executive.run import start_distances
+
+    if not run.system.recontacts:
+        return []
+    try:
+        distances = start_distances(run)
+    except (ValueError, ArithmeticError):
+        return []  # the start's own problems are check's errors
+    out = []
+    for rc in run.system.recontacts:
+        d = distances[rc.name]
+        if d < rc.distance * (1.0 - 1e-9):  # not a start at the distance (earth_droptest's)
+            out.append(
+                (
+                    f"recontact.{rc.name}.distance",
+                    f"recontact '{rc.name}': '{rc.body_a}' and '{rc.body_b}' start {d:.6g} m "
+                    f"apart, within its distance {rc.distance:g} m: its event is their distance "
+                    f"falling below {rc.distance:g} m, so the contact they start in is not "
+                    "logged, and a later one only once they have first moved apart beyond it",
+                )
+            )
     return out
 
 

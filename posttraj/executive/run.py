@@ -358,6 +358,15 @@ def start_events(run: RunSpec, events) -> tuple[list[float] | None, set[tuple[st
     return out, started
 
 
+def start_distances(run: RunSpec) -> dict[str, float]:
+    """The CG distance [m] of each recontact's two bodies at the run's start, by name."""
+    pm, _, y, *_ = _start(run)
+    r = {b.name: y[pm.layout.slice(f"{b.name}.r_BN_N")] for b in run.system.bodies}
+    return {
+        rc.name: float(np.linalg.norm(r[rc.body_a] - r[rc.body_b])) for rc in run.system.recontacts
+    }
+
+
 def start_triggers(run: RunSpec) -> tuple[list[tuple[str, int, float]], set[tuple[str, int]]]:
     """The canopy trigger events of ``run`` that already hold at its start.
 

@@ -117,3 +117,24 @@ def test_a_first_phase_end_past_its_threshold_is_a_located_warning(tmp_path, end
     line = line_of(text, end)
     col = text.split("\n")[line - 1].index("value =") + 1
     assert f"warning: {path}:{line}:{col}: phase 'descent' {said}" in result.output
+
+
+def test_a_recontact_whose_bodies_start_within_its_distance_is_warned_of(tmp_path, drop_text):
+    """The drop test's bag 2 m above the vehicle with a 3 m recontact distance: the event
+    is the distance falling below 3 m, so the start inside it was never logged."""
+    text = edit(drop_text, "offset_enu = 0.0, 0.0, 3.0", "offset_enu = 0.0, 0.0, 2.0")
+    path = tmp_path / "bag.deck"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    line = line_of(text, "name = 'bag_recontact'")
+    col = text.split("\n")[line - 1].index("distance = 3.0") + 1
+    assert (
+        f"warning: {path}:{line}:{col}: recontact 'bag_recontact': 'main' and 'vehicle' start "
+        "2 m apart, within its distance 3 m"
+    ) in result.output
+    # the bundled deck starts the bag at the distance itself: not within it
+    assert (
+        "recontact"
+        not in CliRunner().invoke(main, ["check", str(DECKS / "earth_droptest.deck")]).output
+    )
