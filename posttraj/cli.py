@@ -364,7 +364,7 @@ def _located(deck, path: str, message: str) -> str:
     """``FILE:LINE:COL: message``, the deck line and a caret, at the deck value ``path``."""
     from posttraj.deck.errors import Problem
 
-    loc = deck.where(path)
+    loc = deck.where_value(path)
     if loc is None:
         return f"{deck.source}: {message}"
     lines = deck.text.split("\n") if loc.file == deck.source else []

@@ -29,6 +29,9 @@ class Context:
         # value path of a table column read from a CSV file -> (file, column position,
         # file line of each data row): value i of it is located at its own cell
         self.cells: dict[str, tuple[str, int, tuple[int, ...]]] = {}
+        # value path of a one-value key -> where its value is written (``prov`` has the
+        # key's place): warnings about a value point at the value
+        self.values: dict[str, Loc] = {}
 
     def cell(self, path: str, index: int) -> Loc | None:
         """Where value ``index`` of the CSV column ``path`` is written (None: not a CSV
@@ -178,6 +181,8 @@ class GroupReader:
             return None
         entry, factor = items[0]
         self.ctx.prov[self.prefix + key] = entry.loc
+        if len(entry.values) == 1:
+            self.ctx.values[self.prefix + key] = entry.values[0].loc
         return entry, factor
 
     def _missing(self, key):

@@ -87,12 +87,19 @@ class DeckSpec:
     provenance: dict[str, Loc] = field(default_factory=dict, compare=False, hash=False)
     # table files the deck read: (name as written in the deck, resolved path)
     tables: tuple[tuple[str, str], ...] = field(default=(), compare=False)
+    # where the value of a one-value key is written (``provenance`` has the key's place)
+    value_locs: dict[str, Loc] = field(default_factory=dict, compare=False, hash=False)
     # possible but implausible values (``posttraj check`` prints them), each at its value
     warnings: tuple[Problem, ...] = field(default=(), compare=False)
 
     def where(self, path: str) -> Loc | None:
         """Deck location of a value path, or of the nearest enclosing group."""
         return locate(self.provenance, path)
+
+    def where_value(self, path: str) -> Loc | None:
+        """Where the value at ``path`` is written: the value itself for a one-value key,
+        else as :meth:`where`."""
+        return self.value_locs.get(path) or self.where(path)
 
 
 def locate(provenance: dict[str, Loc], path: str) -> Loc | None:

@@ -210,7 +210,10 @@ def validate(
                 )
     if ctx.problems or run is None:
         raise DeckError(ctx.problems)
-    warnings = tuple(ctx.problem(_where(ctx, path), msg) for path, msg in run_warnings(run))
+    warnings = tuple(
+        ctx.problem(ctx.values.get(path) or _where(ctx, path), msg)
+        for path, msg in run_warnings(run)
+    )
     seed = (
         montecarlo.seed
         if montecarlo is not None and montecarlo.seed is not None
@@ -224,6 +227,7 @@ def validate(
         seed=seed,
         montecarlo=montecarlo,
         provenance=dict(ctx.prov),
+        value_locs=dict(ctx.values),
         warnings=warnings,
     )
 
@@ -1471,6 +1475,8 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
             if key == path or key.startswith(path + "["):
                 ctx.prov[key] = loc
         ctx.prov[path] = loc
+        ctx.values.pop(path, None)  # the value is the override's now
+        ctx.values.pop(_whole_value(run, path), None)
         # a problem of the whole value this one is part of (an inertia not positive
         # definite after --set parachute.inertia[4]=-5 or .ixx) is the override's: it was
         # located at the deck's key, whose values are fine

@@ -56,7 +56,7 @@ def test_an_implausible_value_is_a_located_warning(case2_text, old, new, at, wor
     (warning,) = [w for w in loads_deck(text, source="x.deck").warnings if words in w.message]
     line = line_of(text, new.split(",")[-1].strip() if "scale_height" in new else at)
     assert (warning.file, warning.line) == ("x.deck", line)
-    assert warning.source_line[warning.col - 1 :].startswith(at.split(" = ")[0])
+    assert warning.source_line[warning.col - 1 :].startswith(at.split(" = ")[1])  # the value
 
 
 def test_check_prints_the_warning_at_the_value_and_exits_0(tmp_path, case2_text):
@@ -66,7 +66,7 @@ def test_check_prints_the_warning_at_the_value_and_exits_0(tmp_path, case2_text)
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 0, result.output
     line = line_of(text, "mass = 1.6e31")
-    col = text.split("\n")[line - 1].index("mass = 1.6e31") + 1
+    col = text.split("\n")[line - 1].index("1.6e31") + 1
     assert f"warning: {path}:{line}:{col}: mass of 'parachute' is 1.6e+31 kg" in result.output
     assert "Traceback" not in result.output
 
@@ -171,3 +171,10 @@ def test_a_campaign_of_an_implausible_deck_says_so(tmp_path):
     result = CliRunner().invoke(main, [*args, "--no-report", "--no-trajectories"])
     assert result.exit_code == 0, result.output
     assert f"warning: {path}:5:" in result.output and "is 7.61e+08 kg" in result.output
+
+
+def test_an_override_s_implausible_value_is_located_at_the_override(case2_text):
+    deck = loads_deck(case2_text, source="x.deck", overrides=["parachute.mass=1.6e31"])
+    (warning,) = deck.warnings
+    assert (warning.file, warning.line, warning.col) == ("--set#1", 1, 1)
+    assert warning.source_line == "parachute.mass=1.6e31"

@@ -36,7 +36,7 @@ def test_a_disreef_past_its_threshold_at_the_start_is_a_located_warning(tmp_path
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 0, result.output
     line = line_of(text, "value = 1600.0")
-    col = text.split("\n")[line - 1].index("value = 1600.0") + 1
+    col = text.split("\n")[line - 1].index("1600.0") + 1  # the value
     assert (
         f"warning: {path}:{line}:{col}: canopy 'main': the disreef to stage 'full' comes when "
         "the altitude of 'vehicle' falls through 1600 m, but it is already 1500 m at the start, "
@@ -115,7 +115,7 @@ def test_a_first_phase_end_past_its_threshold_is_a_located_warning(tmp_path, end
         assert "warning" not in result.output, result.output
         return
     line = line_of(text, end)
-    col = text.split("\n")[line - 1].index("value =") + 1
+    col = text.split("\n")[line - 1].index("value =") + len("value = ") + 1  # the value
     assert f"warning: {path}:{line}:{col}: phase 'descent' {said}" in result.output
 
 
@@ -128,7 +128,7 @@ def test_a_recontact_whose_bodies_start_within_its_distance_is_warned_of(tmp_pat
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 0, result.output
     line = line_of(text, "name = 'bag_recontact'")
-    col = text.split("\n")[line - 1].index("distance = 3.0") + 1
+    col = text.split("\n")[line - 1].index("distance = 3.0") + len("distance = ") + 1
     assert (
         f"warning: {path}:{line}:{col}: recontact 'bag_recontact': 'main' and 'vehicle' start "
         "2 m apart, within its distance 3 m"
