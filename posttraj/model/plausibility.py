@@ -23,6 +23,10 @@ from posttraj.model.spec import (
 
 # Newtonian constant of gravitation [m^3 kg^-1 s^-2] (CODATA 2018)
 GRAVITATIONAL_CONSTANT = 6.67430e-11
+# A surface gravity below this [m/s^2] is a planet without gravity on purpose (a test
+# frame, mu = 1e-20); its size and density are not looked at.  A mu in km^3/s^2 for m^3/s^2
+# gives ~4e-9 (Mars) to ~1e-8 (Earth).
+NO_GRAVITY = 1e-12
 # Surface gravity mu / r_equator^2 [m/s^2] of a body one can fly a parachute on: Pluto
 # 0.62 and Titan 1.35 to Jupiter 24.8 (at 1 bar) (NASA planetary fact sheets).
 SURFACE_GRAVITY_RANGE = (0.1, 100.0)
@@ -76,6 +80,8 @@ def _planet(system: System) -> list[tuple[str, str]]:
     pl = system.planet
     if not (pl.mu > 0 and pl.r_equator > 0 and pl.r_polar > 0):
         return out  # check_system's errors
+    if pl.mu / pl.r_equator**2 < NO_GRAVITY:
+        return out  # a frame without gravity on purpose (mu = 1e-20 on a 1 m planet)
     if _outside(pl.r_equator, PLANET_RADIUS_RANGE):
         lo, hi = PLANET_RADIUS_RANGE
         out.append(

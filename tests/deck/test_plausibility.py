@@ -123,6 +123,14 @@ def test_an_implausible_table_value_is_located_at_its_csv_cell(tmp_path, case2_t
     assert "table density 1500 kg/m^3" in warning.message
 
 
+def test_a_planet_without_gravity_is_a_test_frame_not_a_warning(case2_text):
+    """mu = 1e-20 on a 1 m planet: the suite's gravity-free frame, meant; a mu in km^3/s^2
+    (Mars: g = 3.7e-9 m/s^2) is still a warning."""
+    text = edit(case2_text, "mu = 4.2828286853e13, r_equator = 3393940.0, r_polar = 3376780.0",
+                "mu = 1.0d-20, r_equator = 1.0, r_polar = 1.0")  # fmt: skip
+    assert loads_deck(text, source="x.deck").warnings == ()
+
+
 def test_impossible_values_stay_errors(tmp_path, case2_text):
     for old, new in (
         ("inertia = 238.02, 179.13, 212.51", "inertia = 238.02, 17.913, 212.51"),
