@@ -30,8 +30,11 @@ NO_GRAVITY = 1e-12
 # Surface gravity mu / r_equator^2 [m/s^2] of a body one can fly a parachute on: Pluto
 # 0.62 and Titan 1.35 to Jupiter 24.8 (at 1 bar) (NASA planetary fact sheets).
 SURFACE_GRAVITY_RANGE = (0.1, 100.0)
-# Equatorial radius [m]: Pluto 1.19e6 to Jupiter 7.15e7 (fact sheets).
-PLANET_RADIUS_RANGE = (1e5, 1e9)
+# Equatorial radius [m]: Pluto 1.19e6 to Jupiter 7.15e7 (fact sheets); below 1e5 m a km slip.
+MIN_PLANET_RADIUS = 1e5
+# A radius above this [m] (14 Jupiters) with a plausible surface gravity is a flat-ground
+# frame on purpose (mu = g r^2 on a 1e10 m planet): its mean density is not looked at.
+FLAT_FRAME = 1e9
 # Mean density of a planet or moon [kg/m^3]: Saturn 687 to Earth 5514 (fact sheets).
 PLANET_DENSITY_RANGE = (200.0, 20000.0)
 # Flattening 1 - r_polar / r_equator: Saturn's, the largest of the planets, is 0.098.
@@ -82,13 +85,13 @@ def _planet(system: System) -> list[tuple[str, str]]:
         return out  # check_system's errors
     if pl.mu / pl.r_equator**2 < NO_GRAVITY:
         return out  # a frame without gravity on purpose (mu = 1e-20 on a 1 m planet)
-    if _outside(pl.r_equator, PLANET_RADIUS_RANGE):
-        lo, hi = PLANET_RADIUS_RANGE
+    if pl.r_equator < MIN_PLANET_RADIUS:
         out.append(
             (
                 "planet.r_equator",
-                f"r_equator = {pl.r_equator:.6g} m is outside {lo:g} to {hi:g} m (planets and "
-                "moons with an atmosphere: 1.19e6 m (Pluto) to 7.15e7 m (Jupiter)); is the unit m?",
+                f"r_equator = {pl.r_equator:.6g} m is below {MIN_PLANET_RADIUS:g} m (planets "
+                "and moons with an atmosphere: 1.19e6 m (Pluto) to 7.15e7 m (Jupiter)); is the "
+                "unit m?",
             )
         )
         return out  # gravity and density follow from the same slip
@@ -102,7 +105,7 @@ def _planet(system: System) -> list[tuple[str, str]]:
             f"surface gravity mu / r_equator^2 = {g:.3g} m/s^2 (planets and moons with an "
             f"atmosphere: 0.6 (Pluto) to 25 (Jupiter); expected {lo:g} to {hi:g})"
         )
-    if _outside(rho, PLANET_DENSITY_RANGE):
+    if pl.r_equator <= FLAT_FRAME and _outside(rho, PLANET_DENSITY_RANGE):
         lo, hi = PLANET_DENSITY_RANGE
         why.append(
             f"mean density 3 mu / (4 pi G r_equator^3) = {rho:.3g} kg/m^3 (planets: "

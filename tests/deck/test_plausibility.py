@@ -21,9 +21,10 @@ CASES = [
         "r_equator = 3393940.0, r_polar = 3376780.0",
         "r_equator = 3393.94, r_polar = 3376.78",
         "r_equator = 3393.94",
-        "r_equator = 3393.94 m is outside 100000 to 1e+09 m",
+        "r_equator = 3393.94 m is below 100000 m",
     ),
     ("mu = 4.2828286853e13", "mu = 4.2828286853e4", "mu = 4.2828286853e4", "surface gravity"),
+    ("mu = 4.2828286853e13", "mu = 4.2828286853e14", "mu = 4.2828286853e14", "mean density"),
     ("r_polar = 3376780.0", "r_polar = 3376.78", "r_polar = 3376.78", "a flattening of 0.999"),
     ("j2 = 0.0", "j2 = 1960.45", "j2 = 1960.45", "above 0.1 in size"),
     (
@@ -123,11 +124,15 @@ def test_an_implausible_table_value_is_located_at_its_csv_cell(tmp_path, case2_t
     assert "table density 1500 kg/m^3" in warning.message
 
 
-def test_a_planet_without_gravity_is_a_test_frame_not_a_warning(case2_text):
+def test_a_planet_without_gravity_or_a_flat_frame_is_not_a_warning(case2_text):
     """mu = 1e-20 on a 1 m planet: the suite's gravity-free frame, meant; a mu in km^3/s^2
     (Mars: g = 3.7e-9 m/s^2) is still a warning."""
     text = edit(case2_text, "mu = 4.2828286853e13, r_equator = 3393940.0, r_polar = 3376780.0",
                 "mu = 1.0d-20, r_equator = 1.0, r_polar = 1.0")  # fmt: skip
+    assert loads_deck(text, source="x.deck").warnings == ()
+    # nor a flat-ground frame: Mars's gravity on a 1e10 m planet
+    text = edit(case2_text, "mu = 4.2828286853e13, r_equator = 3393940.0, r_polar = 3376780.0",
+                "mu = 3.7e20, r_equator = 1.0e10, r_polar = 1.0e10")  # fmt: skip
     assert loads_deck(text, source="x.deck").warnings == ()
 
 
