@@ -9,8 +9,9 @@ import pytest
 from click.testing import CliRunner
 from deck_helpers import DECKS, edit, line_of
 
-from posttraj.cli import _trigger_start_warnings, main
+from posttraj.cli import main
 from posttraj.deck.load import load_deck, loads_deck
+from posttraj.executive.start import trigger_start_warnings
 
 DELAY = "name = 'full', disreef_delay = 6.0,"
 
@@ -49,7 +50,7 @@ def test_a_trigger_armed_at_the_start_fires_at_once(drop_text):
     # line stretch at the run's start (no stretch_line): the disreef is armed at t0
     text = edit(drop_text, "stretch_line = 'riser', cds_initial", "cds_initial")
     deck = loads_deck(_disreef(text, "speed", 60.0), source="x.deck")
-    ((where, warning),) = _trigger_start_warnings(deck.run)
+    ((where, warning),) = trigger_start_warnings(deck.run)
     assert where == "canopy.main.full.value"
     assert "air-relative speed of 'vehicle' falls through 60 m/s" in warning
     assert "already 53.8516 m/s at the start" in warning
@@ -59,7 +60,7 @@ def test_a_trigger_armed_at_the_start_fires_at_once(drop_text):
 def test_a_stretch_line_taut_at_the_start_is_warned_of(drop_text):
     text = edit(drop_text, "offset_enu = 0.0, 0.0, 3.0", "offset_enu = 0.0, 0.0, 30.0")
     deck = loads_deck(text, source="x.deck")
-    ((where, warning),) = _trigger_start_warnings(deck.run)
+    ((where, warning),) = trigger_start_warnings(deck.run)
     assert where == "canopy.main.stretch_line"
     assert "line 'riser' is already taut at the start" in warning
     assert deck.where(where).line == line_of(text, "stretch_line = 'riser'")
@@ -72,12 +73,12 @@ def test_a_stretch_line_taut_at_the_start_is_warned_of(drop_text):
 )
 def test_a_trigger_still_to_come_is_not_warned_of(drop_text, value, direction):
     deck = loads_deck(_disreef(drop_text, "altitude", value, direction), source="x.deck")
-    assert _trigger_start_warnings(deck.run) == []
+    assert trigger_start_warnings(deck.run) == []
 
 
 def test_no_bundled_deck_has_a_trigger_holding_at_its_start():
     for path in sorted(DECKS.glob("*.deck")):
-        assert _trigger_start_warnings(load_deck(path).run) == [], path.name
+        assert trigger_start_warnings(load_deck(path).run) == [], path.name
 
 
 CASE2 = (DECKS / "case2_equilibrium.deck").read_text()
