@@ -374,20 +374,23 @@ def start_triggers(run: RunSpec) -> tuple[list[tuple[str, int, float]], set[tupl
     (stage 1: line stretch; later stages: disreef) whose g (:func:`start_events`) is on
     the side its direction crosses to; ``started`` the ``(body, stage)`` the run starts
     at t0 (a trigger that holds fires as soon as it is armed: :func:`_holding`).  Events
-    that wait for their next crossing (:func:`waits_for_crossing`) are never held.
+    that wait for their next crossing (:func:`waits_for_crossing`) are never held; a
+    'time' trigger (a timer) is held when its time is before the start (g = t0 - time).
     """
-    triggers = []
+    t0 = float(run.initial.time)
+    triggers, held = [], []
     for can in run.system.canopies:
         events = [can.line_stretch] + [st.event for st in can.stages[1:]]
         for k, ev in enumerate(events, start=1):
-            if ev is not None and ev.kind != "time" and not waits_for_crossing(ev):
+            if ev is not None and ev.kind == "time":
+                if ev.value < t0:  # a timer already past: due as soon as it is armed
+                    held.append((can.body, k, t0 - float(ev.value)))
+            elif ev is not None and not waits_for_crossing(ev):
                 triggers.append((can.body, k, ev))
     g, started = start_events(run, [ev for _, _, ev in triggers])
-    if not g:
-        return [], started
-    held = [
+    held += [
         (body, k, gi)
-        for (body, k, ev), gi in zip(triggers, g, strict=True)
+        for (body, k, ev), gi in zip(triggers, g or [], strict=False)
         if _event_row(run.system, ev)[3] * gi > 0.0
     ]
     return held, started

@@ -97,6 +97,12 @@ def trigger_start_warnings(run) -> list[tuple[str, str]]:
         if ev.kind == "taut":
             now = f"line '{ev.target}' is already taut at the start ({g:.3g} m past taut)"
             when = f"when line '{ev.target}' comes taut"
+        elif ev.kind == "time":
+            now = f"the run starts at t = {ev.value + g:.6g} s, after it"
+            when = (
+                f"at t = {ev.value:.6g} s (an absolute time: {ev.value + (ev.value + g):.6g} "
+                f"is {ev.value:.6g} s after the start)"
+            )
         else:
             unit = EVENT_UNITS.get(ev.kind, "")
             way, side = ("rises", "above") if ev.direction > 0 else ("falls", "below")
@@ -106,20 +112,22 @@ def trigger_start_warnings(run) -> list[tuple[str, str]]:
             threshold = f"{ev.value:.6g} {unit}".rstrip()
             when = f"when the {quantity}{who} {way} through {threshold}"
             now = f"it is already {ev.value + g:.6g} {unit} at the start, {side} {threshold}"
+        over = "its time is past" if ev.kind == "time" else "its crossing is over"
         if (body, k) in started:
             then = "so it fires at once, at the run's start"
         else:
             armed = "at line stretch" if k == 2 else f"when stage '{can.stages[k - 2].name}' starts"
-            then = f"so it fires as soon as it is armed ({armed}) unless that changes first"
-        path = (
-            f"canopy.{body}.stretch_line"
-            if k == 1
-            else f"canopy.{body}.{stage.name}.{'disreef' if ev.kind == 'taut' else 'value'}"
-        )
+            then = f"so it fires as soon as it is armed ({armed})"
+            if ev.kind != "time":
+                then += " unless that changes first"
+        if k == 1:
+            path = f"canopy.{body}.stretch_{'line' if ev.kind == 'taut' else 'time'}"
+        else:
+            path = f"canopy.{body}.{stage.name}.{'disreef' if ev.kind == 'taut' else 'value'}"
         out.append(
             (
                 path,
-                f"canopy '{body}': {what} comes {when}, but {now}: its crossing is over, "
+                f"canopy '{body}': {what} comes {when}, but {now}: {over}, "
                 f"{then} (a trigger that holds when armed fires at once; docs/PHYSICS.md, "
                 "Reefing)",
             )

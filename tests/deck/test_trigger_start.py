@@ -139,3 +139,21 @@ def test_a_recontact_whose_bodies_start_within_its_distance_is_warned_of(tmp_pat
         "recontact"
         not in CliRunner().invoke(main, ["check", str(DECKS / "earth_droptest.deck")]).output
     )
+
+
+def test_a_disreef_time_before_the_start_is_warned_of(drop_text):
+    """disreef = 'time' is absolute: 5 s with the run starting at t = 10 s fired at line
+    stretch without a word."""
+    text = edit(drop_text, DELAY, "name = 'full', disreef = 'time', value = 5.0,")
+    text = edit(text, "t_max = 600.0", "t_max = 600.0, t_start = 10.0")
+    deck = loads_deck(text, source="x.deck")
+    ((where, warning),) = trigger_start_warnings(deck.run)
+    assert where == "canopy.main.full.value"
+    assert "comes at t = 5 s (an absolute time: 15 is 5 s after the start), but the run " in warning
+    assert "starts at t = 10 s, after it: its time is past" in warning
+    assert (
+        trigger_start_warnings(
+            loads_deck(edit(text, "value = 5.0", "value = 15.0"), source="x").run
+        )
+        == []
+    )
