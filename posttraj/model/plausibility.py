@@ -64,6 +64,10 @@ MAX_GYRATION = 200.0
 # nominal area, up to ~2 for a flat plate or a cup normal to the flow (Hoerner, Fluid-
 # Dynamic Drag, 1965, ch. 3).
 MAX_CD = 5.0
+# Drag area of the canopies per kg of all the bodies [m^2/kg]: a spacecraft's drogues
+# ~5e-3 (Orion: two ~20 m^2 on ~9.5 t), mains ~0.1 (Mars, paper case 2) to ~0.4, a
+# personnel canopy ~0.6.
+CANOPY_AREA_PER_MASS = (1e-4, 100.0)
 # Reference area [m^2]: the largest parachute flown (Ares I main, 45.7 m) has ~1640 m^2.
 MAX_SREF = 10000.0
 
@@ -272,7 +276,39 @@ def _bodies(system: System) -> list[tuple[str, str]]:
                     "(Ares I main, 45.7 m, ~1640 m^2); is the unit m^2?",
                 )
             )
+    if not out:  # one slip at a time: a mass or an sref already said
+        out.extend(_canopy_area(system, canopies))
     return out
+
+
+def _canopy_area(system: System, canopies: set[str]) -> list[tuple[str, str]]:
+    """The canopies' largest drag area against the mass of all the bodies: far too small
+    to slow them (an area in cm^2) or far too large (mm^2 read as m^2 the other way)."""
+    bodies = [b for b in system.bodies if b.name in canopies]
+    total = sum(b.mass for b in system.bodies)
+    if not bodies or not (math.isfinite(total) and total > 0):
+        return []
+    stages = {
+        can.body: [st.cds for st in can.stages if st.cds is not None] for can in system.canopies
+    }
+    area = 0.0
+    for b in bodies:
+        coefficient = max(b.ca) if b.ca else max(b.cd_values) if b.cd_values else b.cd
+        area += max([coefficient * b.sref, *stages.get(b.name, [])])
+    lo, hi = CANOPY_AREA_PER_MASS
+    per_kg = area / total
+    if not (math.isfinite(per_kg) and per_kg > 0) or lo <= per_kg <= hi:
+        return []
+    names = ", ".join(f"'{b.name}'" for b in bodies)
+    return [
+        (
+            f"{bodies[0].name}.sref",
+            f"the drag area of the canopies ({names}: {area:.6g} m^2, CD * sref or their "
+            f"largest stage) is {per_kg:.3g} m^2 per kg of the {total:.6g} kg of all the "
+            f"bodies, outside {lo:g} to {hi:g} m^2/kg (a spacecraft's drogues ~5e-3, a main "
+            "parachute ~0.1 to 0.4, a personnel canopy ~0.6); is sref in m^2 and the mass in kg?",
+        )
+    ]
 
 
 def _inertia_size(b) -> str | None:

@@ -41,6 +41,7 @@ CASES = [
         "density at the ground (0 m; density0 at reference_altitude 200000 m",
     ),
     ("sref = 178.47", "sref = 178470.0", "sref = 178470.0", "above 10000 m^2"),
+    ("sref = 178.47", "sref = 0.017847", "sref = 0.017847", "m^2 per kg of the 777 kg"),
     ("cd = 0.46", "cd = 46.0", "cd = 46.0", "drag coefficient 46 of 'parachute' is above 5"),
     (
         "density = 0.0135  $end",
