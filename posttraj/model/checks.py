@@ -224,7 +224,9 @@ def check_magnitudes(system: System) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
     pl = system.planet
     if pl.mu > 0 and pl.r_equator > 0 and _finite(pl.omega):
-        limit = math.sqrt(pl.mu / pl.r_equator**3)  # centrifugal = gravity at the equator
+        # centrifugal = gravity at the equator; sqrt(mu / r) / r, as r**3 overflows (a
+        # float power raises OverflowError) for an r_equator of 1e300 m
+        limit = math.sqrt(pl.mu / pl.r_equator) / pl.r_equator
         if abs(pl.omega) >= limit:
             out.append(
                 (

@@ -87,7 +87,8 @@ def _planet(system: System) -> list[tuple[str, str]]:
     pl = system.planet
     if not (pl.mu > 0 and pl.r_equator > 0 and pl.r_polar > 0):
         return out  # check_system's errors
-    if pl.mu / pl.r_equator**2 < NO_GRAVITY:
+    g = pl.mu / pl.r_equator / pl.r_equator  # not r**2: a float power raises on overflow
+    if g < NO_GRAVITY:
         return out  # a frame without gravity on purpose (mu = 1e-20 on a 1 m planet)
     if pl.r_equator < MIN_PLANET_RADIUS:
         out.append(
@@ -99,9 +100,8 @@ def _planet(system: System) -> list[tuple[str, str]]:
             )
         )
         return out  # gravity and density follow from the same slip
-    g = pl.mu / pl.r_equator**2
     # of the sphere of radius r_equator: a slip in r_polar is the flattening's warning
-    rho = 3.0 * pl.mu / (4.0 * math.pi * GRAVITATIONAL_CONSTANT * pl.r_equator**3)
+    rho = 3.0 * g / (4.0 * math.pi * GRAVITATIONAL_CONSTANT * pl.r_equator)
     why = []
     if _outside(g, SURFACE_GRAVITY_RANGE):
         lo, hi = SURFACE_GRAVITY_RANGE

@@ -192,3 +192,14 @@ def test_an_override_s_implausible_value_is_located_at_the_override(case2_text):
     (warning,) = deck.warnings
     assert (warning.file, warning.line, warning.col) == ("--set#1", 1, 1)
     assert warning.source_line == "parachute.mass=1.6e31"
+
+
+@pytest.mark.parametrize("r_equator", ["1e300", "1e200"])
+def test_a_huge_planet_radius_is_no_traceback(tmp_path, case2_text, r_equator):
+    """r_equator = 1e300 m raised OverflowError in check's planet-spin check (r**3) and
+    1e200 m in the plausibility checks (r**2): check printed a traceback."""
+    path = tmp_path / "huge.deck"
+    path.write_text(edit(case2_text, "r_equator = 3393940.0", f"r_equator = {r_equator}"))
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.output
+    assert "Traceback" not in result.output
