@@ -196,6 +196,7 @@ def apply_deployments(system: System, P, y: np.ndarray) -> np.ndarray:
         iv, ib = names.index(dep.vehicle), names.index(dep.bag)
         ov, ob = int(P.body_offset[iv]), int(P.body_offset[ib])
         d = np.asarray(dep.direction_B, dtype=float)
+        d = d / np.max(np.abs(d))  # first to O(1): the norm of (1e300, 0, 0) overflows
         d = dcms[iv] @ (d / np.linalg.norm(d))
         y[ob + 3 : ob + 6] = y[ov + 3 : ov + 6] + dep.speed * d
     return y

@@ -446,7 +446,9 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
             out.append((pre, "the deployment vehicle must be a 6DOF body (its axes aim the bag)"))
         if not (_finite(dep.speed) and dep.speed >= 0):
             out.append((pre + ".speed", f"ejection speed must be >= 0, not {dep.speed!r}"))
-        if not np.linalg.norm(np.asarray(dep.direction_B, dtype=float)) > 0:
+        # its largest component, not its norm: the norm of (1e300, 0, 0) overflows to inf
+        # (and the executive's unit vector was then 0: no ejection), of (1e-300, ...) to 0
+        if not np.max(np.abs(np.asarray(dep.direction_B, dtype=float))) > 0:
             out.append((pre + ".direction", "ejection direction must not be zero"))
     for rc in system.recontacts:
         for role in ("body_a", "body_b"):

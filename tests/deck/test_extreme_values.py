@@ -1,0 +1,34 @@
+"""Extreme but finite deck values give a located answer, never a traceback or a silent
+wrong one (every number of every bundled deck replaced by 1e300, -1e300, 1e-300, 1e200
+through `posttraj check`: the one traceback left was a deployment's direction)."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+from deck_helpers import DECKS, edit
+
+from posttraj.deck.load import loads_deck
+from posttraj.executive.run import simulate
+
+DIRECTION = "direction = 1.0, 0.0, 0.0"
+
+
+@pytest.mark.parametrize("scale", ["1e300", "1e-300"])
+def test_a_deployment_direction_of_any_size_is_a_direction(scale):
+    """(1e300, 0, 0): its norm overflowed (a RuntimeWarning, a traceback under -W error)
+    and the executive's unit vector was (0, 0, 0), so the bag was not ejected; (1e-300,
+    0, 0) underflowed to a norm of 0 and was refused as a zero direction."""
+    text = (DECKS / "earth_droptest.deck").read_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scaled = loads_deck(edit(text, DIRECTION, f"direction = {scale}, 0.0, 0.0"), "x.deck")
+    plain = loads_deck(text, "x.deck")
+    v = []
+    for deck in (scaled, plain):
+        run = dataclasses.replace(deck.run, t_max=deck.run.initial.time + 1e-3)
+        v.append(np.asarray(simulate(run).columns["main.v_BN_N[0]"])[0])
+    assert v[0] == v[1]
