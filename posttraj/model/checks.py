@@ -27,6 +27,8 @@ from posttraj.model.spec import (
 )
 from posttraj.model.stability import _finite
 
+# solver.max_iter: 1e300 overflowed the compiled solver's int64 (a traceback from run)
+MAX_NEWTON_ITERATIONS = 1_000_000
 # A 1-cosine gust needs a step of at most its duration / GUST_STEPS: a step longer than
 # the gust can step over it entirely (its stages sample the wind before and after it).
 GUST_STEPS = 10
@@ -204,8 +206,14 @@ def check_system(system: System) -> list[tuple[str, str]]:
             f"solver damping_rate must be one of {', '.join(DAMPING_RATES)}, "
             f"not {solver.damping_rate!r}",
         )
-    if not solver.max_iter >= 1:
-        add("solver.max_iter", f"solver max_iter must be >= 1, not {solver.max_iter!r}")
+    if not 1 <= solver.max_iter <= MAX_NEWTON_ITERATIONS:
+        add(
+            "solver.max_iter",
+            f"solver max_iter must be within 1..{MAX_NEWTON_ITERATIONS:,}, not "
+            f"{solver.max_iter:.6g}: a Newton solve that has not converged in that many "
+            "iterations will not (it converges quadratically; the default is 50), and the "
+            "compiled solver counts in a 64-bit integer",
+        )
     out.extend(check_magnitudes(system))
     out.extend(check_canopies(system))
     return out

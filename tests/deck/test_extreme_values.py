@@ -5,6 +5,7 @@ through `posttraj check`: the one traceback left was a deployment's direction)."
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import warnings
 
 import numpy as np
@@ -32,3 +33,21 @@ def test_a_deployment_direction_of_any_size_is_a_direction(scale):
         run = dataclasses.replace(deck.run, t_max=deck.run.initial.time + 1e-3)
         v.append(np.asarray(simulate(run).columns["main.v_BN_N[0]"])[0])
     assert v[0] == v[1]
+
+
+@pytest.mark.parametrize("value", ["1e300", "0"])
+def test_a_solver_max_iter_out_of_range_is_located(tmp_path, value):
+    """max_iter = 1e300 passed check and `posttraj run` died with 'OverflowError: int too
+    big to convert' in the compiled solver."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    text = edit((DECKS / "showcase.deck").read_text(), "max_iter = 50", f"max_iter = {value}")
+    shutil.copytree(DECKS / "tables", tmp_path / "tables")
+    path = tmp_path / "x.deck"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "solver max_iter must be within 1..1,000,000" in result.output
+    assert f"{path}:30:" in result.output
