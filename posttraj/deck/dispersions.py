@@ -24,7 +24,13 @@ from __future__ import annotations
 import math
 
 from posttraj.deck.reader import GroupReader, describe, is_number, peek_text, suggest
-from posttraj.deck.spec import DISTRIBUTIONS, SAMPLINGS, DispersionSpec, MonteCarloSpec
+from posttraj.deck.spec import (
+    DISTRIBUTIONS,
+    MAX_RUNS,
+    SAMPLINGS,
+    DispersionSpec,
+    MonteCarloSpec,
+)
 from posttraj.model import paths
 
 _PARAMS = {
@@ -54,8 +60,13 @@ def read_montecarlo(ctx, group) -> MonteCarloSpec | None:
     n = r.number("n", default=100, integer=True)
     seed = r.number("seed", integer=True)
     sampling = r.text("sampling", SAMPLINGS, default="random")
-    if n is not None and n < 1:
-        ctx.error(r.loc("n"), f"n must be >= 1, not {n}")
+    if n is not None and not 1 <= n <= MAX_RUNS:
+        ctx.error(
+            r.loc("n"),
+            f"n must be within 1..{MAX_RUNS:,}, not {n:.6g}: a campaign lists every run id in "
+            "memory (and 1e7 runs of paper case 3 write ~1.4 TB of trajectories)",
+        )
+        n = None
     if seed is not None and not 0 <= seed <= 2**63 - 1:
         ctx.error(r.loc("seed"), f"seed must be a whole number in 0..2**63-1, not {seed}")
     return MonteCarloSpec(n=n or 1, seed=seed, sampling=sampling or "random", loc=group.loc)

@@ -56,6 +56,12 @@ class DispersionSpec:
         return float(float(self.mean) + float(self.sigma) * z)  # type: ignore[arg-type]
 
 
+# The most runs one campaign may have: its bookkeeping lists every run id in memory (1e15
+# runs filled the memory before the first run), and 1e7 runs of paper case 3 already write
+# ~1.4 TB of coarse trajectories.
+MAX_RUNS = 10_000_000
+
+
 @dataclass(frozen=True)
 class MonteCarloSpec:
     """``$montecarlo``: number of samples, root seed and sampling scheme."""

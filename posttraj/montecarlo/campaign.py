@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
 from posttraj import __version__
-from posttraj.deck.spec import DeckSpec, DispersionSpec, MonteCarloSpec
+from posttraj.deck.spec import MAX_RUNS, DeckSpec, DispersionSpec, MonteCarloSpec
 from posttraj.montecarlo import dispersions as mcd
 from posttraj.montecarlo.scheduler import Scheduler
 
@@ -256,8 +256,11 @@ class Campaign:
         spec = load_campaign_deck(deck, overrides)
         mc = spec.montecarlo or MonteCarloSpec()
         n = int(n if n is not None else mc.n)
-        if n < 1:
-            raise CampaignError(f"n must be >= 1, not {n}")
+        if not 1 <= n <= MAX_RUNS:
+            raise CampaignError(
+                f"n must be within 1..{MAX_RUNS:,}, not {n:,}: a campaign lists every run id "
+                "in memory (and 1e7 runs of paper case 3 write ~1.4 TB of trajectories)"
+            )
         if seed is None:
             seed = mc.seed if mc.seed is not None else spec.seed
         if seed is None:

@@ -51,3 +51,22 @@ def test_a_solver_max_iter_out_of_range_is_located(tmp_path, value):
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert "solver max_iter must be within 1..1,000,000" in result.output
     assert f"{path}:30:" in result.output
+
+
+def test_a_campaign_too_large_to_hold_is_refused(tmp_path):
+    """$montecarlo n = 1e15 (or -n 1e15) passed check, and posttraj mc listed every run id
+    before the first run, filling the memory (no output for minutes)."""
+    from click.testing import CliRunner
+
+    from posttraj.cli import main
+
+    text = (DECKS / "case3_montecarlo.deck").read_text()
+    path = tmp_path / "big.deck"
+    path.write_text(edit(text, "n = 100, seed", "n = 1e15, seed"))
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 1 and "n must be within 1..10,000,000, not 1e+15" in result.output
+    path.write_text(text)
+    result = CliRunner().invoke(
+        main, ["mc", str(path), "-n", str(10**15), "-o", str(tmp_path / "c")]
+    )
+    assert result.exit_code == 1 and "n must be within 1..10,000,000" in result.output
