@@ -251,14 +251,19 @@ def check(decks: tuple[str, ...], overrides: tuple[str, ...], allow_paths: tuple
         from posttraj.executive.ranges import initial_range_warnings
         from posttraj.model.stability import resolution_warnings
 
+        for located in deck.warnings:  # each at its value: FILE:LINE:COL, the line, a caret
+            click.echo(f"warning: {located.format()}", err=True)
         warnings = (
             initial_range_warnings(deck.run)
             + _time_limit_warnings(deck.run)
-            + _start_side_warnings(deck.run)
             + _stretch_line_warnings(deck.run)
         )
         for warning in warnings + resolution_warnings(deck.run):
             click.echo(f"warning: {path}: {warning}", err=True)
+        from posttraj.executive.start import start_warnings
+
+        for where, warning in start_warnings(deck.run):
+            click.echo(f"warning: {_located(deck, where, warning)}", err=True)
         if deck.dispersions:
             from posttraj.deck.dispersions import dispersion_warnings
             from posttraj.deck.spec import MonteCarloSpec
@@ -294,27 +299,16 @@ def _time_limit_warnings(run) -> list[str]:
     return out
 
 
-def _start_side_warnings(run) -> list[str]:
-    """The first phase ends on its target's altitude crossing a value in one direction
-    from the side it cannot cross from (falling through a value above the start, rising
-    through one below): the phase ends only if the body first climbs (or falls) past it,
-    else at t_max (MAX_TIME, a failure).  A warning: a body can climb."""
-    from posttraj.executive.ranges import initial_altitudes
+def _located(deck, path: str, message: str) -> str:
+    """``FILE:LINE:COL: message``, the deck line and a caret, at the deck value ``path``."""
+    from posttraj.deck.errors import Problem
 
-    end = run.phases[0].end
-    if end.kind != "altitude" or end.direction == 0:
-        return []
-    alt = initial_altitudes(run)[end.target]
-    falling = end.direction < 0
-    if (alt < end.value) if falling else (alt > end.value):
-        way, past = ("falling", "climbs above") if falling else ("rising", "falls below")
-        return [
-            f"phase '{run.phases[0].name}' ends on {end.target}'s altitude {way} through "
-            f"{end.value:g} m, but {end.target} starts at {alt:.6g} m, on the side it "
-            f"crosses to: it ends only if {end.target} first {past} {end.value:g} m, else "
-            f"the run stops at t_max with status MAX_TIME (a failure)"
-        ]
-    return []
+    loc = deck.where_value(path)
+    if loc is None:
+        return f"{deck.source}: {message}"
+    lines = deck.text.split("\n") if loc.file == deck.source else []
+    text = lines[loc.line - 1] if 0 < loc.line <= len(lines) else ""
+    return Problem(loc.file, loc.line, loc.col, message, text).format()
 
 
 def _stretch_line_warnings(run) -> list[str]:
@@ -844,6 +838,8 @@ def mc(
         sys.exit(1)
     from posttraj.deck.dispersions import dispersion_warnings
 
+    for located in camp.spec.warnings:  # implausible deck values, at their FILE:LINE:COL
+        click.echo(f"warning: {located.format()}", err=True)
     for warning in dispersion_warnings(camp.spec.run, camp.plan.dispersions, camp.n):
         click.echo(f"warning: {warning}", err=True)
     try:

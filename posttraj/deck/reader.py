@@ -29,6 +29,9 @@ class Context:
         # value path of a table column read from a CSV file -> (file, column position,
         # file line of each data row): value i of it is located at its own cell
         self.cells: dict[str, tuple[str, int, tuple[int, ...]]] = {}
+        # value path of a one-value key -> where its value is written (``prov`` has the
+        # key's place): warnings about a value point at the value
+        self.values: dict[str, Loc] = {}
 
     def cell(self, path: str, index: int) -> Loc | None:
         """Where value ``index`` of the CSV column ``path`` is written (None: not a CSV
@@ -39,18 +42,26 @@ class Context:
         label, k, rows = got
         if not 0 <= index < len(rows):
             return None
-        text = self.lines.get(label, ())[rows[index] - 1].rstrip("\r")
+        return self.cell_at(label, k, rows[index])
+
+    def cell_at(self, label: str, k: int, line: int) -> Loc:
+        """Where cell ``k`` (from 0) of line ``line`` of the CSV file ``label`` starts."""
+        text = self.lines.get(label, ())[line - 1].rstrip("\r")
         cells = text.split(",")
         col = 1 + sum(len(c) + 1 for c in cells[:k])
         col += len(cells[k]) - len(cells[k].lstrip(" \t")) if k < len(cells) else 0
-        return Loc(label, rows[index], col)
+        return Loc(label, line, col)
 
-    def error(self, loc: Loc | None, message: str) -> None:
+    def problem(self, loc: Loc | None, message: str) -> Problem:
+        """``message`` at ``loc`` (the deck's start if None), with its line's text."""
         if loc is None:
             loc = Loc(self.source, 1, 1)
         lines = self.lines.get(loc.file, ())
         text = lines[loc.line - 1] if 0 < loc.line <= len(lines) else ""
-        self.problems.append(Problem(loc.file, loc.line, loc.col, message, text))
+        return Problem(loc.file, loc.line, loc.col, message, text)
+
+    def error(self, loc: Loc | None, message: str) -> None:
+        self.problems.append(self.problem(loc, message))
 
 
 def suggest(word: str, options) -> str:
@@ -170,6 +181,8 @@ class GroupReader:
             return None
         entry, factor = items[0]
         self.ctx.prov[self.prefix + key] = entry.loc
+        if len(entry.values) == 1:
+            self.ctx.values[self.prefix + key] = entry.values[0].loc
         return entry, factor
 
     def _missing(self, key):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from posttraj.deck.errors import Loc
+from posttraj.deck.errors import Loc, Problem
 from posttraj.model.spec import RunSpec
 
 DISTRIBUTIONS = ("normal", "truncated_normal", "uniform", "lognormal", "choice")
@@ -56,6 +56,12 @@ class DispersionSpec:
         return float(float(self.mean) + float(self.sigma) * z)  # type: ignore[arg-type]
 
 
+# The most runs one campaign may have: its bookkeeping lists every run id in memory (1e15
+# runs filled the memory before the first run), and 1e7 runs of paper case 3 already write
+# ~1.4 TB of coarse trajectories.
+MAX_RUNS = 10_000_000
+
+
 @dataclass(frozen=True)
 class MonteCarloSpec:
     """``$montecarlo``: number of samples, root seed and sampling scheme."""
@@ -70,6 +76,8 @@ class MonteCarloSpec:
 class DeckSpec:
     """A validated deck.
 
+    ``warnings`` are the located problems of values that are possible but far outside
+    anything flown (:func:`posttraj.deck.checks.run_warnings`).
     ``provenance`` maps a value path (``'parachute.mass'``), a group path
     (``'parachute'``, ``'initial.lander'``, ``'phase.descent'``) or a group name
     (``'planet'``) to where it was written.
@@ -85,10 +93,19 @@ class DeckSpec:
     provenance: dict[str, Loc] = field(default_factory=dict, compare=False, hash=False)
     # table files the deck read: (name as written in the deck, resolved path)
     tables: tuple[tuple[str, str], ...] = field(default=(), compare=False)
+    # where the value of a one-value key is written (``provenance`` has the key's place)
+    value_locs: dict[str, Loc] = field(default_factory=dict, compare=False, hash=False)
+    # possible but implausible values (``posttraj check`` prints them), each at its value
+    warnings: tuple[Problem, ...] = field(default=(), compare=False)
 
     def where(self, path: str) -> Loc | None:
         """Deck location of a value path, or of the nearest enclosing group."""
         return locate(self.provenance, path)
+
+    def where_value(self, path: str) -> Loc | None:
+        """Where the value at ``path`` is written: the value itself for a one-value key,
+        else as :meth:`where`."""
+        return self.value_locs.get(path) or self.where(path)
 
 
 def locate(provenance: dict[str, Loc], path: str) -> Loc | None:

@@ -27,6 +27,8 @@ from posttraj.model.spec import (
 )
 from posttraj.model.stability import _finite
 
+# solver.max_iter: 1e300 overflowed the compiled solver's int64 (a traceback from run)
+MAX_NEWTON_ITERATIONS = 1_000_000
 # A 1-cosine gust needs a step of at most its duration / GUST_STEPS: a step longer than
 # the gust can step over it entirely (its stages sample the wind before and after it).
 GUST_STEPS = 10
@@ -204,8 +206,14 @@ def check_system(system: System) -> list[tuple[str, str]]:
             f"solver damping_rate must be one of {', '.join(DAMPING_RATES)}, "
             f"not {solver.damping_rate!r}",
         )
-    if not solver.max_iter >= 1:
-        add("solver.max_iter", f"solver max_iter must be >= 1, not {solver.max_iter!r}")
+    if not 1 <= solver.max_iter <= MAX_NEWTON_ITERATIONS:
+        add(
+            "solver.max_iter",
+            f"solver max_iter must be within 1..{MAX_NEWTON_ITERATIONS:,}, not "
+            f"{solver.max_iter:.6g}: a Newton solve that has not converged in that many "
+            "iterations will not (it converges quadratically; the default is 50), and the "
+            "compiled solver counts in a 64-bit integer",
+        )
     out.extend(check_magnitudes(system))
     out.extend(check_canopies(system))
     return out
@@ -224,7 +232,9 @@ def check_magnitudes(system: System) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
     pl = system.planet
     if pl.mu > 0 and pl.r_equator > 0 and _finite(pl.omega):
-        limit = math.sqrt(pl.mu / pl.r_equator**3)  # centrifugal = gravity at the equator
+        # centrifugal = gravity at the equator; sqrt(mu / r) / r, as r**3 overflows (a
+        # float power raises OverflowError) for an r_equator of 1e300 m
+        limit = math.sqrt(pl.mu / pl.r_equator) / pl.r_equator
         if abs(pl.omega) >= limit:
             out.append(
                 (
@@ -444,7 +454,9 @@ def check_canopies(system: System) -> list[tuple[str, str]]:
             out.append((pre, "the deployment vehicle must be a 6DOF body (its axes aim the bag)"))
         if not (_finite(dep.speed) and dep.speed >= 0):
             out.append((pre + ".speed", f"ejection speed must be >= 0, not {dep.speed!r}"))
-        if not np.linalg.norm(np.asarray(dep.direction_B, dtype=float)) > 0:
+        # its largest component, not its norm: the norm of (1e300, 0, 0) overflows to inf
+        # (and the executive's unit vector was then 0: no ejection), of (1e-300, ...) to 0
+        if not np.max(np.abs(np.asarray(dep.direction_B, dtype=float))) > 0:
             out.append((pre + ".direction", "ejection direction must not be zero"))
     for rc in system.recontacts:
         for role in ("body_a", "body_b"):
@@ -761,14 +773,33 @@ def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
             )
         return
     na, nm = len(b.aero_alpha), max(1, len(b.aero_mach))
-    where = _out_of_order(b.aero_alpha, unit="rad")
-    if where or not (0 <= b.aero_alpha[0] and b.aero_alpha[-1] <= math.pi):
+    # each problem names its value (aero_alpha[i]): the deck's value, or a long-form
+    # aero_table's cell
+    if where := _out_of_order(b.aero_alpha, unit="rad"):
         add(
-            f"{n}.aero_alpha",
+            f"{n}.aero_alpha[{_disorder(b.aero_alpha)}]",
             f"angle-of-attack grid of '{n}' must be strictly increasing within 0..180 deg{where}",
         )
+    elif outside := [i for i, a in enumerate(b.aero_alpha) if not 0 <= a <= math.pi]:
+        i = outside[0]
+        add(
+            f"{n}.aero_alpha[{i}]",
+            f"angle-of-attack grid of '{n}' must lie within 0..180 deg (the total angle of "
+            f"attack), found {math.degrees(b.aero_alpha[i]):.6g} deg (value {i + 1} of "
+            f"{len(b.aero_alpha)})",
+        )
     if where := _out_of_order(b.aero_mach):
-        add(f"{n}.aero_mach", f"Mach grid of '{n}' must be strictly increasing{where}")
+        add(
+            f"{n}.aero_mach[{_disorder(b.aero_mach)}]",
+            f"Mach grid of '{n}' must be strictly increasing{where}",
+        )
+    elif negative := [i for i, m in enumerate(b.aero_mach) if not m >= 0]:
+        i = negative[0]
+        add(
+            f"{n}.aero_mach[{i}]",
+            f"Mach grid of '{n}' must be >= 0, found {b.aero_mach[i]!r} (value {i + 1} of "
+            f"{len(b.aero_mach)})",
+        )
     for key in ("ca", "cn", "cm"):
         vals = getattr(b, key)
         if len(vals) != na * nm:
@@ -776,8 +807,11 @@ def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
                 f"{n}.{key}",
                 f"{key} of '{n}' has {len(vals)} values; the grid needs {na} x {nm} = {na * nm}",
             )
-        elif not all(_finite(v) for v in vals):
-            add(f"{n}.{key}", f"{key} of '{n}' has a non-finite value")
+        elif bad := [i for i, v in enumerate(vals) if not _finite(v)]:
+            add(
+                f"{n}.{key}[{bad[0]}]",
+                f"{key} of '{n}' has a non-finite value (value {bad[0] + 1} of {len(vals)})",
+            )
     if b.cd_mach:
         add(f"{n}.cd_mach", f"'{n}' has both a CD(Mach) table and coefficient tables: give one")
     if not b.sref > 0:
