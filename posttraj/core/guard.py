@@ -238,16 +238,16 @@ def guard_array(n_lines: int, n_bodies: int, weight: float, gravity: float) -> n
     G[:n_lines, GC_FLOOR] = weight
     G[n_lines : n_lines + n_bodies, GC_FLOOR] = gravity
     G[n_lines + n_bodies : -1, GC_FLOOR] = 1.0
-    G[-1, EC_START] = np.nan  # set at the first accepted point
+    G[-1, EC_START] = np.nan  # set at the loop's start point (start_energy)
     G[-1, EC_FLOOR] = 0.1 * weight
     G[-1, EC_MAX_RATIO] = -np.inf
     return G
 
 
 def restart_energy(G: np.ndarray) -> None:
-    """Restart the energy test's budget at the next accepted point (in place): a phase
-    boundary may change the model (a line's length or stiffness, a mass), and with it
-    the energy, by a ``set``."""
+    """Restart the energy test's budget at the next phase's start point (in place,
+    :func:`start_energy`): a phase boundary may change the model (a line's length or
+    stiffness, a mass), and with it the energy, by a ``set``."""
     G[-1, EC_START] = np.nan
     G[-1, EC_WORK] = 0.0
     G[-1, EC_WNEG] = 0.0
@@ -516,6 +516,18 @@ def _guard_energy(G, t, hh, y, f, P):
         G[e, GC_FLAG_Q] = elastic
         return True
     return False
+
+
+@jit
+def start_energy(G, t, y, f, P):
+    """Start the energy test's budget at the point (t, y), evaluation ``f``, where the
+    phase loop starts, unless it runs already (a loop called again with full buffers).
+    Started at the first accepted point instead (as it was), the budget took in whatever
+    the first step created: a heavily damped tether (1e8 N/m, 1e6 N s/m, dt 0.01 s)
+    stretched 0.2 m at rest flew apart in one step and the run ended COMPLETED."""
+    G, y, f, P = borrowed((G, y, f, P))
+    if np.isnan(G[G.shape[0] - 1, EC_START]):
+        _guard_energy(G, t, 0.0, y, f, P)
 
 
 @jit

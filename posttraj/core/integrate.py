@@ -53,6 +53,7 @@ from posttraj.core.guard import (
     GC_FLOOR,
     GC_T0,
     guard_step,
+    start_energy,
 )
 from posttraj.core.kinematics import dcm_NB
 from posttraj.core.params import (
@@ -1277,6 +1278,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
     _track_peaks(peaks, t, y, cur, P)
+    start_energy(guard, t, y, cur, P)  # the energy budget from the phase's start point
     pp = (np.nan, pp_y, pp_f)  # the previous step's start for _refine_peaks: none yet
     _quantities(cur, n_lines, P.body_i.shape[0], pk_q[1])
     g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, cur.points_rel_N, sg[i_cur])

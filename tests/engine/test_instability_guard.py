@@ -320,10 +320,23 @@ def test_a_contact_inside_one_step_is_not_a_quiet_zero():
     for 0.55 of a step (pi / omega): 1 cm short of taut at the start, it came taut and
     went slack inside the first step, both ends slack.  The run ended COMPLETED with no
     taut event, a 0 N peak and the bodies closing at ~180 m/s (20 m/s apart before, an
-    elastic bounce; the energy test starts after the first step).  The RK stages loaded
+    elastic bounce; the energy test then started after the first step).  The RK stages loaded
     the line with MN; the step's dense output shows it slack at their node, so the step
     cannot carry that contact: NUMERICAL_INSTABILITY, nothing after the step's start."""
     traj = _tether_run(3e7, 0.0, 9.99, 0.05)
     assert traj.status is RunStatus.NUMERICAL_INSTABILITY, (traj.status, traj.reason)
     assert "'tether'" in traj.reason and "inside one step" in traj.reason
     assert traj.time[-1] == 0.0
+
+
+def test_energy_created_by_the_first_step_is_flagged():
+    """A heavily damped tether (1e7 N/m, 1e6 N s/m: its damping mode's h lambda is -110 at
+    dt 0.01 s, forced past check), stretched 0.2 m, the lighter mass leaving at 20 m/s.
+    RK4's first step (cut onto the line's slack event at 1.7 ms) threw the masses apart
+    and they coasted: the energy budget started at that first accepted point, so it held
+    the 1.25 MJ the step created, and the run ended COMPLETED.  Started at the phase's
+    start point (0.22 MJ: the line's 0.2 MJ and the 20 m/s) it flags that step."""
+    traj = _tether_run(1e7, 1e6, 10.2, 0.05)
+    assert traj.status is RunStatus.NUMERICAL_INSTABILITY, (traj.status, traj.reason)
+    assert "energy from nowhere" in traj.reason
+    assert traj.time[-1] < 0.005
