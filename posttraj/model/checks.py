@@ -148,6 +148,13 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 f"{b.name}.cd_mach[{_disorder(b.cd_mach)}]",
                 f"Mach points of the CD table of '{b.name}' must be strictly increasing{where}",
             )
+        elif bad_mach := [(i, m) for i, m in enumerate(b.cd_mach) if not m >= 0]:
+            i, m_bad = bad_mach[0]
+            add(
+                f"{b.name}.cd_mach[{i}]",
+                f"Mach points of the CD table of '{b.name}' must be >= 0, found {m_bad!r} "
+                f"(value {i + 1} of {len(b.cd_mach)})",
+            )
         elif bad_cd := [(i, c) for i, c in enumerate(b.cd_values) if not c >= 0]:
             i, cd_bad = bad_cd[0]
             add(

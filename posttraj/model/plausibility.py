@@ -44,6 +44,10 @@ MAX_ZONAL = 0.1
 # Air density [kg/m^3]: Venus's surface, the densest of the solar system's solid-surface
 # atmospheres, is ~65 kg/m^3 (92 bar, 737 K); three times that.
 MAX_AIR_DENSITY = 200.0
+# density_scale: atmospheric density departs from a model by tens of percent (Mars' dust
+# seasons ~+-50 %, Earth's lower atmosphere ~+-15 %); a factor 10 is a slip (110 for +10 %).
+# 0 (a vacuum on purpose) is not warned of.
+DENSITY_SCALE_RANGE = (0.1, 10.0)
 # Density scale height [m]: Earth ~8.5 km, Mars ~11 km, Venus ~16 km, Titan ~40 km,
 # Saturn ~60 km (fact sheets).
 SCALE_HEIGHT_RANGE = (1000.0, 500_000.0)
@@ -182,6 +186,19 @@ def _atmosphere(system: System, ground: float) -> list[tuple[str, str]]:
                     "the solar system (Venus, ~65 kg/m^3); is the unit kg/m^3?",
                 )
             )
+    if (
+        scale != 0.0
+        and _outside(scale, DENSITY_SCALE_RANGE)
+        and not any(where == "atmosphere.density_scale" for where, _ in out)
+    ):
+        lo, hi = DENSITY_SCALE_RANGE
+        out.append(
+            (
+                "atmosphere.density_scale",
+                f"density_scale = {scale:g} is outside {lo:g} to {hi:g} (a model's density "
+                "is off by tens of percent at most; +10 % is 1.1, not 110)",
+            )
+        )
     if isinstance(atm, ExponentialAtmosphere) and _outside(atm.scale_height, SCALE_HEIGHT_RANGE):
         lo, hi = SCALE_HEIGHT_RANGE
         out.append(

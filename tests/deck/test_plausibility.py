@@ -44,6 +44,12 @@ CASES = [
     ("sref = 178.47", "sref = 0.017847", "sref = 0.017847", "m^2 per kg of the 777 kg"),
     ("cd = 0.46", "cd = 46.0", "cd = 46.0", "drag coefficient 46 of 'parachute' is above 5"),
     (
+        "density = 0.0135",
+        "density = 0.0135, density_scale = 110.0",
+        "density_scale = 110.0",
+        "density_scale = 110 is outside 0.1 to 10",
+    ),
+    (
         "density = 0.0135  $end",
         "density = 0.0135, speed_of_sound = 0.24  $end",
         "speed_of_sound = 0.24",
@@ -148,6 +154,19 @@ def test_impossible_values_stay_errors(tmp_path, case2_text):
         result = CliRunner().invoke(main, ["check", str(path)])
         assert result.exit_code == 1, (new, result.output)
         assert "Traceback" not in result.output
+
+
+def test_a_negative_mach_point_of_a_cd_table_is_an_error(tmp_path, case2_text):
+    """A CD vs Mach table's Mach points must be >= 0 (-1.0 passed check; the coefficient
+    tables' Mach grid was already checked)."""
+    text = edit(case2_text, "cd = 0.46", "cd_mach = -1.0, 0.5, cd_values = 0.46, 0.5")
+    text = edit(text, "density = 0.0135", "density = 0.0135, speed_of_sound = 240.0")
+    path = tmp_path / "bad.deck"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 1, result.output
+    assert "must be >= 0, found -1.0 (value 1 of 2)" in result.output
+    assert f"{path}:{line_of(text, 'cd_mach = -1.0')}:" in result.output
 
 
 @pytest.mark.parametrize("path", sorted(DECKS.glob("*.deck")), ids=lambda p: p.name)
