@@ -13,7 +13,7 @@ SIGINT).  The suite restores Python's default handler; the processes it starts t
 with SIGINT at its default, as from a terminal.
 
 Parallel workers (``pytest -n 2``, pytest-xdist): each worker, and every process its tests
-start, compiles into a numba cache of its own (``POSTTRAJ_CACHE_DIR``/pytest-<worker>).
+start, compiles into a numba cache of its own (``cachedir.cache_base()``/pytest-<worker>).
 numba's cache is safe for processes compiling the same signatures, but two processes
 saving *different* signatures of one function at once can both pick the same data file
 name, leaving an index entry that points at the other's code.  Separate caches cost a
@@ -24,16 +24,14 @@ from __future__ import annotations
 
 import os
 import signal
-from pathlib import Path
 
 from hypothesis import settings
 
+from posttraj.cachedir import cache_base  # no numba import
+
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER")
-if _WORKER:  # before posttraj is imported (it reads the variable at import)
-    _base = os.environ.get("POSTTRAJ_CACHE_DIR") or str(
-        Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "posttraj" / "numba"
-    )
-    os.environ["POSTTRAJ_CACHE_DIR"] = str(Path(_base) / f"pytest-{_WORKER}")
+if _WORKER:  # before posttraj's kernels are imported (they read the variable at import)
+    os.environ["POSTTRAJ_CACHE_DIR"] = os.path.join(cache_base(), f"pytest-{_WORKER}")
 
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
 settings.register_profile("explore", derandomize=False)

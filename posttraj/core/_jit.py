@@ -15,6 +15,8 @@ import hashlib
 import os
 from pathlib import Path
 
+from posttraj.cachedir import cache_base
+
 
 def _source_hash() -> str:
     digest = hashlib.sha256()
@@ -25,14 +27,7 @@ def _source_hash() -> str:
 
 
 def _cache_dir() -> str:
-    base = os.environ.get("POSTTRAJ_CACHE_DIR")
-    if base is None:
-        base = os.path.join(
-            os.environ.get("XDG_CACHE_HOME", os.path.join(os.path.expanduser("~"), ".cache")),
-            "posttraj",
-            "numba",
-        )
-    return os.path.join(base, _source_hash())
+    return os.path.join(cache_base(), _source_hash())
 
 
 if "NUMBA_CACHE_DIR" not in os.environ:

@@ -523,8 +523,9 @@ def start_energy(G, t, y, f, P):
     """Start the energy test's budget at the point (t, y), evaluation ``f``, where the
     phase loop starts, unless it runs already (a loop called again with full buffers).
     Started at the first accepted point instead (as it was), the budget took in whatever
-    the first step created: a heavily damped tether (1e8 N/m, 1e6 N s/m, dt 0.01 s)
-    stretched 0.2 m at rest flew apart in one step and the run ended COMPLETED."""
+    the first step created: a heavily damped tether (1e7 N/m, 1e6 N s/m, dt 0.01 s)
+    stretched 0.2 m, its lighter mass leaving at 20 m/s, flew apart in one step and the
+    run ended COMPLETED."""
     G, y, f, P = borrowed((G, y, f, P))
     if np.isnan(G[G.shape[0] - 1, EC_START]):
         _guard_energy(G, t, 0.0, y, f, P)

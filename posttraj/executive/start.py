@@ -83,6 +83,8 @@ def trigger_start_warnings(run) -> list[tuple[str, str]]:
     fires it at once when it is armed (docs/PHYSICS.md, Reefing), not at the crossing the
     deck describes, e.g. a disreef 'altitude' falling through 2990 m with the body at
     2980 m.  A warning: the deck may mean it."""
+    if not run.system.canopies:
+        return []  # no trigger to look at: the start is not built
     try:
         held, started = start_triggers(run)
     except (ValueError, ArithmeticError):

@@ -63,23 +63,18 @@ def check_system(system: System) -> list[tuple[str, str]]:
         if not atm.scale_height > 0:
             add("atmosphere.scale_height", f"scale_height must be > 0, not {atm.scale_height!r} m")
     if isinstance(atm, TabulatedAtmosphere):
-        bad = [(i, d) for i, d in enumerate(atm.density) if not d > 0]
-        if bad:
+        if bad := _first_failing(atm.density, lambda d: d > 0):
             add(
-                f"atmosphere.density[{bad[0][0]}]",
-                f"table density must be > 0 (it is interpolated in log), found {bad[0][1]!r} "
-                f"(value {bad[0][0] + 1} of {len(atm.density)})",
+                f"atmosphere.density[{bad[0]}]",
+                f"table density must be > 0 (it is interpolated in log), {bad[1]}",
             )
         for col, unit in (("temperature", "K"), ("pressure", "Pa")):
             # not used by the model (density and speed of sound are), but kept with the
             # table and read by users: an absolute temperature or pressure is > 0
-            v = getattr(atm, col)
-            bad = [(i, x) for i, x in enumerate(v or ()) if not (_finite(x) and x > 0)]
-            if bad:
+            if bad := _first_failing(getattr(atm, col) or (), lambda x: _finite(x) and x > 0):
                 add(
-                    f"atmosphere.{col}[{bad[0][0]}]",
-                    f"table {col} must be > 0 {unit} (an absolute {col}), found "
-                    f"{bad[0][1]!r} (value {bad[0][0] + 1} of {len(v or ())})",
+                    f"atmosphere.{col}[{bad[0]}]",
+                    f"table {col} must be > 0 {unit} (an absolute {col}), {bad[1]}",
                 )
         if where := _out_of_order(atm.altitude, unit="m"):
             add(
@@ -148,20 +143,13 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 f"{b.name}.cd_mach[{_disorder(b.cd_mach)}]",
                 f"Mach points of the CD table of '{b.name}' must be strictly increasing{where}",
             )
-        elif bad_mach := [(i, m) for i, m in enumerate(b.cd_mach) if not m >= 0]:
-            i, m_bad = bad_mach[0]
+        elif bad := _first_failing(b.cd_mach, lambda m: m >= 0):
             add(
-                f"{b.name}.cd_mach[{i}]",
-                f"Mach points of the CD table of '{b.name}' must be >= 0, found {m_bad!r} "
-                f"(value {i + 1} of {len(b.cd_mach)})",
+                f"{b.name}.cd_mach[{bad[0]}]",
+                f"Mach points of the CD table of '{b.name}' must be >= 0, {bad[1]}",
             )
-        elif bad_cd := [(i, c) for i, c in enumerate(b.cd_values) if not c >= 0]:
-            i, cd_bad = bad_cd[0]
-            add(
-                f"{b.name}.cd_values[{i}]",
-                f"CD values of '{b.name}' must be >= 0, found {cd_bad!r} "
-                f"(value {i + 1} of {len(b.cd_values)})",
-            )
+        elif bad := _first_failing(b.cd_values, lambda c: c >= 0):
+            add(f"{b.name}.cd_values[{bad[0]}]", f"CD values of '{b.name}' must be >= 0, {bad[1]}")
         if not has_sound:
             add(
                 f"{b.name}.cd_mach",
@@ -169,12 +157,8 @@ def check_system(system: System) -> list[tuple[str, str]]:
                 "speed of sound (add speed_of_sound to the atmosphere)",
             )
     if sound is not None and any(not a > 0 for a in np.atleast_1d(sound)):
-        if isinstance(sound, tuple):  # a table column
-            i, a = next((i, a) for i, a in enumerate(sound) if not a > 0)
-            add(
-                f"atmosphere.speed_of_sound[{i}]",
-                f"speed_of_sound must be > 0 m/s, found {a!r} (value {i + 1} of {len(sound)})",
-            )
+        if isinstance(sound, tuple) and (bad := _first_failing(sound, lambda a: a > 0)):
+            add(f"atmosphere.speed_of_sound[{bad[0]}]", f"speed_of_sound must be > 0 m/s, {bad[1]}")
         else:
             add("atmosphere.speed_of_sound", "speed_of_sound must be > 0 m/s")
     for ln in system.lines:
@@ -530,6 +514,16 @@ def _reefing_ratio_problems(can, body) -> list[tuple[str, str]]:
     return out
 
 
+def _first_failing(values, ok) -> tuple[int, str] | None:
+    """The first of ``values`` for which ``ok`` is false (NaN fails a comparison): its
+    index and "found <value> (value i of n)" (1-based: the data row of a CSV file), or
+    None when every value passes."""
+    for i, v in enumerate(values):
+        if not ok(v):
+            return i, f"found {v!r} (value {i + 1} of {len(values)})"
+    return None
+
+
 def _disorder(values, strict: bool = True) -> int | None:
     """Index of the first of ``values`` that fails to increase (strictly, or to not
     decrease), None when in order."""
@@ -800,13 +794,8 @@ def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
             f"{n}.aero_mach[{_disorder(b.aero_mach)}]",
             f"Mach grid of '{n}' must be strictly increasing{where}",
         )
-    elif negative := [i for i, m in enumerate(b.aero_mach) if not m >= 0]:
-        i = negative[0]
-        add(
-            f"{n}.aero_mach[{i}]",
-            f"Mach grid of '{n}' must be >= 0, found {b.aero_mach[i]!r} (value {i + 1} of "
-            f"{len(b.aero_mach)})",
-        )
+    elif bad := _first_failing(b.aero_mach, lambda m: m >= 0):
+        add(f"{n}.aero_mach[{bad[0]}]", f"Mach grid of '{n}' must be >= 0, {bad[1]}")
     for key in ("ca", "cn", "cm"):
         vals = getattr(b, key)
         if len(vals) != na * nm:
@@ -814,7 +803,7 @@ def _check_aero(b, has_sound, add, canopy: bool = False) -> None:
                 f"{n}.{key}",
                 f"{key} of '{n}' has {len(vals)} values; the grid needs {na} x {nm} = {na * nm}",
             )
-        elif bad := [i for i, v in enumerate(vals) if not _finite(v)]:
+        elif bad := _first_failing(vals, _finite):
             add(
                 f"{n}.{key}[{bad[0]}]",
                 f"{key} of '{n}' has a non-finite value (value {bad[0] + 1} of {len(vals)})",

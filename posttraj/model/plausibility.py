@@ -19,6 +19,7 @@ from posttraj.model.spec import (
     ExponentialAtmosphere,
     System,
     TabulatedAtmosphere,
+    canopy_bodies,
 )
 
 # Newtonian constant of gravitation [m^3 kg^-1 s^-2] (CODATA 2018)
@@ -240,8 +241,7 @@ def _atmosphere(system: System, ground: float) -> list[tuple[str, str]]:
 
 def _bodies(system: System) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
-    canopies = {can.body for can in system.canopies}
-    canopies |= {b.name for b in system.bodies if b.shape == "canopy"}
+    canopies = canopy_bodies(system)
     carried = sum(b.mass for b in system.bodies if b.name not in canopies and b.mass > 0)
     for b in system.bodies:
         if not (math.isfinite(b.mass) and b.mass > 0):

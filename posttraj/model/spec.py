@@ -557,6 +557,13 @@ class System:
     recontacts: tuple[Recontact, ...] = ()
 
 
+def canopy_bodies(system: System) -> set[str]:
+    """Names of the canopies: bodies of shape 'canopy' or with a canopy model (their
+    line loads add up to the canopies' total load, ``core.params.BI_CANOPY``)."""
+    models = {c.body for c in system.canopies}
+    return {b.name for b in system.bodies if b.shape == "canopy" or b.name in models}
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """Everything needed for one run: system, initial state and phases."""

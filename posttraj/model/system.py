@@ -30,6 +30,7 @@ from posttraj.model.spec import (
     StandardAtmosphere,
     System,
     TabulatedAtmosphere,
+    canopy_bodies,
 )
 
 
@@ -154,13 +155,6 @@ def build_layout(system: System, conf_models: dict[str, str] | None = None) -> S
             blocks.append((f"{conf.name}.v_CN_N", pos + cp.S_V, 3))
             pos += cp.CONF_PM_SIZE
     return StateLayout(tuple(blocks))
-
-
-def canopy_bodies(system: System) -> set[str]:
-    """Names of the canopies: bodies of shape 'canopy' or with a canopy model (their
-    line loads add up to the canopies' total load, ``core.params.BI_CANOPY``)."""
-    models = {c.body for c in system.canopies}
-    return {b.name for b in system.bodies if b.shape == "canopy" or b.name in models}
 
 
 def canopy_line_roles(system: System) -> list[tuple[bool, bool, bool]]:
