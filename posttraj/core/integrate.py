@@ -78,6 +78,7 @@ from posttraj.core.params import (
     S_Q,
     S_R,
     S_V,
+    SLACK_STRETCH,
     TAUT_STRETCH,
 )
 from posttraj.core.planet import geodetic_N, geodetic_N_xyz, up_N
@@ -138,7 +139,8 @@ EV_ALTITUDE = 2
 EV_SPEED = 3
 EV_DYNAMIC_PRESSURE = 4
 EV_TENSION = 5
-EV_LINE_LENGTH = 6  # g = L - L0 - TAUT_STRETCH: taut (rising), slack (falling)
+EV_LINE_LENGTH = 6  # g = L - L0 - value: taut (rising, value TAUT_STRETCH), slack (falling,
+# value SLACK_STRETCH once taut: the loop sets it from the side, _line_thresholds)
 EV_DAMPING_ONSET = 7  # g = L - L0 - damping_onset: the end of the damping ramp (rising)
 EV_DISTANCE = 8  # g = |r_a - r_b| - value, CGs of bodies a, b; target = a * n_bodies + b
 
@@ -427,8 +429,8 @@ def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
         kind = ev.i[i, EVC_KIND]
         target = ev.i[i, EVC_TARGET]
         value = ev.value[i]
-        if kind == EV_LINE_LENGTH:
-            g[i] = taut_stretch(target, P, lengths, tensions, points) - TAUT_STRETCH
+        if kind == EV_LINE_LENGTH:  # value: the threshold of the line's side
+            g[i] = taut_stretch(target, P, lengths, tensions, points) - value
         elif kind == EV_DAMPING_ONSET:
             g[i] = lengths[target] - P.line_f[target, LF_L0] - P.damping_onset
         elif kind == EV_TENSION:
@@ -456,6 +458,42 @@ def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
         else:
             g[i] = _air_event_value(kind, target, value, t, y, P)
     return g
+
+
+@jit
+def _carried_thresholds(side0, ev):
+    """Set each line event's value (its g's threshold) for a phase start from the sides
+    carried into it (``side0``; 0: none): SLACK_STRETCH for a line whose logged taut/slack
+    event comes in taut (the line's other events, a phase end or a trigger on it, carry
+    no side of their own and take the line's), else TAUT_STRETCH."""
+    side0, ev = borrowed((side0, ev))
+    for i in range(side0.shape[0]):
+        if ev.i[i, EVC_KIND] == EV_LINE_LENGTH:
+            ev.value[i] = TAUT_STRETCH
+    for i in range(side0.shape[0]):
+        if ev.i[i, EVC_KIND] == EV_LINE_LENGTH and side0[i] > 0:
+            li = ev.i[i, EVC_TARGET]
+            for j in range(side0.shape[0]):
+                if ev.i[j, EVC_KIND] == EV_LINE_LENGTH and ev.i[j, EVC_TARGET] == li:
+                    ev.value[j] = SLACK_STRETCH
+
+
+@jit
+def _line_thresholds(side, ev, g, thr):
+    """The line events' hysteresis: a line event on the taut side reads g = stretch -
+    SLACK_STRETCH, on the slack side g = stretch - TAUT_STRETCH (a line comes taut above
+    1 nm and goes slack below 0.1 nm).  Sets each line event's value from its side,
+    moves its g (n_events,) by the change, and writes each line's threshold as its logged
+    event reads it into ``thr`` (n_lines,), for the ``taut`` column."""
+    side, ev, g, thr = borrowed((side, ev, g, thr))
+    for i in range(side.shape[0]):
+        if ev.i[i, EVC_KIND] != EV_LINE_LENGTH:
+            continue
+        want = SLACK_STRETCH if side[i] > 0 else TAUT_STRETCH
+        g[i] += ev.value[i] - want
+        ev.value[i] = want
+        if not ev.i[i, EVC_TERMINAL]:
+            thr[ev.i[i, EVC_TARGET]] = want
 
 
 @jit
@@ -538,9 +576,11 @@ def _hermite(t0, y0, f0, t1, y1, f1, t):
 
 
 @jit
-def _record(rows, n_rows, ro, t, y, f, P):
-    """Write the output row of (t, y) and its evaluation ``f``; returns n_rows + 1."""
-    rows, y, f, P = borrowed((rows, y, f, P))
+def _record(rows, n_rows, ro, t, y, f, P, thr):
+    """Write the output row of (t, y) and its evaluation ``f``; returns n_rows + 1.
+    ``thr`` (n_lines,) [m]: each line's taut threshold as its event reads it now
+    (:func:`_line_thresholds`)."""
+    rows, y, f, P, thr = borrowed((rows, y, f, P, thr))
     r = rows[n_rows]
     r[ro.time] = t
     for i in range(ro.n_state):
@@ -562,7 +602,7 @@ def _record(rows, n_rows, ro, t, y, f, P):
             r[ro.line_ends_N + 6 * li + a] = y[o0 + a] + f.points_rel_N[pa, a]
             r[ro.line_ends_N + 6 * li + 3 + a] = y[o0 + a] + f.points_rel_N[pb, a]
         r[ro.peak_strain + li] = f.peaks[li]
-        taut = taut_stretch(li, P, f.lengths, f.tensions, f.points_rel_N) > TAUT_STRETCH
+        taut = taut_stretch(li, P, f.lengths, f.tensions, f.points_rel_N) > thr[li]
         r[ro.taut + li] = 1.0 if taut else 0.0
     return n_rows + 1
 
@@ -747,10 +787,10 @@ def _log_crossings(side, last_fire, new, ev, buf, n_ev):
 
 
 @jit
-def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats):
+def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats, thr):
     """Rows at the output times strictly inside the accepted step (prev -> new):
     cubic Hermite state, the diagnostics re-evaluated there.  Returns (n_rows, k_out)."""
-    buf, prev_y, prev_f, new, P, stats = borrowed((buf, prev_y, prev_f, new, P, stats))
+    buf, prev_y, prev_f, new, P, stats, thr = borrowed((buf, prev_y, prev_f, new, P, stats, thr))
     while k_out * out_dt < new.t - 1e-9 * h:
         t_o = k_out * out_dt
         if t_o > prev_t:
@@ -758,7 +798,7 @@ def _emit_dense_rows(buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, 
             normalize_quaternions(y_o, P)
             o = rhs(t_o, y_o, P, new.mem)
             stats[_ST_RHS] += 1
-            n_rows = _record(buf.rows, n_rows, ro, t_o, y_o, o, P)
+            n_rows = _record(buf.rows, n_rows, ro, t_o, y_o, o, P, thr)
         k_out += 1.0
         if n_rows >= buf.rows.shape[0] - 2:
             break
@@ -1281,14 +1321,17 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     start_energy(guard, t, y, cur, P)  # the energy budget from the phase's start point
     pp = (np.nan, pp_y, pp_f)  # the previous step's start for _refine_peaks: none yet
     _quantities(cur, n_lines, P.body_i.shape[0], pk_q[1])
+    thr = np.full(n_lines, TAUT_STRETCH)
+    _carried_thresholds(side0, ev)
     g = _all_events(ev, t, t_phase0, y, P, cur.tensions, cur.lengths, cur.points_rel_N, sg[i_cur])
     side = side0.copy()
     locate = np.zeros(n_events, dtype=np.bool_)
     last_fire = np.full(n_events, -np.inf)
     for i in range(n_events):
         side[i] = _start_side(side[i], g[i], ev.i[i, EVC_DIRECTION])
+    _line_thresholds(side, ev, g, thr)
     if record_start:
-        n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
+        n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P, thr)
     h = h_nominal
     k_out = np.floor(t / out_dt + 1e-9) + 1.0
     # Fixed steps run on the absolute grid k h (after an event, the next step ends on
@@ -1447,6 +1490,8 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         # ---- accept -------------------------------------------------------
         crossings = _log_crossings(side, last_fire, new, ev, buf, n_ev)
         n_ev = crossings.n_ev
+        if crossings.kink:
+            _line_thresholds(side, ev, new.g, thr)
         # maxima between the accepted points (mem: the memory of the previous step)
         _quantities(new.f, n_lines, P.body_i.shape[0], pk_q[2])
         _refine_peaks(peaks, pp, pk_q, t, y, cur, mem, new, P, h_nominal, stats)
@@ -1470,17 +1515,17 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
         stats[_ST_H_LAST] = hh
         _track_peaks(peaks, t, y, cur, P)
         if guard_step(guard, t, hh, y, cur, P, fixed, h_nominal) >= 0:
-            n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
+            n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P, thr)
             return _finish(LOOP_UNSTABLE, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned)
         if dense:
             n_rows, k_out = _emit_dense_rows(
-                buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats
+                buf, n_rows, ro, k_out, out_dt, h, prev_t, prev_y, prev_f, new, P, stats, thr
             )
             out_hit = abs(k_out * out_dt - t) <= 1e-9 * h
         if out_hit:
             k_out += 1.0
         if out_hit or crossings.logged or stop_hit:
-            n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P)
+            n_rows = _record(buf.rows, n_rows, ro, t, y, cur, P, thr)
         if crossings.terminal:
             return _finish(
                 LOOP_TERMINAL_EVENT, t, y, mem, n_rows, n_ev, side, stats, no_fail, owned

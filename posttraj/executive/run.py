@@ -31,6 +31,7 @@ from posttraj.core.params import (
     MP_WIDTH,
     S_R,
     S_V,
+    TAUT_STRETCH,
 )
 from posttraj.core.planet import (
     dcm_PL,
@@ -117,7 +118,10 @@ def _event_row(system, ev) -> tuple[int, int, float, int]:
     else:
         names = [b.name for b in system.bodies]
     target = names.index(ev.target) if code != ci.EV_PHASE_TIME else 0
-    return code, target, float(ev.value), direction
+    # a line's taut/slack event: g = stretch - the threshold of the side it comes from
+    # (core.integrate._line_thresholds; the loop sets it from the side at its start)
+    value = TAUT_STRETCH if code == ci.EV_LINE_LENGTH else float(ev.value)
+    return code, target, value, direction
 
 
 def _events(pm: PhaseModel, phase: Phase, ground_altitude: float = 0.0, triggers=()):
