@@ -532,7 +532,9 @@ class SolverOptions:
     f_tol: float = 1e-6  # N, |sum of line forces|: absolute floor of the tolerance
     f_rel: float = 1e-11  # tolerance relative to the sum of the tensions on the points
     x_tol: float = 1e-13  # m, Newton step in local coordinates
-    max_iter: int = 50
+    # Newton iterations per solve: a re-contact at the edge of the all-slack region took 75
+    # (tests/engine/test_ep_recontact.py); the bundled decks' converged solves take <= 9
+    max_iter: int = 200
     damping_onset: float = 1e-5  # m of stretch over which line damping ramps in
     # line rate at equilibrium points: 'bdf2' (kinematic rate, second order) or the paper's
     # 'backward_difference' (first order); see docs/PHYSICS.md
