@@ -90,12 +90,12 @@ LOAD_A, LOAD_B, LOAD_TOTAL = 1, 2, 4
 # apex) would flip state on 1e-16 m rounding noise; the kink of the tension law
 # then lies within 1 nm (~1e-8 s at the case-2 snatch speed) of the event.
 TAUT_STRETCH = 1e-9
-# A taut line's slack event fires below this stretch [m], not below TAUT_STRETCH: the
+# A taut line's slack event fires at or below this stretch [m], not at TAUT_STRETCH: the
 # events' hysteresis.  At an equilibrium point's first contact the first nanometres
 # of the chain's stretch move between the lines in series (the share of a riser swings
 # by 20-40 % over ~25 ns while its load rises): with one threshold for both ways the
-# riser logged taut, slack 3.4 ns later and taut again (docs/PHYSICS.md).  Ten times
-# above the slack fall's solved stretch noise (~1e-13 m at the solve's force tolerance).
+# riser logged taut, slack 3.4 ns later and taut again (docs/PHYSICS.md).  It lies 1000x
+# above the stretch a solve leaves on a line through a slack fall (~1e-13 m at 1e-8 N).
 SLACK_STRETCH = 1e-10
 # line_f columns: free length L0 [m], stiffness K [N/m] (EA / L0 for an EA material),
 # damping C [N s/m]; the material (core.confluence.elastic_tension): model (0 linear K x,
