@@ -486,7 +486,10 @@ def simulate(
         integrator = phase.integrator or integrator
         output_dt = phase.output_dt or output_dt
         method = ci.METHOD_RK4 if integrator == "rk4" else ci.METHOD_DP54
-        pm, P, marked = _fire_due(pm, P, t, y, t_run0, marked, phase.name, events, mem, t)
+        line_sides = {k[1]: v for k, v in carried_sides.items() if k[0] == "line" and v}
+        pm, P, marked = _fire_due(
+            pm, P, t, y, t_run0, marked, phase.name, events, mem, t, line_sides
+        )
         trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
         ev_trig = [a for a in trig if a.event is not None]
         events_table, labels = _events(pm, phase, run.ground_altitude, ev_trig)
@@ -620,8 +623,13 @@ def simulate(
                 pm, recs = canopy.start_stage(pm, P, t, y, a, phase.name)
                 events.extend(recs)
                 P = build_params(pm)
+            line_sides = {
+                lab[3]: int(sign)
+                for lab, sign in zip(labels, side, strict=True)
+                if lab[2] == "line" and sign
+            }
             pm, P, marked = _fire_due(
-                pm, P, t, y, t_run0, marked, phase.name, events, mem, t_phase0
+                pm, P, t, y, t_run0, marked, phase.name, events, mem, t_phase0, line_sides
             )
             if code == ci.LOOP_STOP_TIME and seg_stop < t_stop and t_call == seg_stop:
                 pm = _end_fills(pm, t)  # an added-mass fill ended: full size from now
@@ -882,7 +890,7 @@ def _end_fills(pm: PhaseModel, t: float) -> PhaseModel:
     return dataclasses.replace(pm, fills=keep)
 
 
-def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
+def _holding(pm, P, t, y, mem, t_phase0, trig, line_sides=None) -> list:
     """The armed event triggers of ``trig`` whose condition already holds at (t, y): a
     directed event with g = quantity - value already on the far side of zero, e.g. a
     disreef 'altitude' falling through 2990 m armed at 2980 m, or a stretch line taut
@@ -890,7 +898,14 @@ def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
     timer already past, it fires at once.  Not a line load's way down ('slack', or a
     'tension' falling): a line is slack and unloaded before its load comes, so there the
     trigger waits for the crossing after it (a disreef once the opening load has
-    decayed below a value)."""
+    decayed below a value).
+
+    ``line_sides`` ({line name: +1 taut, -1 slack}, the loop's logged state): a 'taut'
+    trigger on such a line holds if the line is taut as its events see it.  With their
+    hysteresis (``core.params.SLACK_STRETCH``) a taut line stays taut down to 0.1 nm of
+    stretch, below the 1 nm a slack line needs to come taut: read from the stretch alone,
+    such a line would be slack here while the loop, which sees it taut, would wait for a
+    slack fall and a new contact before it fired the trigger."""
     ev_trig = [a for a in trig if a.event is not None and not waits_for_crossing(a.event)]
     rows = [_event_row(pm.system, a.event) for a in ev_trig]
     if not any(r[3] for r in rows):
@@ -898,7 +913,13 @@ def _holding(pm, P, t, y, mem, t_phase0, trig) -> list:
     g = _event_g(pm, P, t, y, mem, t_phase0, rows)
     if g is None:  # the loop reports the failed solve at its start
         return []
-    return [a for a, r, gi in zip(ev_trig, rows, g, strict=True) if r[3] * gi > 0.0]
+    sides = line_sides or {}
+    due = []
+    for a, r, gi in zip(ev_trig, rows, g, strict=True):
+        side = sides.get(a.event.target, 0) if a.event.kind == "taut" else 0
+        if side > 0 or (side == 0 and r[3] * gi > 0.0):
+            due.append(a)
+    return due
 
 
 def waits_for_crossing(ev) -> bool:
@@ -934,10 +955,12 @@ def _event_g(pm, P, t, y, mem, t_phase0, rows) -> np.ndarray | None:
     )
 
 
-def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events, mem=None, t_phase0=0.0):
+def _fire_due(
+    pm, P, t, y, t_run0, marked, phase_name, events, mem=None, t_phase0=0.0, line_sides=None
+):
     """Start every canopy stage (and mark every end of fill) whose timer is due at t,
     and, given the line memory ``mem``, every stage whose trigger event's condition
-    already holds (:func:`_holding`).
+    already holds (:func:`_holding`, with the lines' logged taut/slack ``line_sides``).
 
     Returns (pm, P, marked); the records go to ``events``.  Loops, because a stage that
     starts may arm a timer that is already due (a disreef delay shorter than the time
@@ -947,7 +970,7 @@ def _fire_due(pm, P, t, y, t_run0, marked, phase_name, events, mem=None, t_phase
         trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
         due = [a for a in trig if a.event is None and a.time <= t]
         if not due and mem is not None:
-            due = _holding(pm, P, t, y, mem, t_phase0, trig)
+            due = _holding(pm, P, t, y, mem, t_phase0, trig, line_sides)
         if not due:
             return pm, P, marked
         a = due[0]

@@ -159,3 +159,35 @@ def test_taut_column_follows_the_event_log(case3_contact):
                 # below 0.1 nm, or loose (its event reads 0: core.integrate.taut_stretch)
                 loose = tension[i] <= LOOSE_TENSION * run.system.solver.f_tol
                 assert stretch[i] <= SLACK_STRETCH or loose, (name, t, stretch[i])
+
+
+def test_taut_trigger_armed_while_the_line_is_taut_below_1_nm_fires_at_once():
+    """A 'taut' trigger armed while its line is taut as the events see it fires at once,
+    also when the line's stretch is between SLACK_STRETCH and TAUT_STRETCH (the first
+    nanoseconds after contact): read from the stretch alone, with the 1 nm of a slack
+    line, it was not holding, and the loop, which sees the line taut, waited for the
+    slack fall and the next contact (0.43 s, 0.24 s late)."""
+    canopy = """
+$canopy body = 'parachute' $end
+$stage canopy = 'parachute', name = 's1', cds = 82.0962, law = 'instant' $end
+$stage canopy = 'parachute', name = 's2', cds = 82.0962, law = 'instant',
+       disreef_delay = {delay} $end
+$stage canopy = 'parachute', name = 'full', disreef = 'taut', target = 'single_riser',
+       law = 'instant' $end
+"""
+    overrides = (f"run.t_max={T_END}", f"phase.descent.value={T_END}")
+    in_band = 0
+    for delay in (0.190864706, 0.190864708):  # s: just after the contact at ~0.1908647 s
+        deck = CASE3.read_text() + canopy.format(delay=delay)
+        traj = simulate(loads_deck(deck, source="case3+stages", overrides=overrides).run)
+        assert traj.status.ok, traj.reason
+        disreef = {e.target: e.time for e in traj.events if e.event == "parachute.disreef"}
+        at = np.flatnonzero(traj.time == delay)
+        assert at.size, "a row at the stage's start"
+        k = at[-1]
+        assert traj["single_riser.taut"][k]  # taut as the events see it
+        stretch = traj["single_riser.length"][k] - 1.832
+        in_band += 1e-10 < stretch < 1e-9
+        assert disreef["s2"] == delay
+        assert disreef["full"] == delay
+    assert in_band >= 1, "no arming in the 0.1-1 nm band: the test no longer tests it"
