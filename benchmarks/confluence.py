@@ -55,6 +55,46 @@ def _best_of(run, repeats):
     return min(walls), walls, min(cpus), traj, loops[best]
 
 
+def _rhs_eval_us(model, t_end=5.0, calls=20000, repeats=5):
+    """Median time [us] of one right-hand-side evaluation (``core.rhs.rhs_into``) of case 2
+    with the confluence ``model`` at the state where a ``t_end`` [s] run ends (the lines
+    taut), in a compiled loop:
+    what an integration step costs per stage, without the loop's own work per step."""
+    import numpy as np
+    from numba import njit
+
+    from posttraj.core.rhs import rhs_into, rhs_work_size
+
+    seen = []
+
+    def spy(*args):
+        seen.append(args)
+        return _run_phase(*args)
+
+    ci.run_phase = spy
+    try:
+        simulate(paper_run(2, model, t_end=t_end))
+    finally:
+        ci.run_phase = _timed_run_phase
+    P, y, t, _, mem = seen[-1][:5]
+
+    @njit
+    def evaluate(t, y, P, mem, work, n):
+        acc = 0.0
+        for k in range(n):
+            acc += rhs_into(t + 1e-9 * (k & 7), y, P, mem, work).y_dot[0]
+        return acc
+
+    work = np.empty(rhs_work_size(P))
+    evaluate(t + 1e-3, y, P, mem, work, 10)  # compile
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        evaluate(t + 1e-3, y, P, mem, work, calls)
+        times.append((time.perf_counter() - t0) / calls * 1e6)
+    return sorted(times)[len(times) // 2]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", action="store_true")
@@ -71,7 +111,9 @@ def main() -> None:
     ep_s_default, ep_all_default, _, _, _ = _best_of(ep_run, args.repeats)
     tuned = keep_freed_memory()
     ep_s, ep_all, ep_cpu, ep, ep_loop = _best_of(ep_run, args.repeats)
-    pm_s, pm_all, pm_cpu, pm, _ = _best_of(pm_run, max(1, args.repeats // 2))
+    pm_s, pm_all, pm_cpu, pm, pm_loop = _best_of(pm_run, max(1, args.repeats // 2))
+    rhs_ep = _rhs_eval_us("equilibrium")
+    rhs_pm = _rhs_eval_us("point_mass")
     out = {
         "case": "paper case 2, 60 s",
         "equilibrium_s": ep_s,
@@ -93,6 +135,13 @@ def main() -> None:
         "point_mass_steps_per_s": pm.stats["steps"] / pm_s,
         "equilibrium_rhs_evals": ep.stats["rhs_evals"],
         "ep_iterations_per_step": ep.stats["ep_iterations"] / ep.stats["steps"],
+        # the cost model of the ratio: steps x (cost per step), the equilibrium point
+        # taking 100x fewer steps; a ratio of 100 needs a step no dearer than a point
+        # mass's (its loop time per step, every stage and the per-step work included)
+        "equilibrium_loop_us_per_step": ep_loop / ep.stats["steps"] * 1e6,
+        "point_mass_loop_us_per_step": pm_loop / pm.stats["steps"] * 1e6,
+        "rhs_eval_us_equilibrium": rhs_ep,
+        "rhs_eval_us_point_mass": rhs_pm,
         "final_tension_equilibrium_N": float(ep["single_riser.tension"][-1]),
         "final_tension_point_mass_N": float(pm["single_riser.tension"][-1]),
         "load_average_start": load_start,
