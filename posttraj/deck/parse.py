@@ -29,6 +29,10 @@ from posttraj.deck.errors import DeckError, Loc, Problem
 MAX_REPEAT = 100_000  # n*value: a mutated deck must not allocate without bound
 MAX_VALUES = 2_000_000  # values in a whole deck once n*value repeats are expanded
 
+_NOT_FINITE = (
+    "'{}' is not a number a deck takes: every value must be finite "
+    "(give the value, or leave the key out for its default)"
+)
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?", re.ASCII)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
 _JUNK = re.compile(r"[A-Za-z0-9_.+\-]*", re.ASCII)
@@ -191,7 +195,10 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
                 junk = j_m.end() if j_m else end
                 if m is None or junk != end:
                     bad = line[i : max(junk, i + 1)]
-                    probs.add(ln, col, f"bad number '{bad}'")
+                    if bad.lstrip("+-").lower() in ("inf", "infinity", "nan"):
+                        probs.add(ln, col, _NOT_FINITE.format(bad))
+                    else:
+                        probs.add(ln, col, f"bad number '{bad}'")
                     toks.append(Token("BAD", bad, None, ln, col))
                     i = max(junk, i + 1)
                     continue
@@ -405,11 +412,7 @@ class _Parser:
             if tok.value in _BARE_LOGICALS:
                 return [RawValue(_BARE_LOGICALS[tok.value], self.loc(tok))]
             if tok.value in ("inf", "infinity", "nan"):
-                self.error(
-                    tok,
-                    f"'{tok.text}' is not a number a deck takes: every value must be finite "
-                    "(give the value, or leave the key out for its default)",
-                )
+                self.error(tok, _NOT_FINITE.format(tok.text))
                 return [RawValue("", self.loc(tok))]
             self.error(
                 tok, f"unquoted text '{tok.text}': put strings in quotes, as in '{tok.text}'"

@@ -1434,6 +1434,12 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
             values = parse_values(rhs.strip())
         except ValueError:
             values = (rhs.strip(),) if _NAME_RE.match(rhs.strip()) else ()
+        if rhs.strip().lstrip("+-").lower() in ("inf", "infinity", "nan"):
+            ctx.error(
+                vloc,
+                f"'{rhs.strip()}' is not a value --set takes: every value must be finite",
+            )
+            continue
         if not values:
             ctx.error(vloc, f"bad value '{rhs.strip()}' in --set")
             continue

@@ -307,10 +307,10 @@ def test_a_fill_of_a_body_without_drag_or_added_mass_is_refused():
     load(text.replace("fill = 'lander'", "fill = 'parachute'"))
 
 
-@pytest.mark.parametrize("word", ["inf", "NaN", "Infinity"])
+@pytest.mark.parametrize("word", ["inf", "NaN", "Infinity", "-inf", "+Infinity", "-nan"])
 def test_inf_and_nan_are_refused_as_numbers_not_as_unquoted_text(word):
     """'mass = inf' said "put strings in quotes, as in 'inf'", which only leads to
-    "'mass' takes a number, got text 'inf'"."""
+    "'mass' takes a number, got text 'inf'"; '-inf' said "bad number '-inf'"."""
     text = edit(CASE2, "mass = 16.0", f"mass = {word}")
     (p,) = problems(text)
     assert f"'{word}' is not a number a deck takes: every value must be finite" in p.message
@@ -337,3 +337,14 @@ def test_text_choices_are_case_insensitive_like_keyword_values():
     assert spec.choices == ("equilibrium", "point_mass")
     run = loads_deck(CASE2, source="x.deck", overrides=("run.integrator=DP54",)).run
     assert run.integrator == "dp54"
+
+
+@pytest.mark.parametrize("word", ["inf", "-inf", "NaN", "+Infinity"])
+def test_set_of_inf_or_nan_says_values_must_be_finite(word):
+    """'--set parachute.mass=-inf' said "bad value '-inf' in --set" and '=nan' "'parachute.mass'
+    takes a number, not 'nan'": neither says why."""
+    with pytest.raises(DeckError) as err:
+        load_deck(DECKS / "case2_equilibrium.deck", overrides=(f"parachute.mass={word}",))
+    (p,) = err.value.problems
+    assert p.message == f"'{word}' is not a value --set takes: every value must be finite"
+    assert (p.file, p.line, p.col) == ("--set#1", 1, len("parachute.mass") + 2)
