@@ -5,7 +5,11 @@ read alone (time and the tension columns only) and reduced to, per bin, its larg
 smallest value (samples inside the bin and the curve interpolated at the bin edges, so a
 bin the run crosses between two samples is never empty) and its value at the bin centre.
 These ``(runs, bins)`` arrays live in memory-mapped temporary files, and the percentiles
-across runs are taken a block of bins at a time: memory stays bounded whatever N.
+across runs are taken a block of bins at a time: memory stays bounded whatever N.  A
+mapping's touched pages count in the process's resident memory until it is unmapped
+(file-backed, but ``top`` shows them: 1.45 GB for the report of 10^4 runs), so the files
+are mapped again every REMAP_RUNS runs written, and each block is read through a mapping
+of its own.
 
 The upper curves (max, p99) are taken over the bins' maxima and the lower ones (min, p1)
 over their minima.  A campaign may store coarse trajectories (a 0.1 s grid) while its
@@ -24,6 +28,9 @@ from pathlib import Path
 import numpy as np
 
 UPPER = ("max", "p99")
+# runs written through one mapping of the envelope's files (12 kB per run and array at
+# 1500 bins: 256 runs x 12 arrays of 4 lines is 37 MB of resident pages at most)
+REMAP_RUNS = 256
 LOWER = ("min", "p1")
 
 
@@ -148,12 +155,14 @@ def tension_envelope(
     peaks: dict = {ln: (-math.inf, None, math.nan) for ln in lines}
     used: list[int] = []
     with tempfile.TemporaryDirectory(prefix="posttraj-envelope-") as tmp:
-        arrays = {
-            (ln, kind): np.lib.format.open_memmap(
-                Path(tmp) / f"{k}_{kind}.npy", mode="w+", dtype=np.float64, shape=(n, n_bins)
-            )
+        paths = {
+            (ln, kind): Path(tmp) / f"{k}_{kind}.npy"
             for k, ln in enumerate(lines)
             for kind in ("max", "min", "mid")
+        }
+        arrays = {
+            key: np.lib.format.open_memmap(path, mode="w+", dtype=np.float64, shape=(n, n_bins))
+            for key, path in paths.items()
         }
         row = 0
 
@@ -199,21 +208,34 @@ def tension_envelope(
                     peaks[ln] = (float(y[i]), run_id, float(time[i]))
             used.append(run_id)
             row += 1
+            if row % REMAP_RUNS == 0:  # unmap the pages written so far (module docstring)
+                for a in arrays.values():
+                    a.flush()
+                arrays = {key: np.lib.format.open_memmap(p, mode="r+") for key, p in paths.items()}
+        for a in arrays.values():
+            a.flush()
+        del arrays
+
+        def read_block(key, sl):  # through a mapping of its own, unmapped when read
+            a = np.lib.format.open_memmap(paths[key], mode="r")
+            out = np.array(a[:row, sl])
+            del a
+            return out
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins stay NaN
             for ln in lines:
                 out = {k: np.full(n_bins, np.nan) for k in ("max", "p99", "p50", "p1", "min")}
                 for s in range(0, n_bins, block):
                     sl = slice(s, min(n_bins, s + block))
-                    hi = np.asarray(arrays[(ln, "max")][:row, sl])
-                    lo = np.asarray(arrays[(ln, "min")][:row, sl])
-                    mid = np.asarray(arrays[(ln, "mid")][:row, sl])
+                    hi = read_block((ln, "max"), sl)
+                    lo = read_block((ln, "min"), sl)
+                    mid = read_block((ln, "mid"), sl)
                     out["max"][sl] = np.nanmax(hi, axis=0)
                     out["p99"][sl] = np.nanpercentile(hi, 99, axis=0)
                     out["p50"][sl] = np.nanpercentile(mid, 50, axis=0)
                     out["p1"][sl] = np.nanpercentile(lo, 1, axis=0)
                     out["min"][sl] = np.nanmin(lo, axis=0)
                 env[ln] = out
-        del arrays
     peaks = {ln: p for ln, p in peaks.items() if p[1] is not None}
     return centers, env, used, peaks

@@ -138,6 +138,24 @@ def test_envelope_reaches_every_runs_peak(campaign):
         assert np.all(env[ln]["p99"] <= env[ln]["max"] + 1e-9)
 
 
+def test_envelope_is_the_same_through_its_remapped_files(campaign, monkeypatch):
+    """The envelope's files are mapped again every REMAP_RUNS runs (their pages then leave
+    the process's resident memory): with a remap after every second run it is the same."""
+    from posttraj.montecarlo import envelope as envm
+
+    out, _ = campaign
+    lines = ["single_riser", "riser_1"]
+    ref = envm.tension_envelope(out, lines, n_bins=37, block=5)
+    monkeypatch.setattr(envm, "REMAP_RUNS", 2)
+    got = envm.tension_envelope(out, lines, n_bins=37, block=5)
+    assert len(got[2]) > 2 * envm.REMAP_RUNS  # remapped more than once
+    np.testing.assert_array_equal(got[0], ref[0])
+    assert got[2] == ref[2] and got[3] == ref[3]
+    for ln in lines:
+        for kind, values in ref[1][ln].items():
+            np.testing.assert_array_equal(got[1][ln][kind], values, err_msg=f"{ln} {kind}")
+
+
 def test_bin_reduce_counts_a_bin_crossed_between_samples():
     t = np.array([0.0, 1.0, 4.0])
     y = np.array([0.0, 10.0, 40.0])
