@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit, shaped
+from posttraj.core._jit import borrowed, jit, jit_inline, shaped
 from posttraj.core.params import (
     LF_C,
     LF_K,
@@ -562,7 +562,7 @@ def ep_work_size(n_ep):
     return 6 * n + 3 * n * n
 
 
-@jit
+@jit_inline
 def solve_ep_params(pts, base, guess, P, len_prev, inv_dt, clip, peaks, work):
     """:func:`solve_ep_into` with the lines, the solver settings and the damping onset of
     the parameters ``P`` (``RHSParams``); the other arguments as there."""

@@ -73,7 +73,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit
+from posttraj.core._jit import borrowed, jit, jit_inline
 from posttraj.core.confluence import elastic_tension, line_energy, line_peak
 from posttraj.core.params import (
     BF_MASS,
@@ -426,7 +426,7 @@ def _guard_bounce(G, j, t, hh, q, h_nom, limit=BOUNCE_STEPS):
     return False
 
 
-@jit
+@jit_inline
 def _energies(y, f, P):
     """(elastic energy of the lines [J], translational kinetic energy of the bodies and
     point-mass confluences in the planet frame [J], their sum of -mu m / r [J], the power

@@ -920,7 +920,7 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
             n = 3
 
 
-@jit
+@jit_inline
 def _dynamic_pressure(b, t, y, P):
     """1/2 rho V^2 [Pa] of body b's CG (:func:`air_speed_qbar`, as its column)."""
     y, P = borrowed((y, P))
@@ -963,7 +963,7 @@ def _canopy_drag(b, t, y, P):
     return q * drag_area(t, P, b, mach)
 
 
-@jit
+@jit_inline
 def _line_load(b, f, P, total=False):
     """Sum [N] of the tensions of the lines with an end on body b that count in its line
     load (``LT_LOAD``: not a line from a canopy upstream of a canopy b); with ``total``

@@ -200,7 +200,7 @@ def drag_area(t, P, i, mach):
     return cds
 
 
-@jit
+@jit_inline
 def cd_drag(t, y, P, i, still_air):
     """Drag (3,) [N, N] of a body with the CD model, -1/2 rho |V| V CD Sref (times the
     fill fraction), V the air-relative velocity of the CG (CD from its Mach table if any),
@@ -565,7 +565,7 @@ TRAPEZOID = -2.0
 RESTART_DT = 1e-7  # s: velocity error ~ RESTART_DT |p''| + x_tol-ish / RESTART_DT
 
 
-@jit
+@jit_inline
 def ep_prediction(t, origin, mem_t, mem_p, P, phat):
     """Leading coefficient c0 [1/s] of the equilibrium points' velocity v = c0 (p - p_hat)
     at time t, and p_hat written into ``phat`` (n_ep, 3), local to ``origin`` [m].
@@ -684,19 +684,19 @@ def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem, buf, phat):
     return s
 
 
-@jit
+@jit_inline
 def _end(x_ep, pos, j, i, a):
     """Coordinate a [m] of a line end: equilibrium point j (if j >= 0) or point i."""
     return x_ep[j, a] if j >= 0 else pos[i, a]
 
 
-@jit
+@jit_inline
 def _known_v(vel, j, i, a):
     """Velocity coordinate a [m/s] of a known line end i (0 at an equilibrium point)."""
     return vel[i, a] if j < 0 else 0.0
 
 
-@jit
+@jit_inline
 def kinematic_ref_stretch(x_ep, pos, vel, phat, c0, P, mem_len, kappa):
     """Base stretches [m] (n_lines,) of the kinematic rate ``c0 (L - L_ref)``, written into
     ``kappa``: ``kappa = |e0| - L_ref`` with e0 = the line's vector between its base
