@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import jit, jit_inline
 from posttraj.core.canopy import canopy_fill_fraction
 from posttraj.core.environment import density
 from posttraj.core.params import (
@@ -65,7 +65,7 @@ DEFAULT_K_AXIAL = 2.0 / np.pi  # disk broadside, potential flow (Lamb Sec. 108):
 DEFAULT_K_LATERAL = 0.5  # sphere (Lamb Sec. 92): rho V / 2
 
 
-@jit
+@jit_inline
 def fill_area_fraction(P, i, t):
     """Drag-area fraction of body ``i`` at ``t`` and its rate [1/s] (linear fill).
 
@@ -84,7 +84,7 @@ def fill_area_fraction(P, i, t):
     return 1.0, 0.0
 
 
-@jit
+@jit_inline
 def size_fraction(P, i, t):
     """Inflated fraction of body ``i``'s full drag area at ``t`` [-] and its rate [1/s]:
     the phase fill (:func:`fill_area_fraction`) times the canopy stages' fraction

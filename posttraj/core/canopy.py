@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import jit, jit_inline
 from posttraj.core.params import (
     BF_CDS,
     BI_CAN_LEN,
@@ -89,13 +89,13 @@ def canopy_cds_rate(t, P, i):
     return row[CF_FROM] + span * f, span * dfdtau / t_fill
 
 
-@jit
+@jit_inline
 def canopy_cds(t, P, i):
     """Drag area CD*S [m^2] of body i at t (see :func:`canopy_cds_rate`)."""
     return canopy_cds_rate(t, P, i)[0]
 
 
-@jit
+@jit_inline
 def canopy_fill_fraction(t, P, i):
     """CdS(t) / CdS of the full open canopy of body i [-] (1 without a canopy) and its
     rate [1/s]: the hook for what follows the inflated size (a canopy's added mass ~

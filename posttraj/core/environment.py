@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import jit
+from posttraj.core._jit import jit, jit_inline
 from posttraj.core.params import ATM_CONSTANT, ATM_EXPONENTIAL, ATM_MARS_GRC, ATM_US1976
 
 # ---- U.S. Standard Atmosphere 1976 (NOAA-S/T 76-1562, Sec. 1.2-1.3, Tables 3-4) --------
@@ -110,7 +110,7 @@ def mars_grc(alt):
     return temp, 1000.0 * p_kpa, rho, sound
 
 
-@jit
+@jit_inline
 def density(alt, P):
     """Atmospheric density [kg/m^3] at geodetic altitude ``alt`` [m].
 
@@ -131,7 +131,7 @@ def density(alt, P):
     return rho * P.atm_scale
 
 
-@jit
+@jit_inline
 def speed_of_sound(alt, P):
     """Speed of sound [m/s] at geodetic altitude ``alt`` [m]: the table's column
     (linear in altitude), the standard model's, or the model's constant; nan if the

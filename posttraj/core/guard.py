@@ -485,7 +485,7 @@ def _energies(y, f, P):
     return elastic, kinetic, potential, power
 
 
-@jit
+@jit_inline
 def _guard_energy(G, t, hh, y, f, P):
     """The energy test (module docstring) at an accepted point; True if it flags."""
     e = G.shape[0] - 1

@@ -327,7 +327,7 @@ def _tableau(method):
     return Tableau(DP54_A, DP54_B, DP54_C, DP54_E)
 
 
-@jit
+@jit_inline
 def normalize_quaternions(y, P):
     """Project the 6DOF attitude blocks of y back onto |q| = 1 (in place)."""
     y, P = borrowed((y, P))
@@ -549,7 +549,7 @@ def _takes_next(hh, h):
     return hh >= 0.01 * h
 
 
-@jit
+@jit_inline
 def _step_memory(P, t, y, cur, mem, buf, phat):
     """Memory for the evaluations inside the step that starts at (t, y) (evaluation
     ``cur``): the paper's backward difference keeps the last accepted step's (``mem``);
@@ -607,7 +607,7 @@ def _record(rows, n_rows, ro, t, y, f, P, thr):
     return n_rows + 1
 
 
-@jit
+@jit_inline
 def _evaluate(t_new, y_new, hh, h, P, mem, mem_next, ev, t_phase0, slot):
     """Evaluate the end of a step of length hh: RHS (with the memory that step
     leaves) and every event function, into the buffers of ``slot`` -> Point."""
@@ -627,7 +627,7 @@ def _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0, sw, 
     return st, _evaluate(t + hm, st.y, hm, h, P, mem, mem_next, ev, t_phase0, slot)
 
 
-@jit
+@jit_inline
 def _hidden_contact(t, y, cur, new, hh, side, ev, sw, P, mem, stats):
     """A line slack (as its taut event reads it) at both ends of the step (t, y) ->
     ``new`` of length hh whose stages loaded it (``sw.stage_q`` above the loose-line
@@ -1147,7 +1147,7 @@ def _track_altitude(peaks, pk, b, t, y, P):
             peaks[low, 1] = t
 
 
-@jit
+@jit_inline
 def _track_angles(peaks, pk, t, y, f, P):
     """Raise the peaks of each 6DOF body's swing angle and total angle of attack with
     the accepted point (t, y), evaluation f: the quantities of its ``swing_angle`` and

@@ -145,7 +145,7 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
-@jit
+@jit_inline
 def air_velocity(r_N, v_N, t, P):
     """Air-relative velocity [m/s, N] and geodetic altitude [m] of a point at r_N (3,)
     [m, N] moving at v_N (3,) [m/s, N]: the tuple (v0, v1, v2, alt), no array made."""
@@ -620,7 +620,7 @@ def advance_memory(t, y, lengths, conf_rel, peaks, P, mem):
     )
 
 
-@jit
+@jit_inline
 def advance_memory_into(t, y, lengths, conf_rel, peaks, P, mem, buf, phat):
     """Memory for the evaluations after time t (kinematic damping rate): point A at t
     (``lengths`` (n_lines,) [m], ``conf_rel`` (n_conf, 3) relative to body 0 [m], from the
