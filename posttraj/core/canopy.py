@@ -33,7 +33,7 @@ from posttraj.core.params import (
 )
 
 
-@jit
+@jit_inline
 def canopy_stage(t, P, i):
     """Row in ``P.canopy_f`` of the stage of body i's canopy at t (-1: no canopy).
 
@@ -69,7 +69,7 @@ def _shape(row, tau, tab):
     return tab[s + m - 1, 1], 0.0
 
 
-@jit
+@jit_inline
 def canopy_cds_rate(t, P, i):
     """Drag area CD*S [m^2] of body i's canopy at t (nominal CD; no canopy: CD*Sref) and
     its rate [m^2/s] (the left limit at the end of a fill, where a step ends)."""

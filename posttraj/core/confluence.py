@@ -231,7 +231,7 @@ def _ramp_damped(x, L_dot, c, onset, el, el_dL):
     return T, el_dL + c * L_dot * dr, c * r
 
 
-@jit
+@jit_inline
 def line_tension(x, L_dot, li, line_f, onset, peaks):
     """Tension T [N] of line ``li`` and its derivatives; returns (T, dT_dL, dT_dLdot).
 
@@ -310,7 +310,7 @@ def _solve_dense_inplace(a, b, x):
     return True
 
 
-@jit
+@jit_inline
 def _solve3_inplace(a, b, x):
     """:func:`_solve_dense_inplace` for n = 3, unrolled on scalars: the same operations
     in the same order (so the same bits), without the general loops (a third of the cost

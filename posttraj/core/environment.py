@@ -145,7 +145,7 @@ def speed_of_sound(alt, P):
     return np.interp(alt, P.atm_table[:, 0], P.atm_table[:, 2])
 
 
-@jit
+@jit_inline
 def drag_coefficient(mach, P, body):
     """CD of ``body`` at ``mach`` from its table (linear, ends held)."""
     s = P.body_i[body, 2]
@@ -153,7 +153,7 @@ def drag_coefficient(mach, P, body):
     return np.interp(mach, P.cd_table[s : s + n, 0], P.cd_table[s : s + n, 1])
 
 
-@jit
+@jit_inline
 def wind_enu(alt, t, P):
     """Wind (3,) [m/s] in local east, north, up: table vs altitude plus a 1-cosine gust."""
     out = np.empty(3)

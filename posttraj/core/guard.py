@@ -531,7 +531,7 @@ def start_energy(G, t, y, f, P):
         _guard_energy(G, t, 0.0, y, f, P)
 
 
-@jit
+@jit_inline
 def guard_step(G, t, hh, y, f, P, fixed, h_nom):
     """Update the guard ``G`` with the accepted point (t, y), evaluation ``f`` (a
     ``core.rhs.RHSOut``), step length hh [s] of the nominal ``h_nom`` [s].  Returns the

@@ -418,7 +418,7 @@ def taut_stretch(li, P, lengths, tensions, points):
     return stretch
 
 
-@jit
+@jit_inline
 def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
     """g = quantity - value of every event, zero at the event, written into ``g``
     (n_events,) and returned.  The cheap kinds are evaluated here, so that the
@@ -1034,7 +1034,7 @@ def peak_rows(n_lines, n_bodies):
     )
 
 
-@jit
+@jit_inline
 def _track_peaks(peaks, t, y, f, P):
     """Raise the running peaks (in place) with the accepted point (t, y), evaluation f.
 

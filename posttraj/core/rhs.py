@@ -300,7 +300,7 @@ def table_aero_state(t, y, P, i, D, still_air):
     return out
 
 
-@jit
+@jit_inline
 def added_mass_state(t, y, P, i, D):
     """Added-mass terms of body ``i`` (Kirchhoff, fluid impulse M_a u at the CG).
 
@@ -658,7 +658,7 @@ def advance_memory_into(t, y, lengths, conf_rel, peaks, P, mem, buf, phat):
     return Memory(t, buf.lengths, new, buf.peaks)
 
 
-@jit
+@jit_inline
 def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem, buf, phat):
     """Memory for the evaluations inside a step starting at (t, y) (kinematic rate): the
     memory advanced to t (:func:`advance_memory_into`, in ``buf``, scratch ``phat``).  If t is a kink (``MP_KINK``: a line
