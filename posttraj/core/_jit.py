@@ -48,7 +48,14 @@ def jit(func):
 
 def jit_inline(func):
     """:func:`jit`, the function inlined into its compiled callers (numba's
-    ``inline="always"``: no call, no copy of a NamedTuple argument)."""
+    ``inline="always"``: no call, no copy of a NamedTuple argument).
+
+    A compiled call passes its arguments flattened: ``RHSParams`` (18 arrays of 7-11
+    words each and ~30 scalars) is ~190 words written and read per call.  The functions
+    called on every step or every right-hand-side evaluation that take it, or many
+    arrays, are inlined (60 s of paper case 2: 0.105 s -> 0.072 s, the same bits);
+    large functions with several call sites (``rhs_into``, ``solve_ep_into``,
+    ``_record``) are not: each inlined copy is compiled again."""
     return numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(func)
 
 

@@ -888,7 +888,7 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
             stats[_ST_RHS] += 1
             if o.status != EP_CONVERGED:
                 break
-            _track_peaks(peaks, ts, y_s, o, P)
+            _track_peaks_call(peaks, ts, y_s, o, P)
             if j < nl:
                 v = o.tensions[j]
             else:
@@ -1100,6 +1100,13 @@ def _track_peaks(peaks, t, y, f, P):
         for b in range(nb):  # the share of each canopy at the total's peak
             peaks[pk.load_at_total + b, 0] = _line_load(b, f, P)
             peaks[pk.load_at_total + b, 1] = t
+
+
+@jit
+def _track_peaks_call(peaks, t, y, f, P):
+    """:func:`_track_peaks` as a call, for the rare paths (a phase's start, a peak's
+    refinement): the step's own path inlines it, and each inlined copy is compiled again."""
+    _track_peaks(peaks, t, y, f, P)
 
 
 # A cosine gate of _track_angles lets a step through within this much of its cosine: far
@@ -1317,7 +1324,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     if cur.status != EP_CONVERGED:
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
-    _track_peaks(peaks, t, y, cur, P)
+    _track_peaks_call(peaks, t, y, cur, P)
     start_energy(guard, t, y, cur, P)  # the energy budget from the phase's start point
     pp = (np.nan, pp_y, pp_f)  # the previous step's start for _refine_peaks: none yet
     _quantities(cur, n_lines, P.body_i.shape[0], pk_q[1])

@@ -359,6 +359,13 @@ def added_mass_state(t, y, P, i, D):
 
 
 @jit
+def added_mass_state_call(t, y, P, i, D):
+    """:func:`added_mass_state` as a call (the output rows'; the right-hand side inlines it,
+    and each inlined copy is compiled again)."""
+    return added_mass_state(t, y, P, i, D)
+
+
+@jit
 def added_inertia_rate(w0, w1, w2, mx, my, mz, Iw, inertia, ma, D, omega_planet):
     """Angular acceleration (3,) [rad/s^2, B] of a body with a lateral apparent inertia.
 
@@ -1399,7 +1406,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
                 row[AR_FORCE + a] = fB[a]
             row[AR_MOMENT], row[AR_MOMENT + 1], row[AR_MOMENT + 2] = m0, m1, m2
             if whole[k] and P.aero_f[i, AF_MODEL] != ADDED_NONE:
-                ma = added_mass_state(tk, y, P, i, D)
+                ma = added_mass_state_call(tk, y, P, i, D)
                 row[AR_MA_AX] = ma[6]
                 row[AR_MA_LAT] = ma[7]
                 row[AR_IA] = ma[12]
