@@ -73,7 +73,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posttraj.core._jit import borrowed, jit
+from posttraj.core._jit import borrowed, jit, jit_inline
 from posttraj.core.confluence import elastic_tension, line_energy, line_peak
 from posttraj.core.params import (
     BF_MASS,
@@ -426,7 +426,7 @@ def _guard_bounce(G, j, t, hh, q, h_nom, limit=BOUNCE_STEPS):
     return False
 
 
-@jit
+@jit_inline
 def _energies(y, f, P):
     """(elastic energy of the lines [J], translational kinetic energy of the bodies and
     point-mass confluences in the planet frame [J], their sum of -mu m / r [J], the power
@@ -485,7 +485,7 @@ def _energies(y, f, P):
     return elastic, kinetic, potential, power
 
 
-@jit
+@jit_inline
 def _guard_energy(G, t, hh, y, f, P):
     """The energy test (module docstring) at an accepted point; True if it flags."""
     e = G.shape[0] - 1
@@ -531,7 +531,7 @@ def start_energy(G, t, y, f, P):
         _guard_energy(G, t, 0.0, y, f, P)
 
 
-@jit
+@jit_inline
 def guard_step(G, t, hh, y, f, P, fixed, h_nom):
     """Update the guard ``G`` with the accepted point (t, y), evaluation ``f`` (a
     ``core.rhs.RHSOut``), step length hh [s] of the nominal ``h_nom`` [s].  Returns the

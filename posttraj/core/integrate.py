@@ -327,7 +327,7 @@ def _tableau(method):
     return Tableau(DP54_A, DP54_B, DP54_C, DP54_E)
 
 
-@jit
+@jit_inline
 def normalize_quaternions(y, P):
     """Project the 6DOF attitude blocks of y back onto |q| = 1 (in place)."""
     y, P = borrowed((y, P))
@@ -418,7 +418,7 @@ def taut_stretch(li, P, lengths, tensions, points):
     return stretch
 
 
-@jit
+@jit_inline
 def _all_events(ev, t, t_phase0, y, P, tensions, lengths, points, g):
     """g = quantity - value of every event, zero at the event, written into ``g``
     (n_events,) and returned.  The cheap kinds are evaluated here, so that the
@@ -549,7 +549,7 @@ def _takes_next(hh, h):
     return hh >= 0.01 * h
 
 
-@jit
+@jit_inline
 def _step_memory(P, t, y, cur, mem, buf, phat):
     """Memory for the evaluations inside the step that starts at (t, y) (evaluation
     ``cur``): the paper's backward difference keeps the last accepted step's (``mem``);
@@ -607,7 +607,7 @@ def _record(rows, n_rows, ro, t, y, f, P, thr):
     return n_rows + 1
 
 
-@jit
+@jit_inline
 def _evaluate(t_new, y_new, hh, h, P, mem, mem_next, ev, t_phase0, slot):
     """Evaluate the end of a step of length hh: RHS (with the memory that step
     leaves) and every event function, into the buffers of ``slot`` -> Point."""
@@ -627,7 +627,7 @@ def _trial_step(t, y, hm, h, cur, P, mem, mem_next, tab, ctl, ev, t_phase0, sw, 
     return st, _evaluate(t + hm, st.y, hm, h, P, mem, mem_next, ev, t_phase0, slot)
 
 
-@jit
+@jit_inline
 def _hidden_contact(t, y, cur, new, hh, side, ev, sw, P, mem, stats):
     """A line slack (as its taut event reads it) at both ends of the step (t, y) ->
     ``new`` of length hh whose stages loaded it (``sw.stage_q`` above the loose-line
@@ -888,7 +888,7 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
             stats[_ST_RHS] += 1
             if o.status != EP_CONVERGED:
                 break
-            _track_peaks(peaks, ts, y_s, o, P)
+            _track_peaks_call(peaks, ts, y_s, o, P)
             if j < nl:
                 v = o.tensions[j]
             else:
@@ -920,7 +920,7 @@ def _refine_peaks(peaks, pp, q, t, y, cur, mem_prev, new, P, h, stats):
             n = 3
 
 
-@jit
+@jit_inline
 def _dynamic_pressure(b, t, y, P):
     """1/2 rho V^2 [Pa] of body b's CG (:func:`air_speed_qbar`, as its column)."""
     y, P = borrowed((y, P))
@@ -963,7 +963,7 @@ def _canopy_drag(b, t, y, P):
     return q * drag_area(t, P, b, mach)
 
 
-@jit
+@jit_inline
 def _line_load(b, f, P, total=False):
     """Sum [N] of the tensions of the lines with an end on body b that count in its line
     load (``LT_LOAD``: not a line from a canopy upstream of a canopy b); with ``total``
@@ -1034,7 +1034,7 @@ def peak_rows(n_lines, n_bodies):
     )
 
 
-@jit
+@jit_inline
 def _track_peaks(peaks, t, y, f, P):
     """Raise the running peaks (in place) with the accepted point (t, y), evaluation f.
 
@@ -1102,6 +1102,13 @@ def _track_peaks(peaks, t, y, f, P):
             peaks[pk.load_at_total + b, 1] = t
 
 
+@jit
+def _track_peaks_call(peaks, t, y, f, P):
+    """:func:`_track_peaks` as a call, for the rare paths (a phase's start, a peak's
+    refinement): the step's own path inlines it, and each inlined copy is compiled again."""
+    _track_peaks(peaks, t, y, f, P)
+
+
 # A cosine gate of _track_angles lets a step through within this much of its cosine: far
 # above the roundings of a cosine formed from unit vectors (~1e-16), and ~1e-8 rad at the
 # smallest angles (cos is flat at 0), far below anything a peak reports
@@ -1147,7 +1154,7 @@ def _track_altitude(peaks, pk, b, t, y, P):
             peaks[low, 1] = t
 
 
-@jit
+@jit_inline
 def _track_angles(peaks, pk, t, y, f, P):
     """Raise the peaks of each 6DOF body's swing angle and total angle of attack with
     the accepted point (t, y), evaluation f: the quantities of its ``swing_angle`` and
@@ -1317,7 +1324,7 @@ def run_phase(P, y0, t0, t_phase0, mem0, ctl, ev, side0, record_start, buf, ro, 
     if cur.status != EP_CONVERGED:
         fail = Failure(t, cur.status, cur.ep_residual)
         return _finish(LOOP_EP_FAILED, t, y, mem, n_rows, n_ev, side0, stats, fail, owned)
-    _track_peaks(peaks, t, y, cur, P)
+    _track_peaks_call(peaks, t, y, cur, P)
     start_energy(guard, t, y, cur, P)  # the energy budget from the phase's start point
     pp = (np.nan, pp_y, pp_f)  # the previous step's start for _refine_peaks: none yet
     _quantities(cur, n_lines, P.body_i.shape[0], pk_q[1])

@@ -145,7 +145,7 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
-@jit
+@jit_inline
 def air_velocity(r_N, v_N, t, P):
     """Air-relative velocity [m/s, N] and geodetic altitude [m] of a point at r_N (3,)
     [m, N] moving at v_N (3,) [m/s, N]: the tuple (v0, v1, v2, alt), no array made."""
@@ -200,7 +200,7 @@ def drag_area(t, P, i, mach):
     return cds
 
 
-@jit
+@jit_inline
 def cd_drag(t, y, P, i, still_air):
     """Drag (3,) [N, N] of a body with the CD model, -1/2 rho |V| V CD Sref (times the
     fill fraction), V the air-relative velocity of the CG (CD from its Mach table if any),
@@ -300,7 +300,7 @@ def table_aero_state(t, y, P, i, D, still_air):
     return out
 
 
-@jit
+@jit_inline
 def added_mass_state(t, y, P, i, D):
     """Added-mass terms of body ``i`` (Kirchhoff, fluid impulse M_a u at the CG).
 
@@ -356,6 +356,13 @@ def added_mass_state(t, y, P, i, D):
     out[10] = -(m_lat_dot * u[2] + wp[2] - m_lat * wu[2]) + m_lat * ab[2]
     out[11] = rho
     return out
+
+
+@jit
+def added_mass_state_call(t, y, P, i, D):
+    """:func:`added_mass_state` as a call (the output rows'; the right-hand side inlines it,
+    and each inlined copy is compiled again)."""
+    return added_mass_state(t, y, P, i, D)
 
 
 @jit
@@ -565,7 +572,7 @@ TRAPEZOID = -2.0
 RESTART_DT = 1e-7  # s: velocity error ~ RESTART_DT |p''| + x_tol-ish / RESTART_DT
 
 
-@jit
+@jit_inline
 def ep_prediction(t, origin, mem_t, mem_p, P, phat):
     """Leading coefficient c0 [1/s] of the equilibrium points' velocity v = c0 (p - p_hat)
     at time t, and p_hat written into ``phat`` (n_ep, 3), local to ``origin`` [m].
@@ -620,7 +627,7 @@ def advance_memory(t, y, lengths, conf_rel, peaks, P, mem):
     )
 
 
-@jit
+@jit_inline
 def advance_memory_into(t, y, lengths, conf_rel, peaks, P, mem, buf, phat):
     """Memory for the evaluations after time t (kinematic damping rate): point A at t
     (``lengths`` (n_lines,) [m], ``conf_rel`` (n_conf, 3) relative to body 0 [m], from the
@@ -658,7 +665,7 @@ def advance_memory_into(t, y, lengths, conf_rel, peaks, P, mem, buf, phat):
     return Memory(t, buf.lengths, new, buf.peaks)
 
 
-@jit
+@jit_inline
 def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem, buf, phat):
     """Memory for the evaluations inside a step starting at (t, y) (kinematic rate): the
     memory advanced to t (:func:`advance_memory_into`, in ``buf``, scratch ``phat``).  If t is a kink (``MP_KINK``: a line
@@ -684,19 +691,19 @@ def step_memory(t, y, k1, lengths, conf_rel, peaks, P, mem, buf, phat):
     return s
 
 
-@jit
+@jit_inline
 def _end(x_ep, pos, j, i, a):
     """Coordinate a [m] of a line end: equilibrium point j (if j >= 0) or point i."""
     return x_ep[j, a] if j >= 0 else pos[i, a]
 
 
-@jit
+@jit_inline
 def _known_v(vel, j, i, a):
     """Velocity coordinate a [m/s] of a known line end i (0 at an equilibrium point)."""
     return vel[i, a] if j < 0 else 0.0
 
 
-@jit
+@jit_inline
 def kinematic_ref_stretch(x_ep, pos, vel, phat, c0, P, mem_len, kappa):
     """Base stretches [m] (n_lines,) of the kinematic rate ``c0 (L - L_ref)``, written into
     ``kappa``: ``kappa = |e0| - L_ref`` with e0 = the line's vector between its base
@@ -1399,7 +1406,7 @@ def body_aero_rows(Y, t, P, lat, lon, whole):
                 row[AR_FORCE + a] = fB[a]
             row[AR_MOMENT], row[AR_MOMENT + 1], row[AR_MOMENT + 2] = m0, m1, m2
             if whole[k] and P.aero_f[i, AF_MODEL] != ADDED_NONE:
-                ma = added_mass_state(tk, y, P, i, D)
+                ma = added_mass_state_call(tk, y, P, i, D)
                 row[AR_MA_AX] = ma[6]
                 row[AR_MA_LAT] = ma[7]
                 row[AR_IA] = ma[12]
