@@ -33,6 +33,14 @@ _NOT_FINITE = (
     "'{}' is not a number a deck takes: every value must be finite "
     "(give the value, or leave the key out for its default)"
 )
+
+
+def is_non_finite_word(text: str) -> bool:
+    """True for 'inf', 'infinity' or 'nan' in any case, signed or not: the words for
+    numbers a deck refuses (every value must be finite)."""
+    return text.lstrip("+-").lower() in ("inf", "infinity", "nan")
+
+
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?", re.ASCII)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
 _JUNK = re.compile(r"[A-Za-z0-9_.+\-]*", re.ASCII)
@@ -195,7 +203,7 @@ def tokenize(text: str, source: str = "<deck>") -> tuple[list[Token], list[Probl
                 junk = j_m.end() if j_m else end
                 if m is None or junk != end:
                     bad = line[i : max(junk, i + 1)]
-                    if bad.lstrip("+-").lower() in ("inf", "infinity", "nan"):
+                    if is_non_finite_word(bad):
                         probs.add(ln, col, _NOT_FINITE.format(bad))
                     else:
                         probs.add(ln, col, f"bad number '{bad}'")
@@ -411,7 +419,7 @@ class _Parser:
         if tok.kind == "KEY":
             if tok.value in _BARE_LOGICALS:
                 return [RawValue(_BARE_LOGICALS[tok.value], self.loc(tok))]
-            if tok.value in ("inf", "infinity", "nan"):
+            if is_non_finite_word(tok.text):
                 self.error(tok, _NOT_FINITE.format(tok.text))
                 return [RawValue("", self.loc(tok))]
             self.error(

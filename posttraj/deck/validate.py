@@ -20,7 +20,7 @@ from posttraj.deck.canopy import read_canopy_groups
 from posttraj.deck.checks import check_run, check_system, run_warnings
 from posttraj.deck.dispersions import read_dispersion, read_montecarlo
 from posttraj.deck.errors import DeckError, Loc
-from posttraj.deck.parse import RawDeck, RawGroup, parse_values
+from posttraj.deck.parse import RawDeck, RawGroup, is_non_finite_word, parse_values
 from posttraj.deck.reader import (
     DIRECTIONS,
     EVENT_DIMENSION,
@@ -1434,7 +1434,7 @@ def _apply_overrides(ctx, run: RunSpec, overrides: Sequence[str]) -> RunSpec:
             values = parse_values(rhs.strip())
         except ValueError:
             values = (rhs.strip(),) if _NAME_RE.match(rhs.strip()) else ()
-        if rhs.strip().lstrip("+-").lower() in ("inf", "infinity", "nan"):
+        if is_non_finite_word(rhs.strip()):
             ctx.error(
                 vloc,
                 f"'{rhs.strip()}' is not a value --set takes: every value must be finite",

@@ -486,9 +486,8 @@ def simulate(
         integrator = phase.integrator or integrator
         output_dt = phase.output_dt or output_dt
         method = ci.METHOD_RK4 if integrator == "rk4" else ci.METHOD_DP54
-        line_sides = {k[1]: v for k, v in carried_sides.items() if k[0] == "line" and v}
         pm, P, marked = _fire_due(
-            pm, P, t, y, t_run0, marked, phase.name, events, mem, t, line_sides
+            pm, P, t, y, t_run0, marked, phase.name, events, mem, t, _line_sides(carried_sides)
         )
         trig = canopy.armed(pm.system, pm.canopy_state, t_run0, marked)
         ev_trig = [a for a in trig if a.event is not None]
@@ -623,13 +622,9 @@ def simulate(
                 pm, recs = canopy.start_stage(pm, P, t, y, a, phase.name)
                 events.extend(recs)
                 P = build_params(pm)
-            line_sides = {
-                lab[3]: int(sign)
-                for lab, sign in zip(labels, side, strict=True)
-                if lab[2] == "line" and sign
-            }
+            sides = {(lab[2], lab[3]): int(s) for lab, s in zip(labels, side, strict=True)}
             pm, P, marked = _fire_due(
-                pm, P, t, y, t_run0, marked, phase.name, events, mem, t_phase0, line_sides
+                pm, P, t, y, t_run0, marked, phase.name, events, mem, t_phase0, _line_sides(sides)
             )
             if code == ci.LOOP_STOP_TIME and seg_stop < t_stop and t_call == seg_stop:
                 pm = _end_fills(pm, t)  # an added-mass fill ended: full size from now
@@ -888,6 +883,12 @@ def _end_fills(pm: PhaseModel, t: float) -> PhaseModel:
         f for f in pm.fills if not (model.get(f[0], "none") != "none" and f[1] + f[2] <= t)
     )
     return dataclasses.replace(pm, fills=keep)
+
+
+def _line_sides(sides: dict) -> dict[str, int]:
+    """{line name: +1 taut, -1 slack} from the loop's event sides {(role, target): sign}
+    (the lines' taut/slack events; 0, no side yet, left out)."""
+    return {target: int(s) for (role, target), s in sides.items() if role == "line" and s}
 
 
 def _holding(pm, P, t, y, mem, t_phase0, trig, line_sides=None) -> list:
