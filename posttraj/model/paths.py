@@ -701,31 +701,144 @@ def set_values(run: RunSpec, items) -> RunSpec:
     ``initial.<b>.horizontal_speed`` and ``initial.<b>.heading`` given together are
     applied jointly (velocity_enu[0:2] = speed * (sin, cos) heading), so the result does
     not depend on their order, nor on the nominal speed being non-zero.
+
+    Writes of plain numbers to distinct places commute: they are made together, one
+    ``dataclasses.replace`` per object they change (:func:`_set_together`; a Monte Carlo
+    run's 13 draws rebuilt the run, its system and its lists 39 times), with the same
+    result as one at a time, which every other set of writes takes.
     """
-    items = list(items)
+    writes = _joint_polar(list(items))
+    together = _set_together(run, writes)
+    return together if together is not None else _set_in_order(run, writes)
+
+
+def _set_in_order(run: RunSpec, writes: list[tuple[Any, Any]]) -> RunSpec:
+    """The run after ``writes`` (:func:`_joint_polar`) made one at a time, in order."""
+    for path, value in writes:
+        if isinstance(value, _Polar):
+            path, value = value.velocity(run)
+        run = set_value(run, path, value)
+    return run
+
+
+class _Polar:
+    """A body's drawn ``horizontal_speed`` and ``heading``, written together as its
+    ``velocity_enu`` (``base`` is ``initial.<body>``)."""
+
+    __slots__ = ("base", "heading", "speed")
+
+    def __init__(self, base: str, speed, heading):
+        self.base, self.speed, self.heading = base, speed, heading
+
+    def velocity(self, run: RunSpec) -> tuple[str, tuple[float, float, float]]:
+        """(the velocity's path, its value in ``run``): speed * (sin, cos) heading, and
+        the vertical component that ``run`` has."""
+        speed = _coerce_number(self.base + ".horizontal_speed", "float", self.speed)
+        heading = _coerce_number(self.base + ".heading", "float", self.heading)
+        up = get_value(run, self.base + ".velocity_enu[2]")
+        return self.base + ".velocity_enu", (
+            speed * math.sin(heading),
+            speed * math.cos(heading),
+            up,
+        )
+
+
+def _joint_polar(items: list) -> list[tuple[Any, Any]]:
+    """``items`` with each pair of a body's ``horizontal_speed`` and ``heading`` as one
+    write (a :class:`_Polar`) at the place of the speed."""
     paired: dict[str, dict[str, Any]] = {}
     for path, value in items:
         if isinstance(path, str) and path.startswith("initial."):
             base, _, which = path.rpartition(".")
             if which in _POLAR:
                 paired.setdefault(base, {})[which] = value
+    out: list[tuple[Any, Any]] = []
     for path, value in items:
         base, _, which = path.rpartition(".") if isinstance(path, str) else ("", "", "")
         pair = paired.get(base)
         if pair is not None and which in _POLAR and len(pair) == 2:
-            if which == "heading":
-                continue
-            speed = _coerce_number(path, "float", pair["horizontal_speed"])
-            heading = _coerce_number(base + ".heading", "float", pair["heading"])
-            up = get_value(run, base + ".velocity_enu[2]")
-            run = set_value(
-                run,
-                base + ".velocity_enu",
-                (speed * math.sin(heading), speed * math.cos(heading), up),
-            )
+            if which == "horizontal_speed":
+                out.append((path, _Polar(base, pair["horizontal_speed"], pair["heading"])))
         else:
-            run = set_value(run, path, value)
-    return run
+            out.append((path, value))
+    return out
+
+
+#: number fields whose value decides whether another field acts (``_unused``,
+#: ``_stage_unused``): writing one may change what a later path resolves to
+SWITCHES = frozenset(
+    {
+        "inflated_diameter",
+        "added_mass",
+        "added_mass_lateral",
+        "added_inertia",
+        "fill_time",
+        "fill_distance",
+    }
+)
+
+
+class _Leaf:
+    """A value to write at the end of a path of :func:`_set_together`'s tree."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+
+def _set_together(run: RunSpec, writes: list[tuple[Any, Any]]) -> RunSpec | None:
+    """The run after ``writes`` (:func:`_joint_polar`) made together, or None if they
+    might not commute, for :func:`set_values` to make them one at a time (which also
+    raises any error with its own message).
+
+    They commute when each writes a number, or a list of numbers, that is set (a None
+    may switch a model, and so what a later path resolves to) and is not one of the
+    SWITCHES (fields whose value decides whether another acts), none of them virtual
+    (a polar velocity alone, an inertia component, a stage's drag-area ratio: these
+    read other values), and no two at the same place or one inside another.  Then no
+    write changes what another resolves to, and the run they make is the same.  A
+    velocity written jointly from a polar pair read its vertical component from the
+    run given: the same as one at a time unless another write touches that vector,
+    which is a clash."""
+    tree: dict = {}
+    for path, value in writes:
+        try:
+            if isinstance(value, _Polar):
+                path, value = value.velocity(run)
+            ref = resolve(run, path)
+            if ref.virtual or ref.kind not in ("float", "vector", "table"):
+                return None
+            if next(s for s in reversed(ref.steps) if isinstance(s, str)) in SWITCHES:
+                return None
+            old = _get(run, ref.steps)
+            if old is None:
+                return None
+            new = _coerce(ref, value, old)
+        except (PathError, TypeError, ValueError):
+            return None
+        node = tree
+        for step in ref.steps[:-1]:
+            node = node.setdefault(step, {})
+            if not isinstance(node, dict):
+                return None  # inside a place another write sets
+        if ref.steps[-1] in node:
+            return None  # the same place twice, or around another write
+        node[ref.steps[-1]] = _Leaf(new)
+    return _rebuilt(run, tree)
+
+
+def _rebuilt(obj, node):
+    """``obj`` with the values of the tree ``node`` (keys: field names, or indices of a
+    tuple) written in: one ``replace`` (or tuple) per object on the way."""
+    if isinstance(node, _Leaf):
+        return node.value
+    if isinstance(obj, tuple):
+        items = list(obj)
+        for i, sub in node.items():
+            items[i] = _rebuilt(obj[i], sub)
+        return tuple(items)
+    return replace(obj, **{name: _rebuilt(getattr(obj, name), sub) for name, sub in node.items()})
 
 
 RUN_CANOPY_MESSAGE = (

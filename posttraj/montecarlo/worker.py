@@ -176,8 +176,13 @@ def coarse_rows(time_s: np.ndarray, dt: float) -> np.ndarray:
 def quantize(values: np.ndarray, quantum: float) -> np.ndarray:
     """``values`` rounded (half to even) to a multiple of ``quantum`` (a power of two, so
     the scaling is exact); magnitudes at or above 2^52 quanta, inf and NaN unchanged."""
-    scaled = values / quantum
-    return np.where(np.abs(scaled) < 2.0**52, np.round(scaled) * quantum, values)
+    out = np.divide(values, quantum)
+    np.rint(out, out=out)  # round half to even, as np.round
+    np.multiply(out, quantum, out=out)
+    kept = ~(np.abs(values) < 2.0**52 * quantum)  # (the scalings by a power of two are exact)
+    if kept.any():
+        out[kept] = values[kept]
+    return out
 
 
 @functools.lru_cache(maxsize=64)
@@ -392,8 +397,9 @@ def columns_sha256(columns: dict) -> str:
         h.update(name.encode() + b"\0")
         if v.dtype.kind in "UO":
             h.update(b"str\0" + "\0".join(str(x) for x in v.tolist()).encode() + b"\0")
-        else:
-            h.update(v.dtype.str.encode() + b"\0" + np.ascontiguousarray(v).tobytes())
+        else:  # the array's own buffer, not a copy (tobytes was a fifth of the time)
+            h.update(v.dtype.str.encode() + b"\0")
+            h.update(np.ascontiguousarray(v).data)
     return h.hexdigest()
 
 
