@@ -815,7 +815,7 @@ def _set_together(run: RunSpec, writes: list[tuple[Any, Any]]) -> RunSpec | None
             if old is None:
                 return None
             new = _coerce(ref, value, old)
-        except (PathError, TypeError, ValueError):
+        except Exception:  # noqa: BLE001 - one at a time then raises its own error
             return None
         node = tree
         for step in ref.steps[:-1]:
