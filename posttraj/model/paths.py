@@ -833,7 +833,7 @@ def _rebuilt(obj, node):
     tuple) written in: one ``replace`` (or tuple) per object on the way."""
     if isinstance(node, _Leaf):
         return node.value
-    if isinstance(obj, tuple):
+    if isinstance(next(iter(node)), int):  # (as _put: an index step is into a tuple)
         items = list(obj)
         for i, sub in node.items():
             items[i] = _rebuilt(obj[i], sub)
