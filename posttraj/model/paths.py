@@ -806,7 +806,7 @@ def _set_together(run: RunSpec, writes: list[tuple[Any, Any]]) -> RunSpec | None
         try:
             if isinstance(value, _Polar):
                 path, value = value.velocity(run)
-            ref = resolve(run, path)
+            ref = _resolve_run(run, path)  # (no suggestions: one at a time makes them)
             if ref.virtual or ref.kind not in ("float", "vector", "table"):
                 return None
             if next(s for s in reversed(ref.steps) if isinstance(s, str)) in SWITCHES:

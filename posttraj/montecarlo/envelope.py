@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 UPPER = ("max", "p99")
+LOWER = ("min", "p1")
 # runs written through one mapping of the envelope's files (12 kB per run and array at
 # 1500 bins: 256 runs x 12 arrays of 4 lines is 37 MB of resident pages at most)
 REMAP_RUNS = 256
-LOWER = ("min", "p1")
 
 
 def trajectory_files(outdir) -> list[tuple[int, Path]]:
